@@ -211,14 +211,15 @@ _SINGLE: tuple[ModelDef, ...] = (
         "clearance", "stiffness", "0 for |u|<b; k2 (u - b sgn(u)) outside", "c u'",
         HOST + (_pos("k2", 6e3), _pos("b", 0.2)),
         lambda P: _stops_sym(P["k2"], P["b"]),
-        k_ref=lambda P: P["k2"], u_ref=lambda P: P["b"],
+        # at A = b the stops are just touched (keq = 0): use 2b, where they act
+        k_ref=lambda P: P["k2"], u_ref=lambda P: 2 * P["b"],
     ),
     ModelDef(
         "offcenter_clearance", "stiffness",
         "0 for -b<u<g; k2 (u-g) for u>g; k2 (u+b) for u<-b", "c u'",
         HOST + (_pos("k2", 6e3), _pos("g", 0.2), _pos("b", 0.4)),
         lambda P: [_e(el.STOP_UP, P["k2"], P["g"]), _e(el.STOP_DOWN, P["k2"], -P["b"])],
-        k_ref=lambda P: P["k2"], u_ref=lambda P: min(P["g"], P["b"]), symmetric=False,
+        k_ref=lambda P: P["k2"], u_ref=lambda P: 2 * min(P["g"], P["b"]), symmetric=False,
     ),
     ModelDef(
         "saturation", "stiffness",
@@ -261,6 +262,10 @@ _SINGLE: tuple[ModelDef, ...] = (
         lambda P: [_e(el.SPRING, P["k"])],
         damping=lambda P: [_e(el.QUADRATIC, P["cnl"])],
         extra=("cnl",), term="cnl u' |u'|",
+        k_ref=lambda P: P["k"],
+        # amplitude at which quadratic damping equals the viscous part at resonance
+        u_ref=lambda P: 3 * math.pi * P["c"] / (8 * P["cnl"] * math.sqrt(P["k"] / P["m"]))
+        if P["c"] > 0 else 0.01,
     ),
     ModelDef(
         "coulomb_friction", "damping", "k u", "c u' + Fc sgn(u')",
@@ -268,6 +273,10 @@ _SINGLE: tuple[ModelDef, ...] = (
         lambda P: [_e(el.SPRING, P["k"])],
         damping=lambda P: [_e(el.COULOMB, P["Fc"])],
         extra=("Fc",), term="Fc sgn(u')",
+        k_ref=lambda P: P["k"],
+        # amplitude below which friction dissipates more than the viscous part
+        u_ref=lambda P: 4 * P["Fc"] / (math.pi * math.sqrt(P["k"] / P["m"]) * P["c"])
+        if P["c"] > 0 else 0.01,
     ),
     ModelDef(
         "elasto_slip", "damping", "k0 u + R (Jenkins: k1 in series with slider mu Nf)", "c u'",
@@ -276,6 +285,7 @@ _SINGLE: tuple[ModelDef, ...] = (
         lambda P: [_e(el.SPRING, P["k0"]),
                    _e(el.JENKINS, P["k1"], P["mu"] * P["Nf"], P["s"])],
         extra=("k1", "mu", "Nf", "s"), term="R (Jenkins element)",
+        k_ref=lambda P: P["k0"] + P["k1"], u_ref=lambda P: P["mu"] * P["Nf"] / P["k1"],
         note="exact return map by default (s = 0); s > 0 selects the smoothed element",
     ),
     ModelDef(
@@ -287,6 +297,7 @@ _SINGLE: tuple[ModelDef, ...] = (
                    _e(el.VALANIS, P["E0"], P["Et"], P["sigma0"], P["kappa"])],
         checks=((lambda P: P["Et"] < P["E0"], "needs Et < E0"),),
         extra=("E0", "Et", "sigma0", "kappa"), term="F_V (Valanis element)",
+        k_ref=lambda P: P["k0"] + P["E0"], u_ref=lambda P: P["sigma0"] / P["E0"],
     ),
 )
 
@@ -440,6 +451,17 @@ class Model:
     @property
     def c(self) -> float:
         return float(self.params["c"])
+
+    @property
+    def u_ref(self) -> float:
+        """Characteristic amplitude [m] where the model's nonlinearity acts
+        (stiffness host's for combinations); sets force ranges and scales."""
+        return float(definition(self.id).u_ref(self.params))
+
+    @property
+    def k_ref(self) -> float:
+        """Reference stiffness [N/m] of the model (host's for combinations)."""
+        return float(definition(self.id).k_ref(self.params))
 
     def has(self, kind: int) -> bool:
         return bool(np.any(self.kinds == kind))
