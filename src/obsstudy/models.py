@@ -28,9 +28,10 @@ from typing import Callable, Mapping
 import numpy as np
 
 from . import elements as el
+from .errors import InputError
 
 
-class ModelError(ValueError):
+class ModelError(InputError):
     """A model id or parameter is invalid; the message names it and the allowed values."""
 
 
@@ -537,9 +538,9 @@ def get_model(model_id: str, params: Mapping[str, float] | None = None,
         if not ok(P):
             vals = ", ".join(f"{k}={v:g}" for k, v in P.items())
             raise ModelError(f"model {model_id!r}: {msg} (got {vals})")
-    elems = d.restoring(P) + d.damping(P)
-    if P["c"] > 0:
-        elems.append(_e(el.VISCOUS, P["c"]))
+    # viscous element always present (also for c = 0), so that every
+    # parameter set of a model has the same element structure (one batch)
+    elems = d.restoring(P) + d.damping(P) + [_e(el.VISCOUS, P["c"])]
     kinds = np.array([e[0] for e in elems], dtype=np.int64)
     pars = np.array([e[1:] for e in elems], dtype=np.float64).reshape(-1, 4)
     return Model(model_id, dict(sorted(P.items())), P["m"], kinds, pars, d.symmetric)

@@ -1,0 +1,31 @@
+# Two entry points (README "Quick start"): `make study` and `make test`.
+# Both create the virtual environment .venv and install the package first.
+VENV    ?= .venv
+PYTHON  ?= python3
+BIN      = $(VENV)/bin
+JOBS    ?= 2
+
+.PHONY: install study quick test bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test,slurm]"
+	touch $@
+
+install: $(BIN)/.installed
+
+study: install          ## the full default study (config.yaml) on $(JOBS) cores
+	$(BIN)/snakemake -j$(JOBS)
+
+quick: install          ## the small study (config/quick.yaml), about 3 minutes
+	$(BIN)/snakemake -j$(JOBS) --configfile config/quick.yaml
+
+test: install           ## the test suite (the command CI runs)
+	$(BIN)/python -m pytest
+
+bench: install          ## engine benchmark against solve_ivp
+	$(BIN)/python benchmarks/bench_engine.py
+
+clean:
+	rm -rf results/* .snakemake

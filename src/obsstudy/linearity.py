@@ -1,0 +1,71 @@
+"""Linearity-plot rows: status flags and the up/down jump test.
+
+The extraction itself (u_amp = 0.5(|max u| + |min u|) after the start-up
+transient, f_res = excitation frequency at the largest response, the mean
+offset) runs inside the engine's time loop (``engine.py``), so that no time
+history is stored. This module turns engine results into row statuses:
+
+* ``diverged`` / ``non_finite``: the engine stopped the system;
+* ``no_motion``: the response stayed at rest (e.g. stuck Coulomb friction);
+* ``band_edge``: the peak lies within a quarter of the band margin of an end
+  of the band, so the resonance may lie outside it;
+* ``ok`` otherwise.
+
+``jump``: the up and down sweeps at one force level disagree, by more than
+``jump_u_tol`` (relative) in amplitude or ``jump_f_tol`` half-bandwidths
+(zeta f) in resonance frequency: the signature of a multi-valued frequency
+response.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+ENGINE_STATUS = {0: "ok", 1: "diverged", 2: "non_finite"}
+
+
+def time_status(code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float,
+                margin: float, u_ref: float) -> str:
+    """Status string of one swept-sine simulation (see module doc)."""
+    if code != 0:
+        return ENGINE_STATUS.get(code, "non_finite")
+    if not (math.isfinite(f_res) and math.isfinite(u_amp)):
+        return "non_finite"
+    if u_amp < 1e-9 * u_ref:
+        return "no_motion"
+    edge = 0.25 * margin
+    if f_res < f_lo + edge or f_res > f_hi - edge:
+        return "band_edge"
+    return "ok"
+
+
+def flag_jumps(df: pd.DataFrame, jump_u_tol: float, jump_f_tol: float) -> pd.DataFrame:
+    """Set ``jump`` on time rows whose up and down sweeps disagree.
+
+    Needs the helper column ``_zeta`` (HB damping ratio at the top amplitude,
+    NaN where unknown: then 1e-3 is used).
+    """
+    df = df.copy()
+    df["jump"] = False
+    keys = ["param_id", "level"]
+    up = df[df["sweep"] == "up"].set_index(keys)
+    down = df[df["sweep"] == "down"].set_index(keys)
+    both = up.index.intersection(down.index)
+    if len(both) == 0:
+        return df
+    u1, u2 = up.loc[both, "u_amp"].to_numpy(), down.loc[both, "u_amp"].to_numpy()
+    f1, f2 = up.loc[both, "f_res"].to_numpy(), down.loc[both, "f_res"].to_numpy()
+    z = np.nan_to_num(up.loc[both, "_zeta"].to_numpy(), nan=1e-3)
+    z = np.maximum(z, 1e-4)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        du = np.abs(u1 - u2) / np.maximum(u1, u2)
+        df_ = np.abs(f1 - f2) / (z * 0.5 * (f1 + f2))
+    jump = (du > jump_u_tol) | (df_ > jump_f_tol)
+    jump &= np.isfinite(du) & np.isfinite(df_)
+    flagged = set(map(tuple, np.asarray(both.to_frame().to_numpy()[jump], dtype=object)))
+    mask = [(p, lv) in flagged for p, lv in zip(df["param_id"], df["level"])]
+    df.loc[mask, "jump"] = True
+    return df

@@ -1,0 +1,228 @@
+"""Automatic swept-sine design from the harmonic-balance prediction.
+
+For every force level the design answers: which band, how fast, which time
+step, how long to wait for the start-up transient, and where to start.
+
+Band. HB gives the largest response amplitude A_top at this force (the
+largest root of the phase-resonance curve p(A) = p, i.e. the upper branch a
+sweep can ride) and the backbone f_r(A). The band covers the backbone over
+0 < A <= A_top (so it contains the resonance of both sweep directions,
+including the jump-up point of a down sweep of a hardening system, which
+lies between the small-amplitude and the top frequency), widened on both
+sides by ``margin_bandwidths`` half-power bandwidths 2 zeta f (at least
+``margin_min`` relative).
+
+Rate (the convergence criterion). A lightly damped resonance lags the
+quasi-static response by its time constant tau = 1/(zeta omega), so a sweep
+at rate r [Hz/s] moves the observed peak by about r tau. The rate is chosen
+so that this lag is ``lag`` half-bandwidths (zeta f):
+
+    r = lag * 2 pi zeta^2 f^2          (zeta, f at A_top)
+
+With the default ``lag = 0.02`` the peak frequency moves by about 0.02 zeta
+(8e-5 for the default host) and halving the rate moves f_res and u_amp by
+far less than the 0.2 % / 0.5 % the tests demand (tests/test_time_vs_hb.py
+measures it). A simulation is capped at ``max_cycles`` excitation cycles;
+the design reports the rate it used.
+
+Time step: ``points_per_cycle`` steps per period of the highest frequency
+of the band or of the stiffest tangent stiffness the motion can reach
+(engaged stops, stuck friction elements), whichever is higher.
+
+Start: the steady state of the equivalent linear system (HB keq, ceq at
+small amplitude) at the start frequency, so that the start-up transient is
+small; extraction ignores the first ``settle_tau`` time constants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import elements as el
+from . import hb
+from .errors import InputError
+from .models import Model
+
+
+class SweepError(InputError):
+    """Invalid sweep settings (names the setting and the allowed values)."""
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Sweep design settings (all optional; defaults give converged results).
+
+    points_per_cycle: time steps per period of the fastest motion [-]
+    lag: peak lag per sweep in half-power bandwidths [-] (sets the rate)
+    margin_bandwidths: band margin beyond the backbone, in bandwidths 2 zeta f [-]
+    margin_min: minimum band margin relative to the resonance frequency [-]
+    settle_tau: start-up time ignored by the extraction, in time constants [-]
+    max_cycles: cap on excitation cycles of one simulation [-]
+    band: (f_lo, f_hi) [Hz] overriding the automatic band
+    duration: sweep duration [s] overriding the automatic rate
+    zeta_floor: smallest damping ratio used for the rate [-]
+    jump_u_tol: relative up/down amplitude difference that flags a jump [-]
+    jump_f_tol: up/down frequency difference that flags a jump, in zeta f [-]
+    hb_bias: harmonic balance with the bias (mean offset) term
+    u_limit_factor: |u| beyond this many times max(A_top, u_ref) is divergence
+    threads: threads for the engine (None: numba's default)
+    """
+
+    points_per_cycle: float = 40.0
+    lag: float = 0.02
+    margin_bandwidths: float = 6.0
+    margin_min: float = 0.01
+    settle_tau: float = 5.0
+    max_cycles: float = 4e5
+    band: tuple[float, float] | None = None
+    duration: float | None = None
+    zeta_floor: float = 1e-4
+    jump_u_tol: float = 0.05
+    jump_f_tol: float = 1.0
+    hb_bias: bool = True
+    u_limit_factor: float = 50.0
+    threads: int | None = None
+
+    def __post_init__(self):
+        positive = ("points_per_cycle", "lag", "margin_bandwidths", "settle_tau", "max_cycles",
+                    "zeta_floor", "jump_u_tol", "jump_f_tol", "u_limit_factor")
+        for name in positive:
+            x = getattr(self, name)
+            if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
+                raise SweepError(f"sweep setting {name!r} must be a positive number, got {x!r}")
+        if not (0 <= self.margin_min < 1):
+            raise SweepError(f"sweep setting 'margin_min' must be in [0, 1), got {self.margin_min!r}")
+        if self.points_per_cycle < 8:
+            raise SweepError("sweep setting 'points_per_cycle' must be >= 8 "
+                             f"(RK4 accuracy), got {self.points_per_cycle!r}")
+        if self.band is not None:
+            lo, hi = self.band
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+                raise SweepError(f"sweep setting 'band' must be F_LO F_HI with 0 < F_LO < F_HI [Hz], "
+                                 f"got {self.band!r}")
+        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
+            raise SweepError(f"sweep setting 'duration' must be > 0 [s], got {self.duration!r}")
+        if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
+            raise SweepError(f"sweep setting 'threads' must be a positive integer, got {self.threads!r}")
+
+    def with_(self, **kw) -> "SweepSettings":
+        return replace(self, **kw)
+
+
+@dataclass
+class SweepDesign:
+    """Per-level design arrays (length n_levels) for one model and its forces.
+
+    f_lo, f_hi [Hz]: band; f_peak [Hz], zeta [-], A_top [m]: HB prediction
+    (NaN where HB has no solution); rate [Hz/s]; duration [s]; dt [s];
+    t_settle [s]; u_init [m] / v_init [m/s] at f_lo (up sweep) and f_hi
+    (down sweep) as ``u_init_up`` etc.; u_limit [m]; margin [Hz].
+    """
+
+    f_lo: np.ndarray
+    f_hi: np.ndarray
+    f_peak: np.ndarray
+    zeta: np.ndarray
+    A_top: np.ndarray
+    rate: np.ndarray
+    duration: np.ndarray
+    dt: np.ndarray
+    t_settle: np.ndarray
+    u_limit: np.ndarray
+    margin: np.ndarray
+    init: dict = field(default_factory=dict)  # sweep -> (u_init, v_init)
+
+
+def _max_tangent(model: Model, a_max: float) -> float:
+    """Largest tangent stiffness [N/m] for |u| <= a_max, stuck elements included."""
+    u = np.linspace(-a_max, a_max, 401)
+    kt = np.zeros_like(u)
+    for kind, p in zip(model.kinds, model.pars):
+        kind = int(kind)
+        if kind in el.STATIC_KINDS:
+            kt += np.array([el.static_tangent(kind, p[0], p[1], x) for x in u])
+        elif kind == el.JENKINS:
+            kt += p[0]
+        elif kind == el.VALANIS:
+            kt += p[0] / p[3]  # unloading slope stays below E0 / kappa
+    return float(max(kt.max(), 0.0))
+
+
+def _steady_state(model: Model, p_amp, f, keq, ceq):
+    """u(0), v(0) of the linear steady state u = p|H| sin(W t - theta) at f [Hz]."""
+    w = 2 * np.pi * f
+    re = keq - model.m * w**2
+    im = w * ceq
+    mag = p_amp / np.hypot(re, im)
+    theta = np.arctan2(im, re)
+    return -mag * np.sin(theta), mag * w * np.cos(theta)
+
+
+def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDesign:
+    """Sweep design for each force level p_amp [N] of one model (see module doc)."""
+    p_amp = np.asarray(p_amp, dtype=float)
+    n = p_amp.size
+    s = settings
+    a_lo, a_hi = hb.amplitude_range(model)
+    grid = np.geomspace(a_lo, a_hi, 240)
+    bb = hb.phase_resonance(model, grid, with_bias=s.hb_bias)
+    roots = hb.amplitudes_at_forces(model, p_amp, with_bias=s.hb_bias)
+
+    k0 = model.k_small()
+    if k0 > 0:
+        f_small = math.sqrt(k0 / model.m) / (2 * math.pi)
+        zeta_small = model.c / (2 * math.sqrt(k0 * model.m))
+    else:  # no stiffness at rest (clearance): smallest amplitude of the backbone
+        ok = np.isfinite(bb["f_res"])
+        f_small = float(bb["f_res"][ok][0]) if ok.any() else 1.0
+        zeta_small = float(bb["zeta_eq"][ok][0]) if ok.any() else s.zeta_floor
+
+    out = {k: np.full(n, np.nan) for k in ("f_lo", "f_hi", "f_peak", "zeta", "A_top", "rate",
+                                           "duration", "dt", "t_settle", "u_limit", "margin")}
+    for i in range(n):
+        if roots[i]:
+            a_top = max(roots[i])
+            top = hb.phase_resonance(model, np.array([a_top]), with_bias=s.hb_bias)
+            f_pk, z_pk = float(top["f_res"][0]), float(top["zeta_eq"][0])
+            sel = (grid <= a_top) & np.isfinite(bb["f_res"])
+            fb = np.concatenate([bb["f_res"][sel], [f_pk]])
+            if k0 > 0:
+                fb = np.append(fb, f_small)
+            lo, hi = float(fb.min()), float(fb.max())
+            out["A_top"][i], out["f_peak"][i], out["zeta"][i] = a_top, f_pk, z_pk
+        else:
+            f_pk, z_pk = f_small, zeta_small
+            lo = hi = f_small
+        z = max(z_pk, s.zeta_floor)
+        margin = max(s.margin_bandwidths * 2 * z * f_pk, s.margin_min * f_pk)
+        band_lo, band_hi = max(lo - margin, 0.25 * lo), hi + margin
+        if s.band is not None:
+            band_lo, band_hi = s.band
+        rate = s.lag * 2 * math.pi * z**2 * f_pk**2
+        duration = (band_hi - band_lo) / rate
+        f_mean = 0.5 * (band_lo + band_hi)
+        duration = min(duration, s.max_cycles / f_mean)
+        if s.duration is not None:
+            duration = s.duration
+        a_scale = max(out["A_top"][i] if np.isfinite(out["A_top"][i]) else 0.0, model.u_ref)
+        kt = _max_tangent(model, 1.5 * a_scale)
+        f_fast = max(band_hi, math.sqrt(kt / model.m) / (2 * math.pi))
+        tau = 1.0 / (2 * math.pi * max(band_lo, 1e-9) * max(zeta_small, s.zeta_floor))
+        out["f_lo"][i], out["f_hi"][i] = band_lo, band_hi
+        out["rate"][i] = (band_hi - band_lo) / duration
+        out["duration"][i] = duration
+        out["dt"][i] = 1.0 / (s.points_per_cycle * f_fast)
+        out["t_settle"][i] = min(s.settle_tau * tau, 0.25 * duration)
+        out["u_limit"][i] = s.u_limit_factor * a_scale
+        out["margin"][i] = margin
+
+    # equivalent linear system at small amplitude for the initial state
+    keq0, ceq0 = hb.describing_function(model, np.array([a_lo]),
+                                        W=2 * math.pi * np.array([f_small]))
+    init = {}
+    for sweep, f0 in (("up", out["f_lo"]), ("down", out["f_hi"])):
+        init[sweep] = _steady_state(model, p_amp, f0, float(keq0[0]), float(ceq0[0]))
+    return SweepDesign(init=init, **out)
