@@ -551,8 +551,13 @@ def catalogue() -> list[dict]:
     out = []
     for mid in ALL_IDS:
         d = definition(mid)
+        m = get_model(mid)
+        elems = []
+        for kind, p in zip(m.kinds, m.pars):
+            name, names = el.KIND_NAMES[int(kind)], el.KINDS[el.KIND_NAMES[int(kind)]][1]
+            elems.append(f"{name}(" + ", ".join(f"{a}={v:.6g}" for a, v in zip(names, p)) + ")")
         out.append({
-            "id": mid, "family": d.family, "f_s": d.f_s, "f_d": d.f_d,
+            "id": mid, "family": d.family, "f_s": d.f_s, "f_d": d.f_d, "elements": elems,
             "params": [{"name": p.name, "default": p.default, "unit": p.unit,
                         "allowed": p.allowed(), "doc": p.doc} for p in d.params],
             "note": d.note,

@@ -19,10 +19,14 @@ so that this lag is ``lag`` half-bandwidths (zeta f):
 
     r = lag * 2 pi zeta^2 f^2          (zeta, f at A_top)
 
-With the default ``lag = 0.02`` the peak frequency moves by about 0.02 zeta
-(8e-5 for the default host) and halving the rate moves f_res and u_amp by
-far less than the 0.2 % / 0.5 % the tests demand (tests/test_time_vs_hb.py
-measures it). A simulation is capped at ``max_cycles`` excitation cycles;
+``lag`` is the classical dimensionless sweep rate eta = alpha/(zeta omega)^2
+(alpha = 2 pi r the angular acceleration of the excitation). For a linear
+oscillator the peak amplitude under a linear sweep is reduced by about
+exp(-2.86 eta^-0.445) (Cronin's fit, also in ISO 7626-2 practice): 3e-4 at
+the default eta = 0.1, 3e-3 at 0.2; the peak frequency moves by about
+eta zeta (4e-4 relative for the default host). Halving the rate therefore
+moves u_amp and f_res by far less than the 0.5 % / 0.2 % the tests demand;
+tests/test_time_vs_hb.py measures it. A simulation is capped at ``max_cycles`` excitation cycles;
 the design reports the rate it used.
 
 Time step: ``points_per_cycle`` steps per period of the highest frequency
@@ -72,7 +76,7 @@ class SweepSettings:
     """
 
     points_per_cycle: float = 40.0
-    lag: float = 0.02
+    lag: float = 0.1
     margin_bandwidths: float = 6.0
     margin_min: float = 0.01
     settle_tau: float = 5.0
@@ -136,19 +140,30 @@ class SweepDesign:
     init: dict = field(default_factory=dict)  # sweep -> (u_init, v_init)
 
 
-def _max_tangent(model: Model, a_max: float) -> float:
-    """Largest tangent stiffness [N/m] for |u| <= a_max, stuck elements included."""
-    u = np.linspace(-a_max, a_max, 401)
-    kt = np.zeros_like(u)
+def _fastest_stiffness(model: Model, a_max: float) -> float:
+    """Stiffness [N/m] that sets the fastest motion for |u| <= a_max.
+
+    Springs and stops count with their tangent (a stop in contact is a
+    stiffer linear oscillator, however short the contact); smooth cubic and
+    arctan terms with their largest secant (their tangent overstates the
+    frequency content); stuck hysteretic elements with their stick stiffness
+    (Valanis: the unloading slope stays below E0 / kappa).
+    """
+    k_lin = np.zeros(3)  # tangent of springs and stops at -a_max, 0, a_max
+    k = 0.0
     for kind, p in zip(model.kinds, model.pars):
         kind = int(kind)
-        if kind in el.STATIC_KINDS:
-            kt += np.array([el.static_tangent(kind, p[0], p[1], x) for x in u])
+        if kind in (el.SPRING, el.STOP_UP, el.STOP_DOWN):
+            k_lin += [el.static_tangent(kind, p[0], p[1], x) for x in (-a_max, 0.0, a_max)]
+        elif kind == el.CUBIC:
+            k += max(p[0], 0.0) * a_max**2
+        elif kind == el.ARCTAN:
+            k += max(p[0] * p[1], 0.0)
         elif kind == el.JENKINS:
-            kt += p[0]
+            k += p[0]
         elif kind == el.VALANIS:
-            kt += p[0] / p[3]  # unloading slope stays below E0 / kappa
-    return float(max(kt.max(), 0.0))
+            k += p[0] / p[3]
+    return float(max(k + k_lin.max(), 0.0))
 
 
 def _steady_state(model: Model, p_amp, f, keq, ceq):
@@ -208,7 +223,7 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         if s.duration is not None:
             duration = s.duration
         a_scale = max(out["A_top"][i] if np.isfinite(out["A_top"][i]) else 0.0, model.u_ref)
-        kt = _max_tangent(model, 1.5 * a_scale)
+        kt = _fastest_stiffness(model, 1.5 * a_scale)
         f_fast = max(band_hi, math.sqrt(kt / model.m) / (2 * math.pi))
         tau = 1.0 / (2 * math.pi * max(band_lo, 1e-9) * max(zeta_small, s.zeta_floor))
         out["f_lo"][i], out["f_hi"][i] = band_lo, band_hi
