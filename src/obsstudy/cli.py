@@ -127,7 +127,8 @@ def _cmd_simulate(args) -> int:
     sweeps = ("up", "down") if args.sweep == "both" else (args.sweep,)
     df = simulate_batch(args.model, [params], np.array(args.force), args.method, sweeps,
                         settings, progress=True)
-    write_parquet(df, args.out, provenance(settings=settings.__dict__, model=args.model))
+    write_parquet(df, args.out, provenance(command=args.command_line,
+                                           settings=settings.__dict__, model=args.model))
     cols = ["method", "sweep", "level", "branch", "p_amp", "u_amp", "f_res", "zeta_eq",
             "u_mean", "jump", "status"]
     with __import__("pandas").option_context("display.width", 160, "display.max_rows", 200):
@@ -138,7 +139,9 @@ def _cmd_simulate(args) -> int:
 
 def main(argv=None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    args.command_line = " ".join(["obsstudy", *argv])
     try:
         if args.command == "models":
             return _cmd_models(args)

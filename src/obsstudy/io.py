@@ -46,7 +46,8 @@ COLUMNS: dict[str, tuple[pa.DataType, str, str]] = {
     "zeta_eq": (pa.float64(), "-", "equivalent viscous damping ratio at resonance (hb; null for time)"),
     "u_mean": (pa.float64(), "m", "mean offset 0.5(max u + min u) (hb: bias u0, 0 without bias term)"),
     "jump": (pa.bool_(), "", "time: up and down sweeps disagree beyond tolerance; hb: several roots"),
-    "status": (pa.string(), "", "'ok' or the flag: no_hb_solution, band_edge, diverged, non_finite"),
+    "status": (pa.string(), "", "'ok' or the flag: no_hb_solution, falling_branch (hb root where "
+                                "dp/dA < 0), band_edge, no_motion, diverged, non_finite (time)"),
     "f_start": (pa.float64(), "Hz", "sweep start frequency (time; null for hb)"),
     "f_end": (pa.float64(), "Hz", "sweep end frequency (time; null for hb)"),
     "duration": (pa.float64(), "s", "sweep duration (time; null for hb)"),
@@ -99,11 +100,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
-def provenance(config: Mapping | None = None, **extra) -> dict[str, str]:
+def provenance(config: Mapping | None = None, command: str | None = None,
+               **extra) -> dict[str, str]:
     """Provenance metadata: package version, command line, config hash."""
     meta = {
         "obsstudy_version": __version__,
-        "command": " ".join(sys.argv),
+        "command": command if command is not None else " ".join(sys.argv),
     }
     if config is not None:
         meta["config_hash"] = config_hash(config)

@@ -23,7 +23,7 @@ from . import engine, hb
 from .errors import InputError
 from .linearity import flag_jumps, time_status
 from .models import DEFAULT_SCALING, HysteresisScaling, Model, ModelError, get_model
-from .sweep import SweepSettings, design
+from .sweep import SweepSettings, design, rising_branch
 
 METHODS = ("hb", "time")
 SWEEPS = ("up", "down")
@@ -60,11 +60,13 @@ def hb_rows(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> list[di
             rows.append(dict(common, branch=0, u_amp=np.nan, f_res=np.nan, zeta_eq=np.nan,
                              u_mean=np.nan, jump=False, status="no_hb_solution"))
             continue
-        pr = hb.phase_resonance(model, np.asarray(amps, dtype=float), with_bias=settings.hb_bias)
-        for j, a in enumerate(amps):
-            rows.append(dict(common, branch=j, u_amp=float(a), f_res=float(pr["f_res"][j]),
+        a = np.asarray(amps, dtype=float)
+        pr = hb.phase_resonance(model, a, with_bias=settings.hb_bias)
+        rising = rising_branch(model, a, settings.hb_bias)
+        for j in range(a.size):
+            rows.append(dict(common, branch=j, u_amp=float(a[j]), f_res=float(pr["f_res"][j]),
                              zeta_eq=float(pr["zeta_eq"][j]), u_mean=float(pr["u0"][j]),
-                             jump=len(amps) > 1, status="ok"))
+                             jump=a.size > 1, status="ok" if rising[j] else "falling_branch"))
     return rows
 
 

@@ -12,22 +12,31 @@ lies between the small-amplitude and the top frequency), widened on both
 sides by ``margin_bandwidths`` half-power bandwidths 2 zeta f (at least
 ``margin_min`` relative).
 
-Rate (the convergence criterion). A lightly damped resonance lags the
-quasi-static response by its time constant tau = 1/(zeta omega), so a sweep
-at rate r [Hz/s] moves the observed peak by about r tau. The rate is chosen
-so that this lag is ``lag`` half-bandwidths (zeta f):
+Rate (the convergence criterion). Near resonance the response amplitude
+relaxes to its steady value at a rate sigma (``amplitude_relaxation``:
+d(ceq A)/dA / (2 m), i.e. zeta omega for viscous damping, capped at the
+resonance's own zeta omega), so a sweep at rate r [Hz/s] makes the observed
+peak lag by about r / sigma. The rate keeps this lag below ``lag``
+half-bandwidths zeta f and below ``lag_rel`` f:
 
-    r = lag * 2 pi zeta^2 f^2          (zeta, f at A_top)
+    r = sigma * f * min(lag * zeta, lag_rel)       (sigma, zeta, f at A_top)
 
-``lag`` is the classical dimensionless sweep rate eta = alpha/(zeta omega)^2
-(alpha = 2 pi r the angular acceleration of the excitation). For a linear
-oscillator the peak amplitude under a linear sweep is reduced by about
-exp(-2.86 eta^-0.445) (Cronin's fit, also in ISO 7626-2 practice): 3e-4 at
-the default eta = 0.1, 3e-3 at 0.2; the peak frequency moves by about
-eta zeta (4e-4 relative for the default host). Halving the rate therefore
-moves u_amp and f_res by far less than the 0.5 % / 0.2 % the tests demand;
-tests/test_time_vs_hb.py measures it. A simulation is capped at ``max_cycles`` excitation cycles;
-the design reports the rate it used.
+For viscous damping and light damping this is r = lag * 2 pi zeta^2 f^2:
+``lag`` is the classical dimensionless sweep rate eta = alpha / (zeta
+omega)^2 (alpha = 2 pi r). Friction-type damping (Coulomb, slipping Jenkins)
+widens the resonance (zeta) but hardly speeds up the amplitude relaxation
+(sigma); heavy damping flattens the peak, so its frequency needs the
+relative bound. The defaults (lag = 0.05, lag_rel = 2e-4) are measured, not
+assumed (tests/test_time_vs_hb.py; figures in docs/physics.md): halving the
+rate moves f_res and u_amp by less than 0.2 % / 0.5 % on the resonant
+branch. A passage through a jump (saddle-node) converges more slowly: its
+position depends on the rate by nature. A simulation is capped at
+``max_cycles`` excitation cycles; the rows record band and duration.
+
+The band is kept within [band_ratio, 1/band_ratio] x f_peak. A model with no
+stiffness at rest (clearance) has a backbone starting at 0 Hz; its up sweep
+starts at rest, at band_ratio/5 x f_peak, low enough for the free mass to
+reach the stops and ride the resonant branch.
 
 Time step: ``points_per_cycle`` steps per period of the highest frequency
 of the band or of the stiffest tangent stiffness the motion can reach
@@ -60,10 +69,12 @@ class SweepSettings:
     """Sweep design settings (all optional; defaults give converged results).
 
     points_per_cycle: time steps per period of the fastest motion [-]
-    lag: peak lag per sweep in half-power bandwidths [-] (sets the rate)
+    lag: peak lag per sweep in half-power half-bandwidths zeta f [-] (sets the rate)
+    lag_rel: largest peak lag relative to the resonance frequency [-]
     margin_bandwidths: band margin beyond the backbone, in bandwidths 2 zeta f [-]
     margin_min: minimum band margin relative to the resonance frequency [-]
-    settle_tau: start-up time ignored by the extraction, in time constants [-]
+    band_ratio: the band stays within [band_ratio, 1/band_ratio] x f_peak [-]
+    settle_tau: start-up time ignored by the extraction, in viscous time constants 2m/c [-]
     max_cycles: cap on excitation cycles of one simulation [-]
     band: (f_lo, f_hi) [Hz] overriding the automatic band
     duration: sweep duration [s] overriding the automatic rate
@@ -76,9 +87,11 @@ class SweepSettings:
     """
 
     points_per_cycle: float = 40.0
-    lag: float = 0.1
+    lag: float = 0.05
+    lag_rel: float = 2e-4
     margin_bandwidths: float = 6.0
     margin_min: float = 0.01
+    band_ratio: float = 0.5
     settle_tau: float = 5.0
     max_cycles: float = 4e5
     band: tuple[float, float] | None = None
@@ -91,12 +104,14 @@ class SweepSettings:
     threads: int | None = None
 
     def __post_init__(self):
-        positive = ("points_per_cycle", "lag", "margin_bandwidths", "settle_tau", "max_cycles",
+        positive = ("points_per_cycle", "lag", "lag_rel", "margin_bandwidths", "settle_tau", "max_cycles",
                     "zeta_floor", "jump_u_tol", "jump_f_tol", "u_limit_factor")
         for name in positive:
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
                 raise SweepError(f"sweep setting {name!r} must be a positive number, got {x!r}")
+        if not (0 < self.band_ratio < 1):
+            raise SweepError(f"sweep setting 'band_ratio' must be in (0, 1), got {self.band_ratio!r}")
         if not (0 <= self.margin_min < 1):
             raise SweepError(f"sweep setting 'margin_min' must be in [0, 1), got {self.margin_min!r}")
         if self.points_per_cycle < 8:
@@ -121,7 +136,8 @@ class SweepDesign:
     """Per-level design arrays (length n_levels) for one model and its forces.
 
     f_lo, f_hi [Hz]: band; f_peak [Hz], zeta [-], A_top [m]: HB prediction
-    (NaN where HB has no solution); rate [Hz/s]; duration [s]; dt [s];
+    (NaN where HB has no solution); sigma [1/s]: amplitude relaxation rate
+    (see :func:`amplitude_relaxation`); rate [Hz/s]; duration [s]; dt [s];
     t_settle [s]; u_init [m] / v_init [m/s] at f_lo (up sweep) and f_hi
     (down sweep) as ``u_init_up`` etc.; u_limit [m]; margin [Hz].
     """
@@ -130,6 +146,7 @@ class SweepDesign:
     f_hi: np.ndarray
     f_peak: np.ndarray
     zeta: np.ndarray
+    sigma: np.ndarray
     A_top: np.ndarray
     rate: np.ndarray
     duration: np.ndarray
@@ -176,14 +193,43 @@ def _steady_state(model: Model, p_amp, f, keq, ceq):
     return -mag * np.sin(theta), mag * w * np.cos(theta)
 
 
+def amplitude_relaxation(model: Model, a: float, w: float) -> float:
+    """Rate sigma [1/s] at which the resonant amplitude relaxes to its steady value.
+
+    Energy balance at phase resonance, m w^2 A dA/dt = p w A / 2 - w^2 ceq(A) A^2 / 2,
+    linearised about the steady amplitude a [m] at w [rad/s]:
+    sigma = d(ceq A)/dA / (2 m). Viscous damping gives zeta w; Coulomb
+    friction and a slipping Jenkins element add (almost) nothing, because
+    the energy they dissipate per cycle grows only linearly with A, like the
+    power the force feeds in; quadratic damping adds more than its ceq.
+    """
+    h = 1e-4
+    aa = np.array([a * (1 - h), a * (1 + h)])
+    _, ceq = hb.describing_function(model, aa, W=np.full(2, w))
+    return float((ceq[1] * aa[1] - ceq[0] * aa[0]) / (aa[1] - aa[0]) / (2 * model.m))
+
+
+def rising_branch(model: Model, a: np.ndarray, with_bias: bool) -> np.ndarray:
+    """True where the phase-resonance force grows with amplitude, dp/dA > 0.
+
+    A root on a falling part of p(A) (e.g. cubic softening beyond its
+    potential barrier, where f_res -> 0) is not reached by a force-controlled
+    test; its row is kept with status ``falling_branch``.
+    """
+    h = 1e-6
+    lo = hb.phase_resonance(model, a * (1 - h), with_bias=with_bias)["p_amp"]
+    hi = hb.phase_resonance(model, a * (1 + h), with_bias=with_bias)["p_amp"]
+    return ~(hi < lo)
+
+
 def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDesign:
     """Sweep design for each force level p_amp [N] of one model (see module doc)."""
     p_amp = np.asarray(p_amp, dtype=float)
     n = p_amp.size
     s = settings
-    a_lo, a_hi = hb.amplitude_range(model)
-    grid = np.geomspace(a_lo, a_hi, 240)
-    bb = hb.phase_resonance(model, grid, with_bias=s.hb_bias)
+    a_lo, _ = hb.amplitude_range(model)
+    bb = hb.backbone(model, with_bias=s.hb_bias)  # cached: shared with the root finder
+    grid = bb["A"]
     roots = hb.amplitudes_at_forces(model, p_amp, with_bias=s.hb_bias)
 
     k0 = model.k_small()
@@ -195,13 +241,18 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         f_small = float(bb["f_res"][ok][0]) if ok.any() else 1.0
         zeta_small = float(bb["zeta_eq"][ok][0]) if ok.any() else s.zeta_floor
 
-    out = {k: np.full(n, np.nan) for k in ("f_lo", "f_hi", "f_peak", "zeta", "A_top", "rate",
-                                           "duration", "dt", "t_settle", "u_limit", "margin")}
+    out = {k: np.full(n, np.nan) for k in ("f_lo", "f_hi", "f_peak", "zeta", "sigma", "A_top",
+                                           "rate", "duration", "dt", "t_settle", "u_limit",
+                                           "margin")}
+    sigma_visc = model.c / (2 * model.m)
     for i in range(n):
-        if roots[i]:
-            a_top = max(roots[i])
+        up = [a for a, ok in zip(roots[i], rising_branch(model, np.asarray(roots[i]), s.hb_bias))
+              if ok] if roots[i] else []
+        if up:
+            a_top = max(up)
             top = hb.phase_resonance(model, np.array([a_top]), with_bias=s.hb_bias)
             f_pk, z_pk = float(top["f_res"][0]), float(top["zeta_eq"][0])
+            sigma = amplitude_relaxation(model, a_top, 2 * math.pi * f_pk)
             sel = (grid <= a_top) & np.isfinite(bb["f_res"])
             fb = np.concatenate([bb["f_res"][sel], [f_pk]])
             if k0 > 0:
@@ -209,14 +260,18 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
             lo, hi = float(fb.min()), float(fb.max())
             out["A_top"][i], out["f_peak"][i], out["zeta"][i] = a_top, f_pk, z_pk
         else:
-            f_pk, z_pk = f_small, zeta_small
+            f_pk, z_pk, sigma = f_small, zeta_small, sigma_visc
             lo = hi = f_small
         z = max(z_pk, s.zeta_floor)
+        # amplitude relaxation, but never faster than the resonance's own zeta omega
+        sigma = min(max(sigma, s.zeta_floor * 2 * math.pi * f_pk), 2 * math.pi * f_pk * z)
         margin = max(s.margin_bandwidths * 2 * z * f_pk, s.margin_min * f_pk)
-        band_lo, band_hi = max(lo - margin, 0.25 * lo), hi + margin
+        ratio = s.band_ratio if k0 > 0 else s.band_ratio / 5
+        band_lo = max(lo - margin, ratio * f_pk)
+        band_hi = min(hi + margin, f_pk / s.band_ratio)
         if s.band is not None:
             band_lo, band_hi = s.band
-        rate = s.lag * 2 * math.pi * z**2 * f_pk**2
+        rate = sigma * f_pk * min(s.lag * z, s.lag_rel)
         duration = (band_hi - band_lo) / rate
         f_mean = 0.5 * (band_lo + band_hi)
         duration = min(duration, s.max_cycles / f_mean)
@@ -225,8 +280,8 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         a_scale = max(out["A_top"][i] if np.isfinite(out["A_top"][i]) else 0.0, model.u_ref)
         kt = _fastest_stiffness(model, 1.5 * a_scale)
         f_fast = max(band_hi, math.sqrt(kt / model.m) / (2 * math.pi))
-        tau = 1.0 / (2 * math.pi * max(band_lo, 1e-9) * max(zeta_small, s.zeta_floor))
-        out["f_lo"][i], out["f_hi"][i] = band_lo, band_hi
+        tau = 1.0 / max(sigma_visc, s.zeta_floor * 2 * math.pi * band_lo)
+        out["f_lo"][i], out["f_hi"][i], out["sigma"][i] = band_lo, band_hi, sigma
         out["rate"][i] = (band_hi - band_lo) / duration
         out["duration"][i] = duration
         out["dt"][i] = 1.0 / (s.points_per_cycle * f_fast)
@@ -239,5 +294,8 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
                                         W=2 * math.pi * np.array([f_small]))
     init = {}
     for sweep, f0 in (("up", out["f_lo"]), ("down", out["f_hi"])):
-        init[sweep] = _steady_state(model, p_amp, f0, float(keq0[0]), float(ceq0[0]))
+        if k0 > 0:
+            init[sweep] = _steady_state(model, p_amp, f0, float(keq0[0]), float(ceq0[0]))
+        else:  # no stiffness at rest: start at rest in the gap
+            init[sweep] = (np.zeros(n), np.zeros(n))
     return SweepDesign(init=init, **out)

@@ -1,0 +1,85 @@
+"""Swept-sine time integration against harmonic balance, and its convergence.
+
+Uses the automatic sweep design (obsstudy.sweep) at its defaults: these are
+the numbers the study runs on.
+"""
+
+import numpy as np
+import pytest
+
+from obsstudy.simulate import simulate_batch
+from obsstudy.sweep import SweepSettings
+
+BASE = SweepSettings(threads=1)
+
+
+def branch_row(df, level):
+    """The sweep that rides the resonant branch: the larger response."""
+    rows = df[(df["level"] == level) & (df["status"] == "ok")]
+    return rows.loc[rows["u_amp"].idxmax()]
+
+
+# lightly damped smooth models; forces give up to ~35 % frequency change
+SMOOTH = {
+    "linear": [0.5, 2.0],
+    "cubic_hardening": [0.5, 1.5],
+    "cubic_softening": [0.3, 0.6],
+    "arctan_pos": [0.05, 0.5],
+    "arctan_neg": [0.05, 0.5],
+    "quadratic_damping": [0.5, 3.0],
+}
+
+
+@pytest.mark.parametrize("mid", sorted(SMOOTH))
+def test_time_matches_hb_for_lightly_damped_smooth_models(mid):
+    forces = np.array(SMOOTH[mid])
+    hb = simulate_batch(mid, None, forces, "hb")
+    tm = simulate_batch(mid, None, forces, "time", settings=BASE)
+    assert (tm["status"] == "ok").all()
+    for level in range(forces.size):
+        h = hb[(hb["level"] == level) & (hb["status"] == "ok")]
+        h = h.loc[h["u_amp"].idxmax()]
+        t = branch_row(tm, level)
+        assert t["f_res"] == pytest.approx(h["f_res"], rel=5e-3)
+        assert t["u_amp"] == pytest.approx(h["u_amp"], rel=2e-2)
+
+
+# the convergence criterion on the default design, smooth and non-smooth
+CONVERGENCE = {
+    "linear": [1.0],
+    "cubic_hardening": [1.5],
+    "quadratic_damping": [3.0],
+    "coulomb_friction": [2.0, 6.0],
+    "elasto_slip": [10.0],
+    "piecewise_linear": [3.0],
+}
+
+
+def _changes(mid, forces, **kw):
+    base = simulate_batch(mid, None, forces, "time", settings=BASE)
+    other = simulate_batch(mid, None, forces, "time", settings=BASE.with_(**kw))
+    out = []
+    for level in range(len(forces)):
+        b = branch_row(base, level)
+        o = other[(other["level"] == level) & (other["sweep"] == b["sweep"])].iloc[0]
+        out.append((abs(o["f_res"] / b["f_res"] - 1), abs(o["u_amp"] / b["u_amp"] - 1)))
+        # where the two sweeps agree (no jump) the other sweep must converge too
+        if not b["jump"]:
+            b2 = base[(base["level"] == level) & (base["sweep"] != b["sweep"])].iloc[0]
+            o2 = other[(other["level"] == level) & (other["sweep"] == b2["sweep"])].iloc[0]
+            out.append((abs(o2["f_res"] / b2["f_res"] - 1), abs(o2["u_amp"] / b2["u_amp"] - 1)))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("mid", sorted(CONVERGENCE))
+def test_halving_the_sweep_rate_does_not_move_the_answer(mid):
+    ch = _changes(mid, CONVERGENCE[mid], lag=BASE.lag / 2, lag_rel=BASE.lag_rel / 2)
+    assert ch[:, 0].max() < 2e-3, ch
+    assert ch[:, 1].max() < 5e-3, ch
+
+
+@pytest.mark.parametrize("mid", sorted(CONVERGENCE))
+def test_halving_the_time_step_does_not_move_the_answer(mid):
+    ch = _changes(mid, CONVERGENCE[mid], points_per_cycle=2 * BASE.points_per_cycle)
+    assert ch[:, 0].max() < 2e-3, ch
+    assert ch[:, 1].max() < 5e-3, ch
