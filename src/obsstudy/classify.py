@@ -1,0 +1,448 @@
+"""Classifier of the nonlinearity type from linearity-plot features.
+
+Per method (hb, time) separately: each candidate model family is a
+scikit-learn ``Pipeline`` evaluated by grouped, stratified cross-validation
+(``StratifiedGroupKFold``, groups = ``param_id``: no parameter set is in a
+training and a test fold at once); the candidate with the best pooled
+balanced accuracy is kept, its out-of-fold predictions are the study's
+predictions, and it is refitted on all data for later use
+(``save_model``/``load_model``). Labels are full model ids; the stiffness
+and damping family of the predicted id are derived columns.
+
+Candidates (``cfg_classifier['candidates']``):
+
+* ``hgb``: ``HistGradientBoostingClassifier`` (NaN-aware, no scaling);
+* ``logreg``: ``SimpleImputer -> StandardScaler -> LogisticRegression``
+  (multinomial, L2);
+* ``extra_trees``: ``SimpleImputer -> ExtraTreesClassifier``.
+
+Training sets larger than ``max_train_rows`` are subsampled (deterministic,
+seeded) to bound the run time; predictions are always made for every row.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from . import features as fx
+from . import models as M
+
+#: bump when the meaning of a saved bundle changes
+FORMAT_VERSION = 1
+PROBA_PREFIX = "proba__"
+
+DEFAULT_CFG = {
+    "candidates": ["hgb", "extra_trees", "logreg"],
+    "folds": 5,
+    "max_train_rows": 30000,
+    # BLAS/OpenMP threads per fit: HistGradientBoosting's OpenMP loops slow
+    # down by an order of magnitude on an oversubscribed machine (snakemake
+    # -j2 on 2 cores), so the default is 1
+    "threads": 1,
+    # l2_regularization keeps the multinomial Newton steps finite on
+    # separable classes (without it the 60-class fit diverges)
+    # class_weight='balanced': single models have fewer grid points than
+    # combinations; balancing serves the selection metric (balanced accuracy)
+    "hgb": {"max_iter": 60, "learning_rate": 0.1, "max_leaf_nodes": 15,
+            "min_samples_leaf": 20, "l2_regularization": 1.0, "n_iter_no_change": 8,
+            "class_weight": "balanced"},
+    "logreg": {"C": 1.0, "max_iter": 150, "class_weight": "balanced"},
+    # max_leaf_nodes bounds memory: every node stores one value per class
+    "extra_trees": {"n_estimators": 100, "min_samples_leaf": 2, "max_leaf_nodes": 1000,
+                    "class_weight": "balanced"},
+}
+
+
+class ModelCompatibilityError(RuntimeError):
+    """A saved classifier cannot be used with the installed packages."""
+
+
+# --------------------------------------------------------------------------
+# labels
+# --------------------------------------------------------------------------
+
+def families(model_id: str) -> tuple[str, str]:
+    """(stiffness family, damping family) of a model id ('linear'/'viscous' if none)."""
+    d = M.definition(model_id)
+    if d.family == "combination":
+        s, _, dd = model_id.partition("+")
+        return s, dd
+    if d.family == "stiffness":
+        return model_id, "viscous"
+    if d.family == "damping":
+        return "linear", model_id
+    return "linear", "viscous"
+
+
+def label_order(labels, level: str = "model") -> list[str]:
+    """Labels ordered by family: linear, stiffness ids, damping ids, combinations
+    (by stiffness then damping); unknown labels last, sorted."""
+    if level == "model":
+        ref = list(M.ALL_IDS)
+    elif level == "stiffness":
+        ref = ["linear"] + list(M.STIFFNESS_IDS)
+    elif level == "damping":
+        ref = ["viscous"] + list(M.DAMPING_IDS)
+    else:
+        raise ValueError(f"level must be 'model', 'stiffness' or 'damping', got {level!r}")
+    pos = {k: i for i, k in enumerate(ref)}
+    labels = {str(x) for x in labels}
+    return sorted(labels, key=lambda s: (pos.get(s, len(ref)), s))
+
+
+# --------------------------------------------------------------------------
+# estimators
+# --------------------------------------------------------------------------
+
+def _cfg(cfg: Mapping | None) -> dict:
+    c = {k: (dict(v) if isinstance(v, dict) else v) for k, v in DEFAULT_CFG.items()}
+    for k, v in (cfg or {}).items():
+        if v is None:
+            continue
+        if isinstance(v, Mapping) and isinstance(c.get(k), dict):
+            c[k].update(v)
+        else:
+            c[k] = v
+    cands = c["candidates"]
+    if isinstance(cands, str):
+        cands = [cands]
+    c["candidates"] = list(cands)
+    bad = [x for x in c["candidates"] if x not in _MAKERS]
+    if bad or not c["candidates"]:
+        raise ValueError(f"classifier.candidates: unknown {bad}; allowed: {sorted(_MAKERS)}")
+    c["folds"] = int(c["folds"])
+    if c["folds"] < 2:
+        raise ValueError("classifier.folds must be >= 2")
+    c["max_train_rows"] = int(c["max_train_rows"])
+    c["threads"] = max(1, int(c["threads"]))
+    c["extra_trees"].setdefault("n_jobs", c["threads"])
+    return c
+
+
+def _make_hgb(p, seed, y):
+    from sklearn.ensemble import HistGradientBoostingClassifier
+    from sklearn.pipeline import Pipeline
+    p = dict(p)
+    counts = pd.Series(y).value_counts()
+    # early stopping holds out a stratified 10 %: only where every class can spare rows
+    es = len(y) > 10000 and counts.min() >= 20
+    p.setdefault("n_iter_no_change", 10)
+    return Pipeline([("clf", HistGradientBoostingClassifier(
+        early_stopping=es, validation_fraction=0.1, random_state=seed, **p))])
+
+
+def _make_logreg(p, seed, y):
+    from sklearn.impute import SimpleImputer
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+    return Pipeline([("impute", SimpleImputer(strategy="median")),
+                     ("scale", StandardScaler()),
+                     ("clf", LogisticRegression(random_state=seed, **p))])
+
+
+def _make_extra_trees(p, seed, y):
+    from sklearn.ensemble import ExtraTreesClassifier
+    from sklearn.impute import SimpleImputer
+    from sklearn.pipeline import Pipeline
+    return Pipeline([("impute", SimpleImputer(strategy="median")),
+                     ("clf", ExtraTreesClassifier(random_state=seed, **p))])
+
+
+_MAKERS = {"hgb": _make_hgb, "logreg": _make_logreg, "extra_trees": _make_extra_trees}
+
+
+def make_pipeline(name: str, cfg_classifier: Mapping | None = None, seed: int = 0, y=None):
+    """An unfitted Pipeline of candidate ``name`` with the configured hyperparameters."""
+    c = _cfg(cfg_classifier)
+    return _MAKERS[name](c.get(name, {}), seed, [] if y is None else y)
+
+
+# --------------------------------------------------------------------------
+# cross-validation
+# --------------------------------------------------------------------------
+
+def group_folds(y, groups, n_splits: int, seed: int) -> np.ndarray:
+    """Fold index per row from ``StratifiedGroupKFold`` (shuffled, seeded).
+
+    Every group lands in exactly one fold. ``n_splits`` is capped at the
+    number of groups.
+    """
+    from sklearn.model_selection import StratifiedGroupKFold
+    y = np.asarray(y)
+    groups = np.asarray(groups)
+    ng = len(np.unique(groups))
+    k = min(int(n_splits), ng)
+    if k < 2:
+        raise ValueError(f"need at least 2 parameter sets (groups) for cross-validation, got {ng}")
+    fold = np.full(len(y), -1, np.int64)
+    cv = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        for i, (_, test) in enumerate(cv.split(np.zeros(len(y)), y, groups)):
+            fold[test] = i
+    return fold
+
+
+def _subsample(idx: np.ndarray, max_rows: int, rng) -> np.ndarray:
+    if max_rows <= 0 or len(idx) <= max_rows:
+        return idx
+    return np.sort(rng.choice(idx, size=max_rows, replace=False))
+
+
+def _proba_full(est, X, labels) -> np.ndarray:
+    """predict_proba mapped to the full label list (0 for classes unseen in training)."""
+    out = np.zeros((len(X), len(labels)), np.float64)
+    pr = est.predict_proba(X)
+    pos = {l: i for i, l in enumerate(labels)}
+    cols = [pos[str(c)] for c in est.classes_]
+    out[:, cols] = pr
+    return out
+
+
+def _fit(est, X, y, threads: int):
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=threads), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(X, y)
+    return est
+
+
+def _predict_proba(est, X, labels, threads: int):
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=threads):
+        return _proba_full(est, X, labels)
+
+
+def _balanced_accuracy(y, pred) -> float:
+    from sklearn.metrics import balanced_accuracy_score
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return float(balanced_accuracy_score(y, pred))
+
+
+@dataclass
+class MethodModel:
+    """The fitted classifier of one method."""
+
+    method: str
+    estimator: object
+    features: list[str]
+    labels: list[str]
+    chosen: str
+    cv_scores: dict = field(default_factory=dict)
+
+
+@dataclass
+class ClassifierBundle:
+    """Fitted classifiers per method, with what is needed to use them later."""
+
+    methods: dict[str, MethodModel]
+    seed: int
+    cfg: dict
+    versions: dict = field(default_factory=dict)
+
+    def predict(self, features_df: pd.DataFrame) -> pd.DataFrame:
+        """Predictions for new feature rows (any method in the bundle)."""
+        out = []
+        d = fx.usable(features_df)
+        for method, mm in self.methods.items():
+            part = d[d["method"] == method]
+            if part.empty:
+                continue
+            missing = [c for c in mm.features if c not in part]
+            if missing:
+                raise KeyError(f"feature columns missing for method {method!r}: {missing}")
+            X = part[mm.features].to_numpy(np.float64)
+            proba = _predict_proba(mm.estimator, X, mm.labels, int(self.cfg.get("threads", 1)))
+            out.append(_prediction_frame(part, mm.labels, proba, None, mm.chosen))
+        if not out:
+            return pd.DataFrame()
+        return _concat_predictions(out)
+
+
+def _versions() -> dict:
+    import sklearn
+    return {"obsstudy": __version__, "scikit-learn": sklearn.__version__,
+            "numpy": np.__version__, "pandas": pd.__version__,
+            "python": platform.python_version(), "format": FORMAT_VERSION,
+            "feature_version": fx.FEATURE_VERSION}
+
+
+def _prediction_frame(part: pd.DataFrame, labels, proba, fold, chosen) -> pd.DataFrame:
+    keys = [c for c in fx.KEY_COLUMNS + fx.CARRY_COLUMNS if c in part]
+    pf = part[keys].reset_index(drop=True).copy()
+    lab = np.asarray(labels, dtype=object)
+    pred = lab[np.argmax(proba, axis=1)]
+    pf["true"] = part["model"].astype(str).to_numpy()
+    pf["pred"] = pred
+    fam = {l: families(l) if l in M.ALL_IDS or "+" in l else ("?", "?") for l in labels}
+    pf["pred_stiffness"] = [fam[p][0] for p in pred]
+    pf["pred_damping"] = [fam[p][1] for p in pred]
+    pf["fold"] = -1 if fold is None else fold
+    pf["fold"] = pf["fold"].astype(np.int64)
+    pf["classifier"] = chosen
+    pcols = pd.DataFrame(proba.astype(np.float32), columns=[PROBA_PREFIX + l for l in labels])
+    return pd.concat([pf, pcols], axis=1)
+
+
+def _concat_predictions(parts) -> pd.DataFrame:
+    out = pd.concat(parts, ignore_index=True)
+    pcols = [c for c in out if c.startswith(PROBA_PREFIX)]
+    order = label_order([c[len(PROBA_PREFIX):] for c in pcols])
+    pc = [PROBA_PREFIX + l for l in order]
+    out[pc] = out[pc].fillna(0.0).astype(np.float32)
+    other = [c for c in out if not c.startswith(PROBA_PREFIX)]
+    return out[other + pc]
+
+
+def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = None,
+                 seed: int = 0) -> tuple[pd.DataFrame, ClassifierBundle]:
+    """Grouped-CV model selection, out-of-fold predictions and final fit, per method.
+
+    Returns ``(predictions_df, bundle)``. ``predictions_df``: the key columns
+    of the feature rows, ``true`` (model id), ``pred``, ``pred_stiffness``,
+    ``pred_damping``, ``fold`` (test fold of the row), ``classifier`` (chosen
+    candidate) and ``proba__<label>`` (float32, labels in family order).
+    Excluded feature rows (``exclude_reason != ''``) are skipped. The result
+    does not depend on the row order of ``features_df``.
+    """
+    cfg = _cfg(cfg_classifier)
+    df = fx.usable(features_df)
+    if df.empty:
+        raise ValueError("no usable feature rows to classify")
+    feats = fx.feature_columns(df)
+    sort_keys = [c for c in fx.KEY_COLUMNS if c in df]
+    parts, mms = [], {}
+    for method in sorted(df["method"].astype(str).unique()):
+        d = df[df["method"].astype(str) == method].sort_values(sort_keys, kind="mergesort")
+        d = d.reset_index(drop=True)
+        X = d[feats].to_numpy(np.float64)
+        y = d["model"].astype(str).to_numpy()
+        groups = d["param_id"].astype(str).to_numpy()
+        labels = label_order(np.unique(y))
+        fold = group_folds(y, groups, cfg["folds"], seed)
+        scores, probas = {}, {}
+        for name in cfg["candidates"]:
+            t0, c0 = time.perf_counter(), time.process_time()
+            proba = np.zeros((len(y), len(labels)))
+            fold_ba = []
+            for k in range(fold.max() + 1):
+                test = np.flatnonzero(fold == k)
+                train = np.flatnonzero(fold != k)
+                rng = np.random.default_rng([seed, k, 7])
+                train = _subsample(train, cfg["max_train_rows"], rng)
+                est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train],
+                           cfg["threads"])
+                proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
+                fold_ba.append(_balanced_accuracy(y[test], np.asarray(labels)[
+                    np.argmax(proba[test], axis=1)]))
+            pred = np.asarray(labels)[np.argmax(proba, axis=1)]
+            scores[name] = {"balanced_accuracy": _balanced_accuracy(y, pred),
+                            "accuracy": float(np.mean(pred == y)),
+                            "fold_balanced_accuracy": fold_ba,
+                            "seconds": round(time.perf_counter() - t0, 3),
+                            "cpu_seconds": round(time.process_time() - c0, 3)}
+            probas[name] = proba
+        best = max(cfg["candidates"], key=lambda n: (scores[n]["balanced_accuracy"],
+                                                      -cfg["candidates"].index(n)))
+        rng = np.random.default_rng([seed, 99, 7])
+        allrows = _subsample(np.arange(len(y)), cfg["max_train_rows"], rng)
+        est = _fit(_MAKERS[best](cfg[best], seed, y[allrows]), X[allrows], y[allrows],
+                   cfg["threads"])
+        mms[method] = MethodModel(method, est, feats, labels, best,
+                                  {"chosen": best, "folds": int(fold.max() + 1),
+                                   "n_rows": int(len(y)), "n_groups": int(len(np.unique(groups))),
+                                   "candidates": scores})
+        parts.append(_prediction_frame(d, labels, probas[best], fold, best))
+    bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
+    return _concat_predictions(parts), bundle
+
+
+# --------------------------------------------------------------------------
+# persistence
+# --------------------------------------------------------------------------
+
+def _atomic_bytes(path: Path, write):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_model(bundle: ClassifierBundle, directory) -> Path:
+    """Write ``<dir>/<method>.joblib`` (fitted Pipeline) and ``<dir>/model.json``.
+
+    The JSON holds per method the feature list, label set, chosen candidate
+    and CV scores, plus the seed, configuration and package versions.
+    """
+    import joblib
+    d = Path(directory)
+    meta = {"format": FORMAT_VERSION, "versions": bundle.versions, "seed": bundle.seed,
+            "cfg": bundle.cfg, "methods": {}}
+    for method, mm in bundle.methods.items():
+        fname = f"{method}.joblib"
+        _atomic_bytes(d / fname, lambda fh, e=mm.estimator: joblib.dump(e, fh))
+        meta["methods"][method] = {"file": fname, "features": mm.features, "labels": mm.labels,
+                                   "chosen": mm.chosen, "cv_scores": mm.cv_scores}
+    blob = json.dumps(meta, indent=2, sort_keys=True).encode()
+    _atomic_bytes(d / "model.json", lambda fh: fh.write(blob))
+    return d
+
+
+def _minor(v: str) -> tuple:
+    parts = str(v).split(".")
+    return tuple(parts[:2])
+
+
+def load_model(directory) -> ClassifierBundle:
+    """Read a bundle written by ``save_model``.
+
+    Raises ``ModelCompatibilityError`` if the bundle format, the feature
+    definitions or the scikit-learn major.minor version differ from the
+    installed ones (pickled estimators are not portable across them).
+    """
+    import joblib
+    import sklearn
+    d = Path(directory)
+    mf = d / "model.json"
+    if not mf.exists():
+        raise FileNotFoundError(f"no classifier at {d}: {mf} is missing")
+    meta = json.loads(mf.read_text())
+    v = meta.get("versions", {})
+    problems = []
+    if meta.get("format") != FORMAT_VERSION:
+        problems.append(f"bundle format {meta.get('format')} (this obsstudy reads {FORMAT_VERSION})")
+    if v.get("feature_version") != fx.FEATURE_VERSION:
+        problems.append(f"feature definitions version {v.get('feature_version')} "
+                        f"(installed {fx.FEATURE_VERSION})")
+    if _minor(v.get("scikit-learn", "?")) != _minor(sklearn.__version__):
+        problems.append(f"scikit-learn {v.get('scikit-learn')} (installed {sklearn.__version__})")
+    if problems:
+        raise ModelCompatibilityError(
+            f"classifier in {d} was saved with " + "; ".join(problems)
+            + ". Retrain it (rerun the classify step of the study) with the installed packages.")
+    mms = {}
+    for method, m in meta["methods"].items():
+        est = joblib.load(d / m["file"])
+        mms[method] = MethodModel(method, est, list(m["features"]), list(m["labels"]),
+                                  m["chosen"], m.get("cv_scores", {}))
+    return ClassifierBundle(mms, int(meta.get("seed", 0)), meta.get("cfg", {}), v)

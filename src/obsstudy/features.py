@@ -1,0 +1,687 @@
+"""Features of linearity plots, as an engineer would see them.
+
+A *curve* is the set of rows of one ``(model, param_id, design, method,
+sweep)`` over the force levels ``0..L-1`` of a linearity table (the
+``simulate_batch`` schema of docs/CONTRACTS.md plus the workflow's grid
+columns). For ``method == 'hb'`` a level can have several roots; the curve
+takes the largest-amplitude root with ``status == 'ok'`` (what a
+phase-resonance test that follows the upper branch records).
+
+``build_features`` turns every curve, for every measurement-noise level,
+number of levels seen and replicate, into one row of dimensionless features
+computed **only** from the normalised plots (u/u_max against p/p_max and
+f/f_max against u/u_max) and from the disagreement of the up and down sweeps
+of the same design. The features are documented in docs/analysis.md; the
+list is ``FEATURES`` and their values for a linear system are
+``LINEAR_REFERENCE``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from typing import Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+
+#: columns that identify a curve in the linearity table
+CURVE_KEYS = ("model", "stiffness", "damping", "param_id", "design", "method", "sweep")
+#: key columns of a feature row
+KEY_COLUMNS = CURVE_KEYS + ("noise", "n_levels", "replicate")
+#: optional columns copied from the linearity table to the feature rows
+CARRY_COLUMNS = ("grid_point",)
+#: bump when a feature definition changes (saved classifiers check it)
+FEATURE_VERSION = 1
+#: fewest valid levels a curve needs to get features
+MIN_LEVELS = 3
+#: design name used when the linearity table has no ``design`` column
+DEFAULT_DESIGN = "default"
+#: lower clip of the multiplicative noise factor 1 + noise * z (keeps values > 0)
+NOISE_FACTOR_MIN = 0.05
+#: a normalised quantity that varies by less than this is "flat"
+FLAT_TOL = 1e-9
+
+FEATURES = (
+    # frequency plot f/f_max against u/u_max
+    "feat_f_range",      # 1 - min f/f_max
+    "feat_f_net",        # f/f_max at largest u minus at smallest u
+    "feat_f_slope",      # LS slope of f/f_max vs u/u_max
+    "feat_f_curv",       # LS quadratic coefficient of f/f_max vs standardised u/u_max
+    "feat_f_logslope",   # LS slope of f/f_max vs log10(u/u_max)
+    "feat_f_monotone",   # |net| / total variation
+    "feat_f_argmin_u",   # u/u_max where f is lowest
+    "feat_f_argmax_u",   # u/u_max where f is highest
+    "feat_f_onset",      # log-position along u where half of the f variation is reached
+    # amplitude plot u/u_max against p/p_max
+    "feat_u_logslope",   # LS slope of ln(u/u_max) vs ln(p/p_max)
+    "feat_u_logcurv",    # LS quadratic coefficient of the same
+    "feat_u_gain",       # ln((u/u_max)/(p/p_max)) at the smallest force
+    "feat_u_dev_mean",   # mean of u/u_max - p/p_max
+    "feat_u_dev_max",    # max |u/u_max - p/p_max|
+    "feat_u_monotone",   # |net| / total variation of u/u_max sorted by p
+    # up/down sweep disagreement (time method; 0 where one sweep only)
+    "feat_ud_jump",      # share of levels flagged as a jump
+    "feat_ud_df",        # max |f_up - f_down| / f_max over common levels
+    "feat_ud_du",        # max |u_up - u_down| / u_max over common levels
+)
+
+#: feature values of a noise-free linear system
+LINEAR_REFERENCE = {
+    "feat_f_range": 0.0, "feat_f_net": 0.0, "feat_f_slope": 0.0, "feat_f_curv": 0.0,
+    "feat_f_logslope": 0.0, "feat_f_monotone": 1.0, "feat_f_argmin_u": 1.0,
+    "feat_f_argmax_u": 1.0, "feat_f_onset": 0.5,
+    "feat_u_logslope": 1.0, "feat_u_logcurv": 0.0, "feat_u_gain": 0.0,
+    "feat_u_dev_mean": 0.0, "feat_u_dev_max": 0.0, "feat_u_monotone": 1.0,
+    "feat_ud_jump": 0.0, "feat_ud_df": 0.0, "feat_ud_du": 0.0,
+}
+
+DEFAULT_CFG = {"noise": [0.0], "freq_noise_ratio": 0.1, "n_levels": [4, 7, 10], "replicates": 1}
+
+
+# --------------------------------------------------------------------------
+# curves
+# --------------------------------------------------------------------------
+
+def select_levels(n_total: int, n: int) -> np.ndarray:
+    """Indices of ``n`` of ``n_total`` levels, evenly spaced, always 0 and the largest."""
+    if n < 1 or n > n_total:
+        raise ValueError(f"cannot select {n} of {n_total} levels")
+    if n == 1:
+        return np.array([n_total - 1])
+    return np.round(np.linspace(0, n_total - 1, n)).astype(np.int64)
+
+
+def curve_points(linearity_df: pd.DataFrame) -> pd.DataFrame:
+    """One row per curve and level: the point an engineer would record.
+
+    Keeps the ``status == 'ok'`` rows with finite positive p_amp, u_amp and
+    f_res; per (curve, level) the largest-amplitude one (hb: upper branch).
+    Adds ``design`` = ``DEFAULT_DESIGN`` if the table has none.
+    """
+    df = _with_design(linearity_df)
+    ok = (df["status"].astype(str) == "ok")
+    for c in ("p_amp", "u_amp", "f_res"):
+        v = pd.to_numeric(df[c], errors="coerce")
+        ok &= np.isfinite(v) & (v > 0)
+    d = df.loc[ok]
+    d = d.sort_values(list(CURVE_KEYS) + ["level", "u_amp"], kind="mergesort")
+    return d.drop_duplicates(list(CURVE_KEYS) + ["level"], keep="last").reset_index(drop=True)
+
+
+def _with_design(df: pd.DataFrame) -> pd.DataFrame:
+    missing = [c for c in ("model", "stiffness", "damping", "param_id", "method", "sweep",
+                           "level", "p_amp", "u_amp", "f_res", "status") if c not in df]
+    if missing:
+        raise KeyError(f"linearity table lacks columns {missing}")
+    if "design" not in df:
+        df = df.assign(design=DEFAULT_DESIGN)
+    return df
+
+
+def _h64(s: str) -> int:
+    return int.from_bytes(hashlib.sha256(str(s).encode()).digest()[:8], "little")
+
+
+def curve_seed(seed: int, key: Iterable, replicate: int) -> np.random.SeedSequence:
+    """Seed of the noise of one curve and replicate (independent of row order)."""
+    return np.random.SeedSequence([int(seed) & 0xFFFFFFFFFFFFFFFF]
+                                  + [_h64(k) for k in key] + [int(replicate)])
+
+
+class _Curves:
+    """Curves of a linearity table as padded arrays (n_curves, L_max)."""
+
+    def __init__(self, linearity_df: pd.DataFrame):
+        df = _with_design(linearity_df)
+        keys = list(CURVE_KEYS)
+        allc = df[keys + ["level"]].copy()
+        for k in keys:
+            allc[k] = allc[k].astype(str)
+        g = allc.groupby(keys, sort=True, observed=True)
+        self.keys = g["level"].max().reset_index().rename(columns={"level": "L"})  # sorted
+        self.keys["L"] = self.keys["L"].astype(np.int64) + 1
+        n = len(self.keys)
+        self.L = self.keys["L"].to_numpy()
+        lmax = int(self.L.max()) if n else 0
+        cid = pd.Series(np.arange(n), index=pd.MultiIndex.from_frame(self.keys[keys]))
+        pts = curve_points(df)
+        for k in keys:
+            pts[k] = pts[k].astype(str)
+        idx = cid.loc[pd.MultiIndex.from_frame(pts[keys])].to_numpy() if len(pts) else \
+            np.zeros(0, np.int64)
+        lev = pts["level"].to_numpy(np.int64)
+        self.P = np.full((n, lmax), np.nan)
+        self.U = np.full((n, lmax), np.nan)
+        self.F = np.full((n, lmax), np.nan)
+        self.J = np.zeros((n, lmax), bool)
+        self.P[idx, lev] = pts["p_amp"].to_numpy(float)
+        self.U[idx, lev] = pts["u_amp"].to_numpy(float)
+        self.F[idx, lev] = pts["f_res"].to_numpy(float)
+        if "jump" in pts:
+            # hb's flag means "several roots": a phase-resonance test on the
+            # upper branch does not see it, so only swept-sine jumps count
+            jmp = pts["jump"].fillna(False).to_numpy(bool) & (pts["method"].to_numpy() != "hb")
+            self.J[idx, lev] = jmp
+        # carried columns (first value per curve)
+        self.carry = {}
+        for c in CARRY_COLUMNS:
+            if c in df:
+                first = df[keys + [c]].astype({k: str for k in keys}).drop_duplicates(keys)
+                m = self.keys[keys].merge(first, on=keys, how="left")
+                self.carry[c] = m[c].to_numpy()
+        # up/down partner (same model, param_id, design, method)
+        self.partner = np.full(n, -1, np.int64)
+        sw = self.keys["sweep"].to_numpy()
+        other = np.where(sw == "up", "down", np.where(sw == "down", "up", ""))
+        pk = self.keys.assign(sweep=other)
+        has = other != ""
+        if has.any():
+            mi = pd.MultiIndex.from_frame(pk.loc[has, keys])
+            pos = cid.reindex(mi).to_numpy()
+            ok = np.isfinite(pos)
+            tgt = np.flatnonzero(has)
+            self.partner[tgt[ok]] = pos[ok].astype(np.int64)
+        # hb records a single curve per design: no up/down comparison
+        self.partner[self.keys["method"].to_numpy() == "hb"] = -1
+
+    def __len__(self):
+        return len(self.keys)
+
+    def noise(self, seed: int, replicates: int) -> np.ndarray:
+        """Standard normal draws (n_curves, replicates, 3, L_max): p, u, f."""
+        n, lmax = self.P.shape
+        z = np.zeros((n, replicates, 3, lmax))
+        kv = self.keys[list(CURVE_KEYS)].to_numpy()
+        for i in range(n):
+            L = int(self.L[i])
+            for r in range(replicates):
+                rng = np.random.default_rng(curve_seed(seed, kv[i], r))
+                z[i, r, :, :L] = rng.standard_normal((3, L))
+        return z
+
+
+# --------------------------------------------------------------------------
+# vectorised features
+# --------------------------------------------------------------------------
+
+def _nanfill(a, v):
+    return np.where(np.isfinite(a), a, v)
+
+
+def _sorted_by(key, *arrs):
+    """Sort each row by key (NaN last); returns sorted key, arrays, count valid."""
+    order = np.argsort(_nanfill(key, np.inf), axis=1, kind="stable")
+    out = [np.take_along_axis(a, order, axis=1) for a in (key,) + arrs]
+    return out, np.isfinite(key).sum(axis=1)
+
+
+def _last(a, nv):
+    return a[np.arange(a.shape[0]), np.maximum(nv - 1, 0)]
+
+
+def _lsq_slope(x, y, w):
+    n = w.sum(axis=1)
+    xb = np.where(w, x, 0).sum(axis=1) / n
+    yb = np.where(w, y, 0).sum(axis=1) / n
+    dx = np.where(w, x - xb[:, None], 0)
+    dy = np.where(w, y - yb[:, None], 0)
+    sxx = (dx * dx).sum(axis=1)
+    sxy = (dx * dy).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = sxy / sxx
+    return np.where(sxx > 1e-300, s, np.nan), xb, np.sqrt(sxx / n)
+
+
+def _lsq_quad(x, y, w, standardise: bool):
+    """Quadratic LS coefficient of y on x per row (x standardised or raw)."""
+    n = w.sum(axis=1)
+    xb = np.where(w, x, 0).sum(axis=1) / n
+    xs = np.sqrt(np.where(w, (x - xb[:, None]) ** 2, 0).sum(axis=1) / n)
+    good = xs > 1e-12
+    xs1 = np.where(good, xs, 1.0)
+    t = np.where(w, (x - xb[:, None]) / xs1[:, None], 0)
+    yy = np.where(w, y, 0)
+    wf = w.astype(float)
+    S = [(wf * t ** k).sum(axis=1) for k in range(5)]
+    T = [(yy * t ** k).sum(axis=1) for k in range(3)]
+    M = np.stack([np.stack([S[0], S[1], S[2]], -1),
+                  np.stack([S[1], S[2], S[3]], -1),
+                  np.stack([S[2], S[3], S[4]], -1)], -2)
+    b = np.stack(T, -1)
+    det = np.linalg.det(M)
+    scale = np.maximum(S[0], 1.0) ** 3
+    good &= np.abs(det) > 1e-10 * scale
+    M[~good] = np.eye(3)
+    b[~good] = 0.0
+    c = np.linalg.solve(M, b[..., None])[..., 0]
+    c2 = c[:, 2]
+    if not standardise:
+        c2 = c2 / xs1 ** 2
+    return np.where(good, c2, np.nan)
+
+
+def _tv(a):
+    d = np.abs(np.diff(a, axis=1))
+    return np.nansum(d, axis=1)
+
+
+def _freq_features(x, y, g):
+    """Features of f/f_max (g) against u/u_max (y); rows valid-first after sort."""
+    (ys, gs), nv = _sorted_by(y, g)
+    w = np.isfinite(ys)
+    out = {}
+    gmin = np.nanmin(gs, axis=1)
+    gmax = np.nanmax(gs, axis=1)
+    flat = (gmax - gmin) <= FLAT_TOL
+    out["feat_f_range"] = 1.0 - gmin
+    net = _last(gs, nv) - gs[:, 0]
+    out["feat_f_net"] = net
+    s, _, _ = _lsq_slope(ys, gs, w)
+    out["feat_f_slope"] = _nanfill(s, 0.0)
+    out["feat_f_curv"] = _nanfill(_lsq_quad(ys, gs, w, standardise=True), 0.0)
+    ly = np.log10(np.where(w, ys, 1.0))
+    s, _, _ = _lsq_slope(ly, gs, w)
+    out["feat_f_logslope"] = _nanfill(s, 0.0)
+    tv = _tv(gs)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mono = np.abs(net) / tv
+    out["feat_f_monotone"] = np.where(tv <= FLAT_TOL, 1.0, mono)
+    rows = np.arange(len(ys))
+    imin = np.argmin(_nanfill(gs, np.inf), axis=1)
+    imax = np.argmax(_nanfill(gs, -np.inf), axis=1)
+    out["feat_f_argmin_u"] = np.where(flat, 1.0, ys[rows, imin])
+    out["feat_f_argmax_u"] = np.where(flat, 1.0, ys[rows, imax])
+    # onset: log-position along u where the cumulative |df| reaches half of it
+    d = np.nan_to_num(np.abs(np.diff(gs, axis=1)), nan=0.0)
+    cum = np.concatenate([np.zeros((len(ys), 1)), np.cumsum(d, axis=1)], axis=1)
+    tv1 = np.where(tv > FLAT_TOL, tv, 1.0)
+    c = cum / tv1[:, None]
+    lspan = np.log(_last(ys, nv) / ys[:, 0])
+    lspan1 = np.where(lspan > 1e-12, lspan, 1.0)
+    t = np.log(np.where(w, ys, 1.0) / ys[:, :1]) / lspan1[:, None]
+    reach = (c >= 0.5 - 1e-12) & w
+    k = np.argmax(reach, axis=1)
+    k = np.maximum(k, 1)
+    c0, c1 = c[rows, k - 1], c[rows, k]
+    t0, t1 = t[rows, k - 1], t[rows, k]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(c1 > c0, (0.5 - c0) / (c1 - c0), 0.0)
+    onset = t0 + np.clip(frac, 0, 1) * (t1 - t0)
+    out["feat_f_onset"] = np.where((tv <= FLAT_TOL) | (lspan <= 1e-12), 0.5, onset)
+    return out
+
+
+def _amp_features(x, y):
+    """Features of u/u_max (y) against p/p_max (x)."""
+    (xs, ys), nv = _sorted_by(x, y)
+    w = np.isfinite(xs)
+    out = {}
+    lx = np.log(np.where(w, xs, 1.0))
+    lyy = np.log(np.where(w, ys, 1.0))
+    s, _, _ = _lsq_slope(lx, lyy, w)
+    out["feat_u_logslope"] = _nanfill(s, 1.0)
+    out["feat_u_logcurv"] = _nanfill(_lsq_quad(lx, lyy, w, standardise=False), 0.0)
+    out["feat_u_gain"] = np.log(ys[:, 0] / xs[:, 0])
+    dev = ys - xs
+    out["feat_u_dev_mean"] = np.nanmean(dev, axis=1)
+    out["feat_u_dev_max"] = np.nanmax(np.abs(dev), axis=1)
+    net = _last(ys, nv) - ys[:, 0]
+    tv = _tv(ys)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mono = np.abs(net) / tv
+    out["feat_u_monotone"] = np.where(tv <= FLAT_TOL, 1.0, mono)
+    return out
+
+
+def _updown_features(u, f, j, pu, pf, pj, has_partner):
+    """Up/down disagreement on the common valid levels (raw arrays, selected levels)."""
+    out = {}
+    both = np.isfinite(u) & np.isfinite(f) & np.isfinite(pu) & np.isfinite(pf) & has_partner[:, None]
+    own = np.isfinite(u) & np.isfinite(f)
+    jj = (j | (pj & has_partner[:, None]))
+    nown = own.sum(axis=1)
+    out["feat_ud_jump"] = np.where(nown > 0, (jj & own).sum(axis=1) / np.maximum(nown, 1), 0.0)
+    fmax = np.nanmax(np.where(both, np.maximum(f, pf), np.nan), axis=1, initial=-np.inf)
+    umax = np.nanmax(np.where(both, np.maximum(u, pu), np.nan), axis=1, initial=-np.inf)
+    anyb = both.any(axis=1)
+    fmax1 = np.where(anyb, fmax, 1.0)
+    umax1 = np.where(anyb, umax, 1.0)
+    df = np.where(both, np.abs(f - pf), 0.0).max(axis=1, initial=0.0) / fmax1
+    du = np.where(both, np.abs(u - pu), 0.0).max(axis=1, initial=0.0) / umax1
+    out["feat_ud_df"] = np.where(anyb, df, 0.0)
+    out["feat_ud_du"] = np.where(anyb, du, 0.0)
+    return out
+
+
+def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None,
+                         partner_jump=None):
+    """Features of curves given as arrays (n_curves, n_levels), NaN = missing level.
+
+    Returns (dict feature -> array, n_valid). Rows with fewer than
+    ``MIN_LEVELS`` valid levels get NaN features.
+    """
+    p, u, f = (np.asarray(a, float) for a in (p, u, f))
+    if p.ndim == 1:
+        p, u, f = p[None], u[None], f[None]
+    n = len(p)
+    valid = np.isfinite(p) & np.isfinite(u) & np.isfinite(f) & (p > 0) & (u > 0) & (f > 0)
+    nv = valid.sum(axis=1)
+    ok = nv >= MIN_LEVELS
+    pm = np.where(valid, p, np.nan)
+    um = np.where(valid, u, np.nan)
+    fm = np.where(valid, f, np.nan)
+    res = {k: np.full(n, np.nan) for k in FEATURES}
+    if ok.any():
+        P, U, F = pm[ok], um[ok], fm[ok]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = P / np.nanmax(P, axis=1, keepdims=True)
+            y = U / np.nanmax(U, axis=1, keepdims=True)
+            g = F / np.nanmax(F, axis=1, keepdims=True)
+            vals = _freq_features(x, y, g)
+            vals.update(_amp_features(x, y))
+            if jump is None:
+                j = np.zeros_like(valid[ok])
+            else:
+                j = np.asarray(jump, bool).reshape(valid.shape)[ok]
+            if partner_u is None:
+                hp = np.zeros(ok.sum(), bool)
+                pu = pf = np.full_like(U, np.nan)
+                pj = np.zeros_like(j)
+            else:
+                pu = np.asarray(partner_u, float).reshape(valid.shape)[ok]
+                pf = np.asarray(partner_f, float).reshape(valid.shape)[ok]
+                pj = (np.zeros_like(j) if partner_jump is None
+                      else np.asarray(partner_jump, bool).reshape(valid.shape)[ok])
+                pvalid = np.isfinite(pu) & np.isfinite(pf) & (pu > 0) & (pf > 0)
+                pu = np.where(pvalid, pu, np.nan)
+                pf = np.where(pvalid, pf, np.nan)
+                hp = pvalid.any(axis=1)
+            vals.update(_updown_features(U, F, j, pu, pf, pj, hp))
+        for k in FEATURES:
+            res[k][ok] = vals[k]
+    return res, nv
+
+
+# --------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------
+
+def _cfg(cfg: Mapping | None) -> dict:
+    c = dict(DEFAULT_CFG)
+    c.update({k: v for k, v in (cfg or {}).items() if v is not None})
+    noise = c["noise"]
+    c["noise"] = [float(v) for v in (noise if isinstance(noise, (list, tuple)) else [noise])]
+    nl = c["n_levels"]
+    c["n_levels"] = [int(v) for v in (nl if isinstance(nl, (list, tuple)) else [nl])]
+    c["replicates"] = int(c["replicates"])
+    c["freq_noise_ratio"] = float(c["freq_noise_ratio"])
+    if any(v < 0 or not math.isfinite(v) for v in c["noise"]):
+        raise ValueError(f"features.noise must be finite and >= 0, got {c['noise']}")
+    if any(v < MIN_LEVELS for v in c["n_levels"]):
+        raise ValueError(f"features.n_levels must be >= {MIN_LEVELS}, got {c['n_levels']}")
+    if c["replicates"] < 1:
+        raise ValueError("features.replicates must be >= 1")
+    if c["freq_noise_ratio"] < 0:
+        raise ValueError("features.freq_noise_ratio must be >= 0")
+    return c
+
+
+def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = None,
+                   seed: int = 0) -> pd.DataFrame:
+    """One row per curve x noise x n_levels x replicate (see module docstring).
+
+    ``cfg_features``: ``noise`` (list of relative std of p_amp and u_amp),
+    ``freq_noise_ratio`` (f_res gets ``noise * ratio``), ``n_levels`` (list,
+    each >= 3), ``replicates`` (noise draws per curve; a noise level of 0 gets
+    one replicate only). Noise is drawn per curve and replicate from
+    ``SeedSequence(seed, model, param_id, design, method, sweep, replicate)``;
+    the same draws are scaled by each noise level and subset for each
+    n_levels (common random numbers), so results do not depend on row order.
+
+    Columns: ``KEY_COLUMNS``, carried grid columns, ``n_valid`` (levels used),
+    ``exclude_reason`` ('' for a usable row; 'n_levels_gt_levels' or
+    'too_few_valid_levels' otherwise, with NaN features) and ``FEATURES``.
+    """
+    cfg = _cfg(cfg_features)
+    cur = _Curves(linearity_df)
+    n = len(cur)
+    noises = cfg["noise"]
+    R = cfg["replicates"]
+    ratio = cfg["freq_noise_ratio"]
+    Z = cur.noise(seed, R) if (n and any(s > 0 for s in noises)) else None
+    blocks = []
+    keydf = cur.keys
+    partner = cur.partner
+    hp = partner >= 0
+    pidx = np.where(hp, partner, 0)
+    for s in noises:
+        reps = range(R) if s > 0 else range(1)
+        for r in reps:
+            if s > 0:
+                fp = np.maximum(1 + s * Z[:, r, 0], NOISE_FACTOR_MIN)
+                fu = np.maximum(1 + s * Z[:, r, 1], NOISE_FACTOR_MIN)
+                ff = np.maximum(1 + s * ratio * Z[:, r, 2], NOISE_FACTOR_MIN)
+                Pn, Un, Fn = cur.P * fp, cur.U * fu, cur.F * ff
+            else:
+                Pn, Un, Fn = cur.P, cur.U, cur.F
+            for nl in cfg["n_levels"]:
+                feats = {k: np.full(n, np.nan) for k in FEATURES}
+                nvalid = np.zeros(n, np.int64)
+                reason = np.full(n, "", dtype=object)
+                for L in np.unique(cur.L):
+                    rows = np.flatnonzero(cur.L == L)
+                    if nl > L:
+                        reason[rows] = "n_levels_gt_levels"
+                        continue
+                    sel = select_levels(int(L), nl)
+                    pr = pidx[rows]
+                    # partner must have the same number of levels
+                    hpr = hp[rows] & (cur.L[pr] == L)
+                    pu = np.where(hpr[:, None], Un[pr][:, sel], np.nan)
+                    pf = np.where(hpr[:, None], Fn[pr][:, sel], np.nan)
+                    pj = cur.J[pr][:, sel] & hpr[:, None]
+                    vals, nv = features_from_arrays(
+                        Pn[rows][:, sel], Un[rows][:, sel], Fn[rows][:, sel],
+                        jump=cur.J[rows][:, sel], partner_u=pu, partner_f=pf,
+                        partner_jump=pj)
+                    for k in FEATURES:
+                        feats[k][rows] = vals[k]
+                    nvalid[rows] = nv
+                    reason[rows[nv < MIN_LEVELS]] = "too_few_valid_levels"
+                b = keydf[list(CURVE_KEYS)].copy()
+                b["noise"] = s
+                b["n_levels"] = np.int64(nl)
+                b["replicate"] = np.int64(r)
+                for c, v in cur.carry.items():
+                    b[c] = v
+                b["n_valid"] = nvalid
+                b["exclude_reason"] = reason.astype(str)
+                for k in FEATURES:
+                    b[k] = feats[k]
+                blocks.append(b)
+    if not blocks:
+        cols = list(KEY_COLUMNS) + ["n_valid", "exclude_reason"] + list(FEATURES)
+        return pd.DataFrame({c: pd.Series(dtype=float if c.startswith("feat_") else object)
+                             for c in cols})
+    out = pd.concat(blocks, ignore_index=True)
+    out["n_levels"] = out["n_levels"].astype(np.int64)
+    out["replicate"] = out["replicate"].astype(np.int64)
+    out["noise"] = out["noise"].astype(np.float64)
+    return out
+
+
+def usable(features_df: pd.DataFrame) -> pd.DataFrame:
+    """Rows with features (``exclude_reason == ''``)."""
+    if "exclude_reason" not in features_df:
+        return features_df
+    return features_df[features_df["exclude_reason"].fillna("") == ""]
+
+
+def feature_columns(df: pd.DataFrame) -> list[str]:
+    """Feature columns of a feature table, in ``FEATURES`` order then others."""
+    cols = [c for c in FEATURES if c in df]
+    return cols + sorted(c for c in df if c.startswith("feat_") and c not in cols)
+
+
+# --------------------------------------------------------------------------
+# synthetic linearity tables (development and tests; the study uses simulate_batch)
+# --------------------------------------------------------------------------
+
+def _H(r):
+    r = np.asarray(r, float)
+    rc = np.clip(r, -1, 1)
+    h = (np.pi / 2 - np.arcsin(rc) - rc * np.sqrt(1 - rc ** 2)) / np.pi
+    return np.where(r >= 1, 0.0, np.where(r <= -1, 1.0, h))
+
+
+def _jenkins(A, k1, fs, W):
+    """keq, ceq extra of a Jenkins element (k1 in series with slider fs)."""
+    a_s = fs / k1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi = np.arccos(np.clip(1 - 2 * fs / (k1 * A), -1, 1))
+        kj = np.where(A <= a_s, k1, k1 / np.pi * (phi - np.sin(2 * phi) / 2))
+        cj = np.where(A <= a_s, 0.0, 4 * fs / (np.pi * W * A) * (1 - fs / (k1 * A)))
+    return kj, cj
+
+
+def closed_form_keq_ceq(model_id: str, P: Mapping[str, float], A, W=None):
+    """First-order HB keq(A), ceq(A, W) from the closed forms of models.md section 3.
+
+    Development helper. valanis is approximated by a Jenkins element
+    (E0, sigma0) in parallel with k0 (no closed form exists).
+    """
+    A = np.asarray(A, float)
+    sid, _, did = model_id.partition("+")
+    if not did and sid in ("quadratic_damping", "coulomb_friction", "elasto_slip", "valanis"):
+        sid, did = "linear", sid
+    # stiffness
+    if sid == "linear":
+        k = P.get("k", P.get("k0", 0.0))
+        keq = np.full_like(A, k)
+    elif sid in ("piecewise_linear", "saturation"):
+        keq = P["k1"] + (P["k2"] - P["k1"]) * 2 * _H(P["b"] / A)
+    elif sid == "preloaded_piecewise_linear":
+        keq = P["k1"] + (P["k2"] - P["k1"]) * _H(P["b"] / A) + (P["k3"] - P["k2"]) * _H(P["g"] / A)
+    elif sid == "bilinear":
+        keq = np.full_like(A, 0.5 * (P["k1"] + P["k2"]))
+    elif sid == "bilinear_offset":
+        keq = P["k1"] + (P["k2"] - P["k1"]) * _H(P["b"] / A)
+    elif sid == "clearance":
+        keq = P["k2"] * 2 * _H(P["b"] / A)
+    elif sid == "offcenter_clearance":
+        keq = P["k2"] * (_H(P["g"] / A) + _H(P["b"] / A))
+    elif sid in ("cubic_softening", "cubic_hardening"):
+        keq = P["k"] + 0.75 * P["knl"] * A ** 2
+    elif sid in ("arctan_pos", "arctan_neg"):
+        keq = P["k"] + 2 * P["alpha"] / (P["beta"] * A ** 2) * (np.sqrt(1 + (P["beta"] * A) ** 2) - 1)
+    else:
+        raise NotImplementedError(model_id)
+    if W is None:
+        W = np.sqrt(np.maximum(keq, 0) / P["m"])
+    W = np.asarray(W, float)
+    ceq = np.full_like(A, P["c"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if did == "quadratic_damping":
+            ceq = ceq + 8 / (3 * np.pi) * P["cnl"] * W * A
+        elif did == "coulomb_friction":
+            ceq = ceq + 4 * P["Fc"] / (np.pi * W * A)
+        elif did == "elasto_slip":
+            k1 = P["k1_es"] if "k1_es" in P else P["k1"]
+            kj, cj = _jenkins(A, k1, P["mu"] * P["Nf"], W)
+            keq = keq + kj
+            Wn = np.sqrt(np.maximum(keq, 0) / P["m"])
+            kj, cj = _jenkins(A, k1, P["mu"] * P["Nf"], Wn)
+            ceq = ceq + cj
+        elif did == "valanis":
+            kj, _ = _jenkins(A, P["E0"] - P["Et"], P["sigma0"], W)
+            keq = keq + kj + P["Et"]
+            Wn = np.sqrt(np.maximum(keq, 0) / P["m"])
+            _, cj = _jenkins(A, P["E0"] - P["Et"], P["sigma0"], Wn)
+            ceq = ceq + cj
+        elif did:
+            raise NotImplementedError(model_id)
+    return keq, ceq
+
+
+def synthetic_linearity(model_ids: Iterable[str], n_params: int = 3, levels: int = 10,
+                        designs: Mapping[str, tuple[float, float]] | None = None,
+                        spread: float = 0.3, seed: int = 0,
+                        methods: Iterable[str] = ("hb", "time")) -> pd.DataFrame:
+    """A linearity table in the simulate_batch schema from HB closed forms.
+
+    Development helper, not physics of record: parameter sets are the
+    defaults (first set) and random log-uniform scale factors within
+    ``1 +/- spread`` of the other parameters; forces are log-spaced multiples
+    ``designs[name] = (lo, hi)`` of p_ref = p(u_ref). ``hb`` rows give every
+    root of p(A) = p_amp (branch 0 = smallest); ``time`` rows are an
+    idealisation: the up sweep records the largest root for a hardening
+    backbone (the smallest for a softening one), the down sweep the other
+    end, ``jump`` where several roots exist.
+    """
+    from . import models as M
+
+    designs = dict(designs or {"low": (0.2, 2.0), "high": (1.0, 20.0)})
+    rng = np.random.default_rng(seed)
+    rows = []
+    for mid in model_ids:
+        base = M.defaults(mid)
+        names = [k for k in base if k not in ("m", "c", "s") and base[k] != 0]
+        sets, tries = [dict()], 0
+        while len(sets) < n_params and tries < 50 * n_params:
+            tries += 1
+            ov = {k: base[k] * math.exp(rng.uniform(-1, 1) * math.log1p(spread)) for k in names}
+            try:
+                M.get_model(mid, ov)
+            except M.ModelError:
+                continue
+            sets.append(ov)
+        for gp, ov in enumerate(sets):
+            model = M.get_model(mid, ov)
+            P = model.params
+            uref = model.u_ref
+            A = np.geomspace(uref * 1e-3, uref * 1e2, 4000)
+            keq, ceq = closed_form_keq_ceq(mid, P, A)
+            with np.errstate(invalid="ignore"):
+                W = np.sqrt(np.where(keq > 0, keq, np.nan) / P["m"])
+            pA = W * ceq * A
+            pref = float(np.interp(np.log(uref), np.log(A), pA))
+            for dname, (lo, hi) in designs.items():
+                forces = pref * np.geomspace(lo, hi, levels)
+                for lev, p in enumerate(forces):
+                    d = pA - p
+                    ok = np.isfinite(d[:-1]) & np.isfinite(d[1:])
+                    idx = np.flatnonzero(ok & (np.sign(d[:-1]) != np.sign(d[1:])))
+                    roots = [A[i] - d[i] * (A[i + 1] - A[i]) / (d[i + 1] - d[i]) for i in idx]
+                    fr = [float(np.interp(a, A, W)) / (2 * np.pi) for a in roots]
+                    base_row = dict(model=mid, stiffness=model.stiffness, damping=model.damping,
+                                    params=model.params_json, param_id=model.param_id,
+                                    design=dname, grid_point=gp, level=lev, p_amp=p,
+                                    zeta_eq=np.nan, u_mean=0.0)
+                    if "hb" in methods:
+                        if not roots:
+                            rows.append(dict(base_row, method="hb", sweep="phase_resonance",
+                                             branch=0, u_amp=np.nan, f_res=np.nan, jump=False,
+                                             status="no_hb_solution"))
+                        for b, (a, f) in enumerate(zip(roots, fr)):
+                            rows.append(dict(base_row, method="hb", sweep="phase_resonance",
+                                             branch=b, u_amp=a, f_res=f, jump=len(roots) > 1,
+                                             status="ok"))
+                    if "time" in methods:
+                        if not roots:
+                            for sw in ("up", "down"):
+                                rows.append(dict(base_row, method="time", sweep=sw, branch=0,
+                                                 u_amp=np.nan, f_res=np.nan, jump=False,
+                                                 status="band_edge"))
+                            continue
+                        hard = fr[-1] >= fr[0]
+                        big, small = (roots[-1], fr[-1]), (roots[0], fr[0])
+                        up, down = (big, small) if hard else (small, big)
+                        for sw, (a, f) in (("up", up), ("down", down)):
+                            rows.append(dict(base_row, method="time", sweep=sw, branch=0,
+                                             u_amp=a, f_res=f, jump=len(roots) > 1,
+                                             status="ok"))
+    df = pd.DataFrame(rows)
+    df["level"] = df["level"].astype(np.int32)
+    df["branch"] = df["branch"].astype(np.int16)
+    return df
