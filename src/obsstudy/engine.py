@@ -1,0 +1,1323 @@
+"""Batched swept-sine time-domain engine: the project's only hot loop.
+
+``run_sweeps`` integrates a batch of independent single-DOF oscillators that
+share one element structure (``kinds``) but have their own parameters,
+excitation and step:
+
+    m u'' + sum(rate elements)(u') + sum(static elements)(u) + z = p(t),
+    p(t) = p_amp sin(phi(t)),  phi(t) = 2 pi (f_start t + (f_end - f_start) t^2 / (2 duration)),
+
+so the instantaneous excitation frequency is f(t) = f_start + (f_end -
+f_start) t / duration (f_end < f_start is a down sweep). The element laws are
+those of ``elements.py`` (the same Python functions, compiled into the
+kernels); nothing here re-states a constitutive law.
+
+Integration
+-----------
+* Classical fixed-step RK4 for (u, v = u'). The step actually used is
+  ``duration / n_steps`` with ``n_steps = ceil(duration / dt)`` (equal to
+  ``dt`` when ``duration / dt`` is an integer), so every sweep ends exactly at
+  ``duration``; time is ``n * step`` (no accumulated drift).
+* Excitation: phi is evaluated in closed form at every RK4 stage, never
+  integrated: c = t (f_start + (f_end - f_start) t / (2 duration)) cycles,
+  reduced exactly modulo 1, then sin(2 pi c) by ``sin2pi`` (reduction to
+  [-pi/2, pi/2] and a degree-21 Taylor polynomial, max deviation from libm
+  ~2e-16). A libm call costs ~10 ns here and cannot be vectorised (no SVML).
+* State elements (at most one per model: JENKINS or VALANIS, force z). Inside
+  the RK4 stages the element force is evaluated from the step-start state:
+  ``z_stage = update(z_n, u_stage - u_n)`` (``elements.jenkins_update`` /
+  ``elements.valanis_update``); at the end of the step the state is committed
+  with the accepted increment, ``z_{n+1} = update(z_n, u_{n+1} - u_n)``. If
+  the velocity changes sign inside the step, the accepted increment is split
+  at the turning point (the extremum of the cubic Hermite interpolant of the
+  step, the one the peak tracker uses) and committed in two monotone parts;
+  this makes the Jenkins results ~10x more accurate at 40 steps per period
+  (the return map is exact only for a monotone increment). The Valanis update
+  returns z unchanged for du = 0, so the direction of motion is never taken
+  from sgn(0): the element keeps its last direction.
+* Coulomb friction (at most one COULOMB element, force Fc sgn(u'),
+  set-valued at u' = 0) is handled explicitly, as a stick/slip automaton:
+
+  - slip: the friction force is frozen at Fc * s with s the direction of
+    motion at the start of the (sub-)step. If the RK4 step ends with a
+    velocity of the opposite sign, the zero crossing is located by Newton
+    iterations on the length of an RK4 sub-step started at the step start
+    (initial guess: linear interpolation of v; converged to 1e-13 of the
+    step), the system is advanced to it and v is set to 0 there;
+  - stick test at v = 0 (also at t = 0 when v_init = 0): with F = p(t) -
+    f_static(u) - f_rate(0) - z (all other forces at v = 0), |F| <= Fc =>
+    stick, else the motion continues with s = sgn(F) (reversal);
+  - stick: u and z are held and v = 0. At each step end the breakaway
+    condition |p(t) - f_static(u) - f_rate(0) - z| > Fc is tested; if it
+    holds, the breakaway time in the step is located by regula falsi
+    (Illinois) on the closed-form p(t), and the rest of the step is
+    integrated in slip with s = sgn(F). (An excursion of |F| beyond Fc that
+    starts and ends inside one step is not seen; at >= 20 steps per
+    excitation period this cannot happen for a harmonic p.)
+  - the rest of a step after a crossing or a breakaway is integrated as
+    further sub-steps (at most ``_MAX_SUB`` per step). Against an
+    event-driven solve_ivp reference the error falls like h^5 (7e-5 in u_amp
+    at 40 steps per period, 5e-8 at 160): the events cost no order.
+
+Kernels
+-------
+``_run_lanes`` advances ``_L`` = 32 systems with the same number of steps in
+lock step, with one loop over the lanes per element and stage (the element
+kind is a constant inside each loop; SPRING, VISCOUS and QUADRATIC, whose
+laws are linear in their parameter, are evaluated with the summed parameter
+in the fused per-stage loop), so that LLVM vectorises over the systems (SIMD;
+numba has no SLP vectoriser by default). Every lane performs the same
+operations on its own data (no cross-lane arithmetic, no FMA contraction
+without fastmath), so a system's result is bitwise independent of its lane,
+of the other systems and of the thread count. Systems are grouped by step
+count; padding lanes stay at rest and are discarded.
+
+With a COULOMB element the lane step runs with each lane's friction frozen
+at s Fc; lanes that are stuck, or whose velocity reached zero, then redo the
+step from its start with the scalar automaton (``_coulomb_step``), so the
+vector speed is kept in slip and the events cost scalar work only where they
+happen. A model with both a COULOMB and a state element runs the automaton
+alone (``_run_coulomb``, one system at a time).
+
+``threads > 1`` runs the groups in a ``parallel=True`` kernel (prange over
+groups), ``threads=None`` or 1 the serial one. All kernels are
+``@njit(cache=True, error_model="numpy")``: a division by zero yields inf or
+NaN, which the status check catches, instead of raising inside the batch.
+
+Online extraction (nothing is stored)
+-------------------------------------
+After t >= t_settle every (sub-)step end is a sample: ``sample_update`` keeps
+the largest u and the largest -u with their times. Where v changes sign
+between two samples (v0 > 0 >= v1: maximum; v0 < 0 <= v1: minimum) the
+extremum of the cubic Hermite interpolant through (u0, v0, u1, v1) gives the
+peak value and time (O(dt^4)); per side (maxima; minima as -u) the tracker
+keeps the largest peak with the preceding and the following peak of that
+side. u_max / u_min = the larger of the largest peak and the largest sample
+(ties go to the peak). f_res is taken on the side with the larger |extreme|
+(|u_max| >= |u_min|: maxima): if that extreme is a peak with neighbours on
+both sides, t_res is the vertex of the parabola through the three (t, peak)
+points (clamped to within half a peak spacing), else the time of the extreme
+itself; f_res = f(t_res). A constant response (u_max == u_min, e.g. a Coulomb
+system that never breaks away) has u_amp = 0 and f_res = t_res = NaN (status
+stays 0). u_amp = 0.5 (|u_max| + |u_min|), u_mean = 0.5 (u_max + u_min).
+
+``extract_series`` runs the same tracker functions (``tracker_sample``,
+``tracker_peak``, ``tracker_result``) on a dense time series (e.g.
+``solve_ivp`` output), so references and the engine are extracted alike.
+
+Status: 0 ok; 1 diverged (|u| > u_limit); 2 non-finite state. A flagged
+system stops integrating (its lane is parked at rest), its results are NaN,
+and ``n_steps`` reports the steps it made; other systems are not affected.
+
+Caching: numba's cache does not notice edits of ``elements.py`` (whose
+functions are compiled into these kernels); this module keeps a hash of
+``elements.py`` next to its cache and flushes its own cache index when the
+hash changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import types
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from . import elements as el
+
+
+def _inlined(dispatcher, **callees):
+    """The Python function of an elements.py law, jitted with numba-level
+    inlining; ``callees`` replace the element functions it calls by their
+    inlined versions. Same code object, so the law is not restated here:
+    inside the lane loops the call disappears, constant arguments (the kind,
+    Jenkins s = 0) fold, and the loops vectorise."""
+    py = dispatcher.py_func
+    if callees:
+        g = dict(py.__globals__)
+        g.update(callees)
+        py = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__,
+                                py.__closure__)
+    return njit(inline="always", error_model="numpy")(py)
+
+
+static_force = _inlined(el.static_force)
+rate_force = _inlined(el.rate_force)
+jenkins_update = _inlined(el.jenkins_update,
+                          _jenkins_smooth_slope=_inlined(el._jenkins_smooth_slope))
+valanis_update = _inlined(
+    el.valanis_update,
+    valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_inlined(el.valanis_lambda)))
+
+__all__ = ["SweepResult", "run_sweeps", "extract_series", "STATUS_OK", "STATUS_DIVERGED",
+           "STATUS_NON_FINITE", "STATUS_NAMES", "hermite_extremum", "envelope_vertex"]
+
+STATUS_OK = 0
+STATUS_DIVERGED = 1
+STATUS_NON_FINITE = 2
+STATUS_NAMES = {STATUS_OK: "ok", STATUS_DIVERGED: "diverged", STATUS_NON_FINITE: "non_finite"}
+
+_TWO_PI = 2.0 * math.pi
+_INF = math.inf
+_NAN = math.nan
+_MAX_SUB = 16  # sub-steps per step in the Coulomb automaton (crossings + breakaways)
+
+_L = 32  # lanes: systems integrated in lock step (SIMD over systems)
+_SPRING = el.SPRING
+_STOP_UP = el.STOP_UP
+_STOP_DOWN = el.STOP_DOWN
+_CUBIC = el.CUBIC
+_VISCOUS = el.VISCOUS
+_QUADRATIC = el.QUADRATIC
+_JENKINS = el.JENKINS
+_VALANIS = el.VALANIS
+_COULOMB = el.COULOMB
+
+# --------------------------------------------------------------------------
+# peak / envelope tracker (shared by the kernel and extract_series)
+# --------------------------------------------------------------------------
+# tr: float64[n, _NT], one row per system. Peaks, per side o = 0 (maxima,
+# y = u) or 10 (minima, y = -u): o+0/o+1 largest peak y/t, o+2 unused,
+# o+3/o+4 the peak before it, o+5/o+6 the peak after it, o+7 waiting for the
+# peak after it (1/0), o+8/o+9 last peak y/t. Sample extremes: 20/21 largest
+# u and its time, 22/23 largest -u and its time.
+_NT = 24
+
+
+@njit(cache=True, error_model="numpy")
+def tracker_init(tr, j):
+    """Reset tracker row j of tr (float64[n, _NT])."""
+    for c in range(_NT):
+        tr[j, c] = _NAN
+    for o in (0, 10):
+        tr[j, o] = -_INF
+        tr[j, o + 7] = 0.0
+    tr[j, 20] = -_INF
+    tr[j, 22] = -_INF
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def sample_update(y_best, t_best, y, t):
+    """Running extreme of samples: (y, t) if y > y_best (first occurrence wins)."""
+    if y > y_best:
+        return y, t
+    return y_best, t_best
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _side_peak(tr, j, o, y, t):
+    if y >= tr[j, o]:
+        tr[j, o] = y
+        tr[j, o + 1] = t
+        tr[j, o + 3] = tr[j, o + 8]
+        tr[j, o + 4] = tr[j, o + 9]
+        tr[j, o + 5] = _NAN
+        tr[j, o + 6] = _NAN
+        tr[j, o + 7] = 1.0
+    elif tr[j, o + 7] != 0.0:
+        tr[j, o + 5] = y
+        tr[j, o + 6] = t
+        tr[j, o + 7] = 0.0
+    tr[j, o + 8] = y
+    tr[j, o + 9] = t
+
+
+@njit(cache=True, error_model="numpy")
+def hermite_extremum(h, u0, v0, u1, v1):
+    """Extremum of the cubic Hermite interpolant on [0, h] through (u0, v0), (u1, v1).
+
+    Requires v0 and v1 of opposite sign (or v1 == 0). Returns (s, u_peak) with
+    s in [0, 1] the fraction of h at the first stationary point.
+    """
+    d0 = h * v0
+    d1 = h * v1
+    dd = u1 - u0
+    b3 = 3.0 * dd - 2.0 * d0 - d1          # u(s) = u0 + d0 s + b3 s^2 + c3 s^3
+    c3 = d0 + d1 - 2.0 * dd
+    qa = 3.0 * c3                           # u'(s) = qa s^2 + qb s + d0, u'(0)=d0, u'(1)=d1
+    qb = 2.0 * b3
+    s = -1.0
+    if qa == 0.0:
+        if qb != 0.0:
+            s = -d0 / qb
+    else:
+        disc = qb * qb - 4.0 * qa * d0
+        if disc < 0.0:
+            disc = 0.0
+        sq = math.sqrt(disc)
+        qq = -0.5 * (qb + (sq if qb >= 0.0 else -sq))
+        r1 = qq / qa
+        r2 = d0 / qq if qq != 0.0 else 2.0
+        lo = r1 if r1 < r2 else r2
+        hi = r2 if r1 < r2 else r1
+        tol = 1e-12
+        if lo >= -tol and lo <= 1.0 + tol:
+            s = lo
+        elif hi >= -tol and hi <= 1.0 + tol:
+            s = hi
+    if not (s >= 0.0 and s <= 1.0):
+        if s > 1.0 and s <= 1.0 + 1e-12:
+            s = 1.0
+        elif s < 0.0 and s >= -1e-12:
+            s = 0.0
+        else:  # fall back to linear interpolation of v
+            den = d0 - d1
+            s = d0 / den if den != 0.0 else 1.0
+            s = min(max(s, 0.0), 1.0)
+    return s, u0 + s * (d0 + s * (b3 + s * c3))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def is_turn(v0, v1):
+    """v changes sign over an interval (v0 > 0 >= v1: maximum; v0 < 0 <= v1: minimum)."""
+    return (v0 > 0.0 and v1 <= 0.0) or (v0 < 0.0 and v1 >= 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def tracker_sample(tr, j, t_settle, t, u):
+    """Register a sample (t, u) in tracker row j (sample extremes only)."""
+    if t >= t_settle:
+        tr[j, 20], tr[j, 21] = sample_update(tr[j, 20], tr[j, 21], u, t)
+        tr[j, 22], tr[j, 23] = sample_update(tr[j, 22], tr[j, 23], -u, t)
+
+
+@njit(cache=True, error_model="numpy")
+def tracker_peak(tr, j, t_settle, t0, u0, v0, t1, u1, v1):
+    """If v changes sign over [t0, t1], register the Hermite-refined peak."""
+    if t1 < t_settle:
+        return
+    if v0 > 0.0:
+        if v1 <= 0.0:
+            s, up = hermite_extremum(t1 - t0, u0, v0, u1, v1)
+            tp = t0 + s * (t1 - t0)
+            if tp >= t_settle:
+                _side_peak(tr, j, 0, up, tp)
+    elif v0 < 0.0:
+        if v1 >= 0.0:
+            s, up = hermite_extremum(t1 - t0, u0, v0, u1, v1)
+            tp = t0 + s * (t1 - t0)
+            if tp >= t_settle:
+                _side_peak(tr, j, 10, -up, tp)
+
+
+@njit(cache=True, error_model="numpy")
+def tracker_step(tr, j, t_settle, t0, u0, v0, t1, u1, v1):
+    """Register the interval [t0, t1]: the sample at t1 and a peak inside."""
+    tracker_sample(tr, j, t_settle, t1, u1)
+    tracker_peak(tr, j, t_settle, t0, u0, v0, t1, u1, v1)
+
+
+@njit(cache=True, error_model="numpy")
+def envelope_vertex(ta, ya, tb, yb, tc, yc):
+    """Time of the vertex of the parabola through three peaks, clamped to
+    [(ta+tb)/2, (tb+tc)/2]; tb if degenerate."""
+    da = ta - tb
+    dc = tc - tb
+    ya = ya - yb
+    yc = yc - yb
+    det = da * dc * (da - dc)
+    if det == 0.0:
+        return tb
+    a = (ya * dc - yc * da) / det
+    b = (da * da * yc - dc * dc * ya) / det
+    if not (a < 0.0):
+        return tb
+    d = -b / (2.0 * a)
+    if d < 0.5 * da:
+        d = 0.5 * da
+    if d > 0.5 * dc:
+        d = 0.5 * dc
+    return tb + d
+
+
+@njit(cache=True, error_model="numpy")
+def tracker_result(tr, j):
+    """(u_max, u_min, t_res) of tracker row j; NaN if it saw no sample.
+
+    Per side the extreme is the larger of the largest peak and the largest
+    sample (a tie goes to the peak); t_res comes from the side with the
+    larger |extreme|: the envelope vertex if that extreme is a peak with
+    neighbours on both sides, else its own time."""
+    pmax = tr[j, 0]
+    smax = tr[j, 20]
+    pmin = tr[j, 10]
+    smin = tr[j, 22]
+    ymax = pmax if pmax >= smax else smax
+    ymin = pmin if pmin >= smin else smin
+    if not (ymax > -_INF and ymin > -_INF):
+        return _NAN, _NAN, _NAN
+    u_max = ymax
+    u_min = -ymin
+    if u_max == u_min:
+        return u_max, u_min, _NAN
+    o = 0 if abs(u_max) >= abs(u_min) else 10
+    if tr[j, o] >= tr[j, 20 + o // 5]:       # a peak is the extreme of this side
+        t_res = tr[j, o + 1]
+        if tr[j, o + 4] == tr[j, o + 4] and tr[j, o + 6] == tr[j, o + 6]:
+            t_res = envelope_vertex(tr[j, o + 4], tr[j, o + 3], tr[j, o + 1], tr[j, o],
+                                    tr[j, o + 6], tr[j, o + 5])
+    else:
+        t_res = tr[j, 21 + o // 5]
+    return u_max, u_min, t_res
+
+
+@njit(cache=True, error_model="numpy")
+def _extract_kernel(t, u, v, t_settle):
+    tr = np.empty((1, _NT))
+    tracker_init(tr, 0)
+    tracker_sample(tr, 0, t_settle, t[0], u[0])
+    for k in range(1, t.shape[0]):
+        tracker_step(tr, 0, t_settle, t[k - 1], u[k - 1], v[k - 1], t[k], u[k], v[k])
+    return tracker_result(tr, 0)
+
+
+# --------------------------------------------------------------------------
+# right-hand side
+# --------------------------------------------------------------------------
+
+# odd polynomial x + x^3 (S3 + S5 x^2 + ... + S17 x^14) for sin on [-pi/2, pi/2]:
+# interpolation of (sin x / x - 1) / x^2 at Chebyshev nodes in x^2 (near
+# minimax); max deviation from libm sin 2.2e-16 (the degree-21 Taylor
+# polynomial is no better)
+_S3 = -0.16666666666666666
+_S5 = 0.008333333333333045
+_S7 = -0.00019841269841143987
+_S9 = 2.755731920483878e-06
+_S11 = -2.505210701084235e-08
+_S13 = 1.6058986675738782e-10
+_S15 = -7.645243338929208e-13
+_S17 = 2.7550030856461523e-15
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def sin2pi(c):
+    """sin(2 pi c) for c in cycles (c >= 0 or any real): exact reduction to
+    r in [-1/4, 1/4] (c - round(c), then the symmetry sin(pi - x) = sin x) and
+    a degree-17 odd polynomial in x = 2 pi r. Inlined and vectorisable, unlike
+    a libm call."""
+    r = c - math.floor(c + 0.5)
+    if r > 0.25:
+        r = 0.5 - r
+    elif r < -0.25:
+        r = -0.5 - r
+    x = _TWO_PI * r
+    x2 = x * x
+    p = _S17
+    p = p * x2 + _S15
+    p = p * x2 + _S13
+    p = p * x2 + _S11
+    p = p * x2 + _S9
+    p = p * x2 + _S7
+    p = p * x2 + _S5
+    p = p * x2 + _S3
+    return x + x * x2 * p
+
+
+@njit(cache=True, error_model="numpy")
+def _excite(p_amp, f0, half_beta, t):
+    """p(t) = p_amp sin(phi(t)), phi evaluated in closed form (in cycles)."""
+    return p_amp * sin2pi(t * (f0 + half_beta * t))
+
+
+@njit(cache=True, error_model="numpy")
+def _elastic_rate(kinds, P, sidx, ridx, u, v):
+    """Static element forces at u plus rate forces (without Coulomb) at v."""
+    f = 0.0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        f += static_force(kinds[e], P[e, 0], P[e, 1], u)
+    for j in range(ridx.shape[0]):
+        e = ridx[j]
+        f += rate_force(kinds[e], P[e, 0], v)
+    return f
+
+
+@njit(cache=True, error_model="numpy")
+def _state_update(zk, z0, z1, z2, z3, z, u, du):
+    """Force of the state element after an increment du from (u, z); 0 without one."""
+    if zk == _JENKINS:
+        return jenkins_update(z0, z1, z2, z, du, 0.0)
+    if zk == _VALANIS:
+        return valanis_update(z0, z1, z2, z3, u, z, du)
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric,
+         u, v, z, h, pa, pb, pc):
+    """One classical RK4 step of length h; pa, pb, pc = p(t), p(t+h/2), p(t+h);
+    ffric = frozen Coulomb force. Returns (u, v, z) at t+h."""
+    hh = 0.5 * h
+    a1 = (pa - _elastic_rate(kinds, P, sidx, ridx, u, v) - z - ffric) * minv
+    u2 = u + hh * v
+    v2 = v + hh * a1
+    zs = _state_update(zk, z0, z1, z2, z3, z, u, u2 - u)
+    a2 = (pb - _elastic_rate(kinds, P, sidx, ridx, u2, v2) - zs - ffric) * minv
+    u3 = u + hh * v2
+    v3 = v + hh * a2
+    zs = _state_update(zk, z0, z1, z2, z3, z, u, u3 - u)
+    a3 = (pb - _elastic_rate(kinds, P, sidx, ridx, u3, v3) - zs - ffric) * minv
+    u4 = u + h * v3
+    v4 = v + h * a3
+    zs = _state_update(zk, z0, z1, z2, z3, z, u, u4 - u)
+    a4 = (pc - _elastic_rate(kinds, P, sidx, ridx, u4, v4) - zs - ffric) * minv
+    h6 = h / 6.0
+    un = u + h6 * (v + 2.0 * (v2 + v3) + v4)
+    vn = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+    zn = _state_update(zk, z0, z1, z2, z3, z, u, un - u)
+    return un, vn, zn
+
+
+@njit(cache=True, error_model="numpy")
+def _bad(u, v, ulim):
+    """0 if the state is acceptable, else the status code."""
+    a = abs(u)
+    if a <= ulim and a < _INF and abs(v) < _INF:
+        return 0
+    if a < _INF and abs(v) < _INF:
+        return STATUS_DIVERGED
+    return STATUS_NON_FINITE
+
+
+# --------------------------------------------------------------------------
+# one system
+# --------------------------------------------------------------------------
+
+# rows of the lane work array W[_NW, nl] (A1..A4 and V2..V4 must stay contiguous)
+(_U, _V, _Z, _UO, _VO, _US, _V2, _V3, _V4, _A1, _A2, _A3, _A4, _PA, _PB, _PC,
+ _MINV, _AMP, _F0, _HB, _H, _TS, _ULIM, _EV, _SMAX, _TMAX, _SMIN, _TMIN, _ALIVE,
+ _KS, _CV, _CQ, _ZN, _FF, _STK, _CS, _FX, _CST, _NW) = range(39)
+
+
+@njit(cache=True, error_model="numpy")
+def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, duration,
+               n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out, status, steps):
+    """nl = _L systems in lock step (same n_steps), SIMD over the systems.
+
+    idx: int64[_L] system indices, -1 = padding lane (kept at rest, discarded).
+    Each element loop is specialised by kind (the kind is a constant of the
+    inlined element law of elements.py) around a lane loop of run-time length
+    that LLVM vectorises. Every lane runs the same operations on its own data
+    (no cross-lane arithmetic, no FMA contraction), so a system's result does
+    not depend on its lane or on the other lanes. Written as one function on
+    purpose: array-passing helpers would put reference counting in the loop."""
+    nl = _L  # a compile-time constant: the rows of W are at constant offsets
+    i0 = idx[0]
+    n = n_steps[i0]
+    n_el = kinds.shape[0]
+    zk = kinds[iz] if iz >= 0 else -1
+    jz = iz if iz >= 0 else 0
+    Q = np.zeros((n_el, 4, nl))
+    W = np.zeros((_NW, nl))
+    tr = np.empty((nl, _NT))
+    for l in range(nl):
+        i = idx[l]
+        src = i if i >= 0 else i0
+        for e in range(n_el):
+            for c in range(4):
+                Q[e, c, l] = pars[src, e, c]
+        W[_MINV, l] = 1.0 / m[src]
+        W[_F0, l] = f_start[src]
+        W[_HB, l] = 0.5 * (f_end[src] - f_start[src]) / duration[src]
+        W[_H, l] = h[src]
+        W[_TS, l] = t_settle[src]
+        W[_ULIM, l] = _INF
+        tracker_init(tr, l)
+        if i >= 0:
+            W[_ALIVE, l] = 1.0
+            W[_AMP, l] = p_amp[i]
+            W[_ULIM, l] = u_limit[i]
+            W[_U, l] = u_init[i]
+            W[_V, l] = v_init[i]
+            W[_Z, l] = z_init[i] if iz >= 0 else 0.0
+            tracker_sample(tr, l, W[_TS, l], 0.0, W[_U, l])
+        W[_SMAX, l] = tr[l, 20]
+        W[_TMAX, l] = tr[l, 21]
+        W[_SMIN, l] = tr[l, 22]
+        W[_TMIN, l] = tr[l, 23]
+        W[_PA, l] = W[_AMP, l] * sin2pi(0.0)
+        if ic >= 0 and i >= 0:
+            stk, cs = _coulomb_start(kinds, pars[i], sidx, ridx, Q[ic, 0, l], W[_PA, l],
+                                     W[_U, l], W[_V, l], 0.0)
+            W[_STK, l] = 1.0 if stk else 0.0
+            W[_CS, l] = cs
+            W[_FF, l] = cs * Q[ic, 0, l]
+            W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, W[_U, l], 0.0) + 0.0
+    # SPRING, VISCOUS and QUADRATIC elements are evaluated inside the fused
+    # stage loops (their laws are linear in the parameter: several elements of
+    # a kind act as one with the summed parameter); the other static elements
+    # (CUBIC, ARCTAN, stops) get one lane loop each
+    oidx = np.empty(sidx.shape[0], np.int64)
+    no = 0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        if kinds[e] == _SPRING:
+            for l in range(nl):
+                W[_KS, l] += Q[e, 0, l]
+        else:
+            oidx[no] = e
+            no += 1
+    for j in range(ridx.shape[0]):
+        e = ridx[j]
+        row = _CV if kinds[e] == _VISCOUS else _CQ
+        for l in range(nl):
+            W[row, l] += Q[e, 0, l]
+    # the first of them is fused into the finish loop of each stage if it is
+    # a CUBIC or a stop (kind k1 of element e1; j0 = 1 then)
+    e1 = oidx[0] if no > 0 else 0
+    k1 = kinds[e1] if no > 0 else -1
+    if k1 != _CUBIC and k1 != _STOP_UP and k1 != _STOP_DOWN:
+        k1 = -1
+    j0 = 1 if k1 >= 0 else 0
+    # Jenkins with s = 0 in every lane: the exact return map (constant s)
+    exact = zk == _JENKINS
+    if exact:
+        for l in range(nl):
+            if Q[jz, 2, l] != 0.0:
+                exact = False
+    # rows of the current / previous state and of p(t) / p(t + h) (rotated)
+    cu, cv, ou, ov, cpa, cpc, cz, nz = _U, _V, _UO, _VO, _PA, _PC, _Z, _ZN
+    for k in range(n):
+        # excitation at t + h/2 and t + h (closed-form phase); stage 1 starts
+        for l in range(nl):
+            hl = W[_H, l]
+            tb = (k + 0.5) * hl
+            tc = (k + 1.0) * hl
+            W[_PB, l] = W[_AMP, l] * sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb))
+            W[cpc, l] = W[_AMP, l] * sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
+            W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
+        for s in range(4):
+            # stage s at (W[ru], W[rv]); W[ra] holds p - z_stage
+            ra = _A1 + s
+            ru = cu if s == 0 else _US
+            rv = cv if s == 0 else _V2 + s - 1
+            for j in range(j0, no):
+                e = oidx[j]
+                kd = kinds[e]
+                if kd == _CUBIC:
+                    for l in range(nl):
+                        W[ra, l] -= static_force(_CUBIC, Q[e, 0, l], Q[e, 1, l], W[ru, l])
+                elif kd == _STOP_UP:
+                    for l in range(nl):
+                        W[ra, l] -= static_force(_STOP_UP, Q[e, 0, l], Q[e, 1, l], W[ru, l])
+                elif kd == _STOP_DOWN:
+                    for l in range(nl):
+                        W[ra, l] -= static_force(_STOP_DOWN, Q[e, 0, l], Q[e, 1, l],
+                                                 W[ru, l])
+                else:
+                    for l in range(nl):
+                        W[ra, l] -= static_force(kd, Q[e, 0, l], Q[e, 1, l], W[ru, l])
+            # finish stage s: (first other element,) springs and rate forces, / m
+            if k1 == _CUBIC:
+                for l in range(nl):
+                    W[ra, l] = (W[ra, l] - static_force(_CUBIC, Q[e1, 0, l], Q[e1, 1, l],
+                                                        W[ru, l])
+                                - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+            elif k1 == _STOP_UP:
+                for l in range(nl):
+                    W[ra, l] = (W[ra, l] - static_force(_STOP_UP, Q[e1, 0, l], Q[e1, 1, l],
+                                                        W[ru, l])
+                                - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+            elif k1 == _STOP_DOWN:
+                for l in range(nl):
+                    W[ra, l] = (W[ra, l] - static_force(_STOP_DOWN, Q[e1, 0, l], Q[e1, 1, l],
+                                                        W[ru, l])
+                                - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+            else:
+                for l in range(nl):
+                    W[ra, l] = (W[ra, l] - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+            if s == 3:
+                break
+            # start stage s+1 at u + f h v_s, v + f h a_s; its force starts as
+            # p - z_stage, z_stage from the step-start state
+            frac = 1.0 if s == 2 else 0.5
+            rp = cpc if s == 2 else _PB
+            rn = _V2 + s
+            if zk == _JENKINS and exact:
+                for l in range(nl):     # s = 0 as a constant: the exact map, vectorised
+                    hf = frac * W[_H, l]
+                    us = W[cu, l] + hf * W[rv, l]
+                    W[_US, l] = us
+                    W[rn, l] = W[cv, l] + hf * W[ra, l]
+                    W[ra + 1, l] = W[rp, l] - jenkins_update(
+                        Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], us - W[cu, l], 0.0)
+            elif zk == _JENKINS:
+                for l in range(nl):
+                    hf = frac * W[_H, l]
+                    us = W[cu, l] + hf * W[rv, l]
+                    W[_US, l] = us
+                    W[rn, l] = W[cv, l] + hf * W[ra, l]
+                    W[ra + 1, l] = W[rp, l] - jenkins_update(
+                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], us - W[cu, l], 0.0)
+            elif zk == _VALANIS:
+                for l in range(nl):
+                    hf = frac * W[_H, l]
+                    us = W[cu, l] + hf * W[rv, l]
+                    W[_US, l] = us
+                    W[rn, l] = W[cv, l] + hf * W[ra, l]
+                    W[ra + 1, l] = W[rp, l] - valanis_update(
+                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cu, l],
+                        W[cz, l], us - W[cu, l])
+            else:
+                for l in range(nl):
+                    hf = frac * W[_H, l]
+                    W[_US, l] = W[cu, l] + hf * W[rv, l]
+                    W[rn, l] = W[cv, l] + hf * W[ra, l]
+                    W[ra + 1, l] = W[rp, l] - W[_FF, l]
+        # combine the step, check it, update the sample extremes, flag turns:
+        # several small branch-free loops, each touching few rows, so that
+        # each one vectorises (LLVM limits the run-time alias checks per loop)
+        for l in range(nl):
+            W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (
+                W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
+        for l in range(nl):
+            W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (
+                W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
+        # the new state went into the rows of the previous one: swap the roles
+        cu, ou = ou, cu
+        cv, ov = ov, cv
+        cpa, cpc = cpc, cpa
+        if ic >= 0:
+            # Coulomb lanes: the vectorised step above froze the friction at
+            # s Fc. Lanes that are stuck or whose velocity reached zero redo
+            # the step from its start with the scalar automaton (crossing,
+            # stick test, breakaway), which also registers their samples
+            for l in range(nl):
+                fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or
+                                               W[_CS, l] * W[cv, l] <= 0.0)
+                W[_FX, l] = 1.0 if fix else 0.0
+                if not fix:
+                    continue
+                i = idx[l]
+                fc = Q[ic, 0, l]
+                if W[_STK, l] != 0.0 and abs(W[cpa, l] - W[_CST, l]) <= fc:
+                    # stays stuck through the step: the automaton's own test with
+                    # p(t + h) and the held force (cached at the stick)
+                    W[cu, l] = W[ou, l]
+                    W[cv, l] = 0.0
+                    continue
+                tr[l, 20] = W[_SMAX, l]
+                tr[l, 21] = W[_TMAX, l]
+                tr[l, 22] = W[_SMIN, l]
+                tr[l, 23] = W[_TMIN, l]
+                un, vn, _, stk, cs, st = _coulomb_step(
+                    kinds, pars[i], sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, fc, W[_MINV, l],
+                    W[_AMP, l], W[_F0, l], W[_HB, l], k, W[_H, l], W[_TS, l], W[ou, l],
+                    W[ov, l], 0.0, W[_STK, l] != 0.0, W[_CS, l], W[_ULIM, l], tr, l)
+                W[_SMAX, l] = tr[l, 20]
+                W[_TMAX, l] = tr[l, 21]
+                W[_SMIN, l] = tr[l, 22]
+                W[_TMIN, l] = tr[l, 23]
+                W[cu, l] = un
+                W[cv, l] = vn
+                W[_STK, l] = 1.0 if stk else 0.0
+                W[_CS, l] = cs
+                W[_FF, l] = 0.0 if stk else cs * fc
+                if stk:
+                    W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, un, 0.0) + 0.0
+                # st != 0: the state (beyond u_limit or non-finite) is flagged below
+        nbad = 0
+        for l in range(nl):
+            ax = abs(W[cu, l])
+            ok = (ax <= W[_ULIM, l]) & (ax < _INF) & (abs(W[cv, l]) < _INF)
+            nbad += 0 if ok else 1
+        for l in range(nl):
+            t1 = (k + 1.0) * W[_H, l]
+            y = W[cu, l] if t1 >= W[_TS, l] else -_INF
+            W[_SMAX, l], W[_TMAX, l] = sample_update(W[_SMAX, l], W[_TMAX, l], y, t1)
+        for l in range(nl):
+            t1 = (k + 1.0) * W[_H, l]
+            y = -W[cu, l] if t1 >= W[_TS, l] else -_INF
+            W[_SMIN, l], W[_TMIN, l] = sample_update(W[_SMIN, l], W[_TMIN, l], y, t1)
+        nev = 0
+        for l in range(nl):
+            v = W[ov, l]
+            y = W[cv, l]
+            ev = ((k + 1.0) * W[_H, l] >= W[_TS, l]) & (W[_FX, l] == 0.0) & (
+                ((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
+            nev += 1 if ev else 0
+            W[_EV, l] = 1.0 if ev else 0.0
+        # commit the state element with the accepted increment (vectorised);
+        # across a turn of the motion the increment is then split at the
+        # turning point (the Hermite extremum of the step, as in the peak
+        # tracker) so that each part is monotone, as the return map and the
+        # Valanis update require
+        if zk == _JENKINS and exact:
+            for l in range(nl):
+                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l],
+                                          W[cu, l] - W[ou, l], 0.0)
+        elif zk == _JENKINS:
+            for l in range(nl):
+                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l],
+                                          W[cu, l] - W[ou, l], 0.0)
+        elif zk == _VALANIS:
+            for l in range(nl):
+                W[nz, l] = valanis_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l],
+                                          W[ou, l], W[cz, l], W[cu, l] - W[ou, l])
+        if zk >= 0:
+            for l in range(nl):
+                if W[ov, l] * W[cv, l] < 0.0:
+                    u0 = W[ou, l]
+                    _, um = hermite_extremum(W[_H, l], u0, W[ov, l], W[cu, l], W[cv, l])
+                    if zk == _JENKINS:
+                        zm = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l],
+                                            um - u0, 0.0)
+                        W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], zm,
+                                                  W[cu, l] - um, 0.0)
+                    else:
+                        zm = valanis_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l],
+                                            Q[jz, 3, l], u0, W[cz, l], um - u0)
+                        W[nz, l] = valanis_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l],
+                                                  Q[jz, 3, l], um, zm, W[cu, l] - um)
+            cz, nz = nz, cz
+        if nbad > 0:
+            for l in range(nl):
+                if W[_ALIVE, l] != 0.0:
+                    st = _bad(W[cu, l], W[cv, l], W[_ULIM, l])
+                    if st != 0:
+                        i = idx[l]
+                        status[i] = st
+                        steps[i] = k + 1
+                        W[_ALIVE, l] = 0.0
+                        W[_AMP, l] = 0.0
+                        W[_ULIM, l] = _INF
+                        W[cu, l] = 0.0
+                        W[cv, l] = 0.0
+                        W[cz, l] = 0.0
+                        W[_FF, l] = 0.0
+                        W[_STK, l] = 0.0
+                        W[cpa, l] = 0.0
+                        W[_EV, l] = 0.0
+        if nev > 0:
+            for l in range(nl):
+                if W[_EV, l] != 0.0 and W[_ALIVE, l] != 0.0:
+                    hl = W[_H, l]
+                    tracker_peak(tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l],
+                                 (k + 1.0) * hl, W[cu, l], W[cv, l])
+    for l in range(nl):
+        i = idx[l]
+        if i < 0:
+            continue
+        if W[_ALIVE, l] != 0.0:
+            status[i] = 0
+            steps[i] = n
+            tr[l, 20] = W[_SMAX, l]
+            tr[l, 21] = W[_TMAX, l]
+            tr[l, 22] = W[_SMIN, l]
+            tr[l, 23] = W[_TMIN, l]
+            a, b, c = tracker_result(tr, l)
+            out[i, 0] = a
+            out[i, 1] = b
+            out[i, 2] = c
+        else:
+            out[i, 0] = _NAN
+            out[i, 1] = _NAN
+            out[i, 2] = _NAN
+
+
+@njit(cache=True, error_model="numpy")
+def _breakaway(p_amp, f0, half_beta, level, sgn, ta, tc):
+    """Earliest t in (ta, tc] with sgn (p(t) - level) >= 0, given it is <= 0 at ta
+    and > 0 at tc (regula falsi, Illinois). Returns the bracket end on the
+    exceeded side."""
+    lo = ta
+    hi = tc
+    glo = sgn * (_excite(p_amp, f0, half_beta, lo) - level)
+    ghi = sgn * (_excite(p_amp, f0, half_beta, hi) - level)
+    side = 0
+    tol = 1e-14 * (tc - ta) + 1e-300
+    for _ in range(100):
+        if hi - lo <= tol:
+            break
+        den = ghi - glo
+        tm = hi - ghi * (hi - lo) / den if den > 0.0 else 0.5 * (lo + hi)
+        if not (tm > lo and tm < hi):
+            tm = 0.5 * (lo + hi)
+        gm = sgn * (_excite(p_amp, f0, half_beta, tm) - level)
+        if gm > 0.0:
+            hi = tm
+            ghi = gm
+            if side == 1:
+                glo *= 0.5
+            side = 1
+        else:
+            lo = tm
+            glo = gm
+            if side == -1:
+                ghi *= 0.5
+            side = -1
+    return hi
+
+
+@njit(cache=True, error_model="numpy")
+def _coulomb_start(kinds, P, sidx, ridx, fc, p0, u, v, z):
+    """Initial automaton state (stuck, s): the direction of v, or the stick test
+    |p(0) - f_static(u) - f_rate(0) - z| <= Fc when v = 0."""
+    if v > 0.0:
+        return False, 1.0
+    if v < 0.0:
+        return False, -1.0
+    force = p0 - _elastic_rate(kinds, P, sidx, ridx, u, 0.0) - z
+    if abs(force) <= fc:
+        return True, 0.0
+    return False, (1.0 if force > 0.0 else -1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc, minv, p_amp, f0, half_beta,
+                  n, h, t_settle, u, v, z, stuck, cs, ulim, tr, j):
+    """Step n (from t = n h to (n+1) h) of the stick/slip automaton (module
+    docstring) from (u, v, z, stuck, s); registers every sub-step in tracker
+    row j. Returns (u, v, z, stuck, s, status)."""
+    ta = n * h
+    tc = (n + 1.0) * h
+    p_ta = _excite(p_amp, f0, half_beta, ta)
+    pc = _excite(p_amp, f0, half_beta, tc)
+    nsub = 0
+    while True:
+        if stuck:
+            rest = _elastic_rate(kinds, P, sidx, ridx, u, 0.0) + z
+            force = pc - rest
+            if abs(force) <= fc or nsub >= _MAX_SUB:
+                tracker_step(tr, j, t_settle, ta, u, 0.0, tc, u, 0.0)
+                break
+            sb = 1.0 if force > 0.0 else -1.0
+            tb = _breakaway(p_amp, f0, half_beta, rest + sb * fc, sb, ta, tc)
+            if tb > ta:
+                tracker_step(tr, j, t_settle, ta, u, 0.0, tb, u, 0.0)
+            stuck = False
+            cs = sb
+            v = 0.0
+            ta = tb
+            p_ta = _excite(p_amp, f0, half_beta, ta)
+            nsub += 1
+        hs = tc - ta
+        if hs <= 0.0:
+            break
+        if nsub == 0:
+            pb = _excite(p_amp, f0, half_beta, (n + 0.5) * h)
+        else:
+            pb = _excite(p_amp, f0, half_beta, ta + 0.5 * hs)
+        ffric = cs * fc
+        un, vn, zn = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric,
+                          u, v, z, hs, p_ta, pb, pc)
+        st = _bad(un, vn, ulim)
+        if st != 0:
+            return un, vn, zn, stuck, cs, st
+        if cs * vn > 0.0 or nsub >= _MAX_SUB:
+            tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
+            u = un
+            v = vn
+            z = zn
+            break
+        # velocity reached zero inside the sub-step: locate the crossing
+        hx = hs
+        ux = un
+        zx = zn
+        if vn != 0.0:
+            hx = hs * v / (v - vn) if v != vn else hs
+            for _ in range(8):
+                pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
+                pcx = _excite(p_amp, f0, half_beta, ta + hx)
+                ux, vx, zx = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric,
+                                  u, v, z, hx, p_ta, pbx, pcx)
+                ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx) - zx - ffric) * minv
+                if vx == 0.0 or ax == 0.0:
+                    break
+                dh = -vx / ax
+                hn = hx + dh
+                if hn > hs:
+                    hn = hs
+                if hn < 0.0:
+                    hn = 0.0
+                if abs(hn - hx) <= 1e-13 * hs:
+                    break
+                hx = hn
+        tx = ta + hx
+        if tx > tc:
+            tx = tc
+        tracker_step(tr, j, t_settle, ta, u, v, tx, ux, 0.0)
+        u = ux
+        z = zx
+        v = 0.0
+        ta = tx
+        p_ta = _excite(p_amp, f0, half_beta, ta)
+        force = p_ta - _elastic_rate(kinds, P, sidx, ridx, u, 0.0) - z
+        if abs(force) <= fc:
+            stuck = True
+        else:
+            cs = 1.0 if force > 0.0 else -1.0
+        nsub += 1
+    return u, v, z, stuck, cs, 0
+
+
+@njit(cache=True, error_model="numpy")
+def _run_coulomb(kinds, P, sidx, ridx, iz, ic, m, p_amp, f0, f1, dur, n_steps, h, t_settle,
+                 u, v, z, ulim, tr):
+    """One system with a Coulomb element and a state element: the automaton
+    step by step, scalar. Returns (status, steps done)."""
+    zk = -1
+    z0 = z1 = z2 = z3 = 0.0
+    if iz >= 0:
+        zk = kinds[iz]
+        z0 = P[iz, 0]
+        z1 = P[iz, 1]
+        z2 = P[iz, 2]
+        z3 = P[iz, 3]
+    else:
+        z = 0.0
+    fc = P[ic, 0]
+    minv = 1.0 / m
+    half_beta = 0.5 * (f1 - f0) / dur
+    tracker_sample(tr, 0, t_settle, 0.0, u)
+    stuck, cs = _coulomb_start(kinds, P, sidx, ridx, fc, _excite(p_amp, f0, half_beta, 0.0),
+                               u, v, z)
+    for n in range(n_steps):
+        u, v, z, stuck, cs, st = _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc,
+                                               minv, p_amp, f0, half_beta, n, h, t_settle,
+                                               u, v, z, stuck, cs, ulim, tr, 0)
+        if st != 0:
+            return st, n + 1
+    return 0, n_steps
+
+
+@njit(cache=True, error_model="numpy")
+def _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
+              duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
+              status, steps):
+    if ic < 0 or iz < 0:
+        _run_lanes(groups[g], kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
+                   duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
+                   status, steps)
+        return
+    i = groups[g, 0]
+    tr = np.empty((1, _NT))
+    tracker_init(tr, 0)
+    st, ns = _run_coulomb(kinds, pars[i], sidx, ridx, iz, ic, m[i], p_amp[i], f_start[i],
+                          f_end[i], duration[i], n_steps[i], h[i], t_settle[i],
+                          u_init[i], v_init[i], z_init[i], u_limit[i], tr)
+    status[i] = st
+    steps[i] = ns
+    if st == 0:
+        a, b, c = tracker_result(tr, 0)
+        out[i, 0] = a
+        out[i, 1] = b
+        out[i, 2] = c
+    else:
+        out[i, 0] = _NAN
+        out[i, 1] = _NAN
+        out[i, 2] = _NAN
+
+
+@njit(cache=True, error_model="numpy")
+def _kernel_serial(groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
+                   duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
+                   status, steps):
+    for g in range(groups.shape[0]):
+        _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
+                  duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
+                  status, steps)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _kernel_parallel(groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
+                     duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
+                     status, steps):
+    for g in prange(groups.shape[0]):
+        _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
+                  duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
+                  status, steps)
+
+
+# --------------------------------------------------------------------------
+# cache guard: flush this module's cache when elements.py changes
+# --------------------------------------------------------------------------
+
+def _cached_dispatchers():
+    return [d for d in globals().values()
+            if isinstance(d, numba.core.registry.CPUDispatcher)
+            and d.py_func.__module__ == __name__
+            and getattr(getattr(d, "_cache", None), "_cache_path", None)]
+
+
+def _guard_cache(stamp_name="engine.elements-hash"):
+    """Flush this module's numba cache index if elements.py (compiled into
+    the kernels) or numba changed since the cache was written. Returns True
+    if it flushed. Never raises (read-only installs, races)."""
+    try:
+        with open(el.__file__, "rb") as fh:
+            digest = hashlib.sha256(fh.read() + numba.__version__.encode()).hexdigest()
+        disps = _cached_dispatchers()
+        if not disps:
+            return False
+        path = disps[0]._cache._cache_path
+        stamp = os.path.join(path, stamp_name)
+        old = None
+        if os.path.exists(stamp):
+            with open(stamp) as fh:
+                old = fh.read().strip()
+        if old == digest:
+            return False
+        for d in disps:
+            d._cache.flush()
+        os.makedirs(path, exist_ok=True)
+        tmp = f"{stamp}.{os.getpid()}.tmp"
+        with open(tmp, "w") as fh:
+            fh.write(digest)
+        os.replace(tmp, stamp)
+        return True
+    except Exception:  # noqa: BLE001 - the guard must never break an import
+        return False
+
+
+_guard_cache()
+
+
+# --------------------------------------------------------------------------
+# Python API
+# --------------------------------------------------------------------------
+
+@dataclass
+class SweepResult:
+    """Per-system results of ``run_sweeps`` (all float64[n_sys] unless noted).
+
+    u_max, u_min [m]: extremes after t_settle (peak-refined); u_amp =
+    0.5 (|u_max| + |u_min|); u_mean = 0.5 (u_max + u_min) [m]; f_res [Hz]:
+    excitation frequency at the largest |u| peak (envelope-refined); t_res [s]
+    its time; status int8 (0 ok, 1 diverged, 2 non-finite; NaN results when
+    != 0); n_steps int64: steps integrated (fewer than planned for a stopped
+    system); dt [s]: the step actually used (duration / planned steps).
+    """
+
+    u_max: np.ndarray
+    u_min: np.ndarray
+    u_amp: np.ndarray
+    u_mean: np.ndarray
+    f_res: np.ndarray
+    t_res: np.ndarray
+    status: np.ndarray
+    n_steps: np.ndarray
+    dt: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.u_amp.shape[0])
+
+
+def _vec(name, x, n, *, positive=False, nonneg=False, allow_inf=False):
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim > 1:
+        raise ValueError(f"{name} must be a scalar or a 1-D array of length {n}, "
+                         f"got shape {a.shape}")
+    if a.ndim == 1 and a.shape[0] != n:
+        raise ValueError(f"{name} must have length n_sys = {n}, got {a.shape[0]}")
+    # always a fresh writable C array: numba compiles one kernel per array
+    # type, and read-only inputs (broadcasts, views) would be another type
+    a = np.array(np.broadcast_to(a, (n,)), dtype=np.float64, order="C")
+    bad = np.isnan(a) if allow_inf else ~np.isfinite(a)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise ValueError(f"{name} must be finite, got {a[j]!r} for system {j}")
+    if positive and (a <= 0).any():
+        j = int(np.argmax(a <= 0))
+        raise ValueError(f"{name} must be > 0, got {a[j]!r} for system {j}")
+    if nonneg and (a < 0).any():
+        j = int(np.argmax(a < 0))
+        raise ValueError(f"{name} must be >= 0, got {a[j]!r} for system {j}")
+    return a
+
+
+def _structure(kinds):
+    k = np.asarray(kinds)
+    if k.ndim != 1 or k.shape[0] == 0:
+        raise ValueError(f"kinds must be a non-empty 1-D integer array, got shape {k.shape}")
+    if not np.issubdtype(k.dtype, np.integer):
+        raise ValueError(f"kinds must be integers (element codes), got dtype {k.dtype}")
+    k = np.array(k, dtype=np.int64, order="C")
+    known = set(el.KIND_NAMES)
+    for e, kind in enumerate(k):
+        if int(kind) not in known:
+            raise ValueError(f"kinds[{e}] = {int(kind)} is not an element code; "
+                             f"allowed: {sorted(known)}")
+    sidx = np.array([e for e, kd in enumerate(k) if kd in el.STATIC_KINDS], dtype=np.int64)
+    ridx = np.array([e for e, kd in enumerate(k) if kd in el.RATE_KINDS and kd != el.COULOMB],
+                    dtype=np.int64)
+    cidx = [e for e, kd in enumerate(k) if kd == el.COULOMB]
+    zidx = [e for e, kd in enumerate(k) if kd in el.STATE_KINDS]
+    if len(cidx) > 1:
+        raise ValueError(f"at most one COULOMB element per model, got {len(cidx)}")
+    if len(zidx) > 1:
+        raise ValueError(f"at most one state element (JENKINS or VALANIS) per model, "
+                         f"got {len(zidx)}")
+    return k, sidx, ridx, (zidx[0] if zidx else -1), (cidx[0] if cidx else -1)
+
+
+def _groups(n_steps):
+    """Lane groups: systems with equal n_steps, _L per group, -1 = padding."""
+    order = np.argsort(n_steps, kind="stable")
+    rows = []
+    j = 0
+    while j < order.shape[0]:
+        ns = n_steps[order[j]]
+        row = []
+        while j < order.shape[0] and n_steps[order[j]] == ns and len(row) < _L:
+            row.append(int(order[j]))
+            j += 1
+        rows.append(row + [-1] * (_L - len(row)))
+    return np.array(rows, dtype=np.int64).reshape(-1, _L)
+
+
+def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
+               u_init=None, v_init=None, z_init=None, u_limit=None, threads=None) -> SweepResult:
+    """Integrate a batch of swept-sine simulations (see the module docstring).
+
+    kinds: int64[n_el], one element structure for the batch; pars:
+    float64[n_sys, n_el, 4] (a float64[n_el, 4] is shared by all systems);
+    m [kg], p_amp [N], f_start, f_end [Hz], duration [s], dt [s] (maximum
+    step; the step used is duration / ceil(duration / dt)), t_settle [s]
+    (extraction starts there, 0 <= t_settle < duration), u_init [m], v_init
+    [m/s], z_init [N] (state element force; default zeros), u_limit [m]
+    (|u| beyond it => diverged; default inf): scalars or float64[n_sys].
+    threads: None or 1 = serial kernel; n > 1 = parallel kernel on n
+    threads (capped by numba's thread count). Raises ValueError on bad input.
+    """
+    k, sidx, ridx, iz, ic = _structure(kinds)
+    n_el = k.shape[0]
+    P = np.asarray(pars, dtype=np.float64)
+    if P.ndim == 2:
+        if P.shape != (n_el, 4):
+            raise ValueError(f"pars must have shape (n_sys, {n_el}, 4) or ({n_el}, 4), "
+                             f"got {P.shape}")
+        sizes = [np.size(x) for x in (m, p_amp, f_start, f_end, duration, dt, t_settle,
+                                       u_init, v_init, z_init, u_limit) if x is not None]
+        n = max(sizes) if sizes else 1
+        P = np.broadcast_to(P, (n, n_el, 4))
+    elif P.ndim != 3 or P.shape[1:] != (n_el, 4):
+        raise ValueError(f"pars must have shape (n_sys, {n_el}, 4) matching kinds "
+                         f"(n_el = {n_el}), got {P.shape}")
+    n = P.shape[0]
+    if n == 0:
+        raise ValueError("empty batch: pars has n_sys = 0")
+    P = np.array(P, dtype=np.float64, order="C")
+    if not np.isfinite(P).all():
+        j, e, c = (int(x[0]) for x in np.nonzero(~np.isfinite(P)))
+        raise ValueError(f"pars must be finite, got {P[j, e, c]!r} at system {j}, "
+                         f"element {e} ({el.KIND_NAMES[int(k[e])]}), parameter {c}")
+    m = _vec("m", m, n, positive=True)
+    p_amp = _vec("p_amp", p_amp, n)
+    f_start = _vec("f_start", f_start, n, positive=True)
+    f_end = _vec("f_end", f_end, n, positive=True)
+    duration = _vec("duration", duration, n, positive=True)
+    dt = _vec("dt", dt, n, positive=True)
+    t_settle = _vec("t_settle", t_settle, n, nonneg=True)
+    u_init = _vec("u_init", 0.0 if u_init is None else u_init, n)
+    v_init = _vec("v_init", 0.0 if v_init is None else v_init, n)
+    z_init = _vec("z_init", 0.0 if z_init is None else z_init, n)
+    u_limit = _vec("u_limit", _INF if u_limit is None else u_limit, n, positive=True,
+                   allow_inf=True)
+    if (dt > duration).any():
+        j = int(np.argmax(dt > duration))
+        raise ValueError(f"dt must be <= duration, got dt={dt[j]!r}, "
+                         f"duration={duration[j]!r} for system {j}")
+    if (t_settle >= duration).any():
+        j = int(np.argmax(t_settle >= duration))
+        raise ValueError(f"t_settle must be < duration, got t_settle={t_settle[j]!r}, "
+                         f"duration={duration[j]!r} for system {j}")
+    if ic >= 0 and (P[:, ic, 0] < 0).any():
+        raise ValueError("COULOMB friction force Fc (pars[:, e, 0]) must be >= 0")
+    if iz >= 0:
+        if k[iz] == el.JENKINS:
+            if (P[:, iz, 0] <= 0).any() or (P[:, iz, 1] <= 0).any():
+                raise ValueError("JENKINS needs k1 > 0 and Fs > 0 (pars[:, e, 0:2])")
+            if (np.abs(z_init) > P[:, iz, 1]).any():
+                j = int(np.argmax(np.abs(z_init) > P[:, iz, 1]))
+                raise ValueError(f"z_init must satisfy |z_init| <= Fs for the JENKINS "
+                                 f"element, got {z_init[j]!r} for system {j}")
+    elif (z_init != 0).any():
+        raise ValueError("z_init must be 0 for a model without a state element")
+    ratio = duration / dt
+    n_steps = np.ceil(ratio * (1.0 - 1e-12)).astype(np.int64)
+    n_steps = np.maximum(n_steps, 1)
+    if (n_steps > 2**40).any():
+        raise ValueError("duration / dt is too large (> 2**40 steps)")
+    h = duration / n_steps
+    out = np.empty((n, 3))
+    status = np.zeros(n, dtype=np.int8)
+    steps = np.zeros(n, dtype=np.int64)
+    if ic >= 0 and iz >= 0:   # Coulomb with a state element: scalar, one system per unit
+        groups = np.arange(n, dtype=np.int64).reshape(n, 1)
+    else:
+        groups = _groups(n_steps)
+    args = (groups, k, sidx, ridx, iz, ic, P, m, p_amp, f_start, f_end, duration, n_steps,
+            h, t_settle, u_init, v_init, z_init, u_limit, out, status, steps)
+    if threads is None:
+        threads = 1
+    if isinstance(threads, bool) or int(threads) != threads or threads < 1:
+        raise ValueError(f"threads must be None or an integer >= 1, got {threads!r}")
+    threads = int(threads)
+    if threads == 1 or groups.shape[0] == 1:
+        _kernel_serial(*args)
+    else:
+        old = numba.get_num_threads()
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        try:
+            _kernel_parallel(*args)
+        finally:
+            numba.set_num_threads(old)
+    u_max = out[:, 0].copy()
+    u_min = out[:, 1].copy()
+    t_res = out[:, 2].copy()
+    f_res = f_start + (f_end - f_start) * t_res / duration
+    return SweepResult(u_max=u_max, u_min=u_min,
+                       u_amp=0.5 * (np.abs(u_max) + np.abs(u_min)),
+                       u_mean=0.5 * (u_max + u_min), f_res=f_res, t_res=t_res,
+                       status=status, n_steps=steps, dt=h)
+
+
+def extract_series(t, u, v, f_of_t, t_settle=0.0) -> dict:
+    """The engine's extraction applied offline to a dense series.
+
+    t [s] strictly increasing, u [m], v [m/s] (same length >= 2); f_of_t: the
+    instantaneous excitation frequency, a callable f(t) [Hz] or an array over
+    t (then interpolated linearly). Returns a dict of floats with keys u_max,
+    u_min, u_amp, u_mean, f_res, t_res (same definitions as ``SweepResult``).
+    Accuracy needs samples dense enough for cubic Hermite interpolation
+    (>= 40 per period gives peaks to ~1e-6 relative).
+    """
+    t = np.array(t, dtype=np.float64, order="C")
+    u = np.array(u, dtype=np.float64, order="C")
+    v = np.array(v, dtype=np.float64, order="C")
+    if t.ndim != 1 or u.shape != t.shape or v.shape != t.shape or t.shape[0] < 2:
+        raise ValueError(f"t, u, v must be 1-D arrays of the same length >= 2, got shapes "
+                         f"{t.shape}, {u.shape}, {v.shape}")
+    if not (np.isfinite(t).all() and np.isfinite(u).all() and np.isfinite(v).all()):
+        raise ValueError("t, u, v must be finite")
+    if not (np.diff(t) > 0).all():
+        raise ValueError("t must be strictly increasing")
+    t_settle = float(t_settle)
+    if not t_settle <= t[-1]:
+        raise ValueError(f"t_settle = {t_settle!r} is after the last sample t = {t[-1]!r}")
+    u_max, u_min, t_res = _extract_kernel(t, u, v, t_settle)
+    if np.isnan(t_res):
+        f_res = math.nan
+    elif callable(f_of_t):
+        f_res = float(np.asarray(f_of_t(t_res), dtype=float))
+    else:
+        f = np.asarray(f_of_t, dtype=np.float64)
+        if f.shape != t.shape:
+            raise ValueError(f"f_of_t must be callable or an array like t, got shape {f.shape}")
+        f_res = float(np.interp(t_res, t, f))
+    return {"u_max": float(u_max), "u_min": float(u_min),
+            "u_amp": 0.5 * (abs(u_max) + abs(u_min)), "u_mean": 0.5 * (u_max + u_min),
+            "f_res": f_res, "t_res": float(t_res)}
