@@ -1,0 +1,53 @@
+# obsstudy: the quick study (CI and first tries; < 3 min with snakemake -j2).
+#   snakemake -j2 --configfile config/quick.yaml
+# Merged over config.yaml (Snakemake deep-merges --configfile over the
+# configfile directive): keys not given here keep the default study's values.
+# Same pipeline, every stage and artifact; 8 models, 3 grid points each.
+
+models:
+  - linear
+  - cubic_hardening
+  - cubic_softening
+  - quadratic_damping
+  - coulomb_friction
+  - elasto_slip
+  - clearance
+  - cubic_hardening+quadratic_damping
+
+grid:
+  combinations: stiffness       # the combination varies its stiffness part only
+  default:
+    c: [1.0]
+  models:
+    linear:            {c: [0.75, 1.0, 1.5]}
+    cubic_hardening:   {knl: [0.5, 1.0, 2.0]}
+    cubic_softening:   {knl: [0.5, 1.0, 1.5]}
+    quadratic_damping: {cnl: [0.5, 1.0, 2.0]}
+    coulomb_friction:  {Fc: [0.5, 1.0, 2.0]}
+    elasto_slip:       {Nf: [0.5, 1.0, 2.0]}
+    clearance:         {b: [0.5, 1.0, 2.0]}
+
+forces:
+  levels: 7
+
+methods: [hb, time]
+
+# faster sweeps than the default study: amplitudes within about 3 %, frequencies
+# within 0.5 % of converged sweeps
+sweep:
+  lag: 0.3
+  lag_rel: 0.002
+  points_per_cycle: 20
+  max_cycles: 20000
+
+chunk_size: {hb: 64, time: 3}
+
+features:
+  noise: [0.0, 0.02]
+  n_levels: [4, 7]
+  replicates: 1
+
+classifier:
+  candidates: [hgb, logreg]
+  folds: 3
+  hgb: {max_iter: 60}

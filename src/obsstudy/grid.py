@@ -1,0 +1,506 @@
+"""Study grid: from the study configuration to simulation batches.
+
+The study configuration (``config.yaml``, schema
+``workflow/schemas/config.schema.yaml``) names the models, a parameter grid
+per model, the force designs and the job size. This module turns it into
+the work of the simulation jobs and checks what a JSON schema cannot
+express (model ids, parameter names, parameter ranges of every grid point).
+
+Grid. For a model, the grid is the cartesian product of one list per varied
+parameter. A list of numbers is a list of *scale factors* of the model's
+default value; ``{values: [...]}`` gives absolute values [SI units]. The
+lists come from, in increasing precedence:
+
+1. ``grid.default`` (for the parameters the model has, e.g. ``c``);
+2. for a combination ``STIFFNESS+DAMPING`` without its own entry for a
+   parameter: the entries of its parts (``grid.combinations``: ``both``,
+   ``stiffness``, ``damping`` or ``none``); a damping part contributes only
+   the parameters it adds to the host (e.g. ``cnl``, ``Fc``, the slider's
+   ``Nf``), renamed as in the combination (elasto-slip ``k1`` -> ``k1_es``);
+3. ``grid.models.ID``.
+
+Grid points are numbered in product order (parameters in the model's
+definition order, first parameter slowest); ``chunk_size`` consecutive points
+form one simulation job. The ids are stable: the point index and the
+parameter hash (:func:`obsstudy.models.param_id`) depend only on the
+configuration.
+
+Forces. Each force design ``NAME: [lo, hi]`` gives ``forces.levels`` force
+amplitudes from ``lo * p_ref`` to ``hi * p_ref`` (log or linear spacing).
+``p_ref`` [N] is the harmonic-balance phase-resonance force that holds the
+model at its characteristic amplitude ``u_ref`` (``Model.u_ref``): computed
+once per model at its default parameters (``forces.reference: default``, the
+same absolute forces for every grid point, as on one test rig, so that the
+grid changes how nonlinear the response is), or per grid point
+(``reference: own``, every point in the same relative regime). Per-model
+ranges (``forces.models.ID.NAME``) override the global ones; a combination
+without its own entry takes its stiffness part's, else its damping part's.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import models as mdl
+from .errors import InputError
+
+METHODS = ("hb", "time")
+INHERIT = ("both", "stiffness", "damping", "none")
+
+
+class ConfigError(InputError):
+    """Invalid study configuration; the message names the key, the value and what is allowed."""
+
+
+# --------------------------------------------------------------------------
+# small helpers
+# --------------------------------------------------------------------------
+
+def model_ids(config: Mapping) -> list[str]:
+    """The study's model ids in configuration order ("all": ``models.ALL_IDS``)."""
+    ids = config.get("models", "all")
+    if ids == "all":
+        return list(mdl.ALL_IDS)
+    if isinstance(ids, str):
+        ids = [ids]
+    return list(dict.fromkeys(ids))
+
+
+def scaling(config: Mapping) -> mdl.HysteresisScaling:
+    """The hysteretic-element scaling of combinations (``config.scaling``)."""
+    return mdl.HysteresisScaling(**dict(config.get("scaling") or {}))
+
+
+def methods(config: Mapping) -> list[str]:
+    return list(config.get("methods", METHODS))
+
+
+def _allowed_ids() -> str:
+    return (f"{', '.join(mdl.SINGLE)} or STIFFNESS+DAMPING with STIFFNESS in "
+            f"{{{', '.join(mdl.STIFFNESS_IDS)}}} and DAMPING in {{{', '.join(mdl.DAMPING_IDS)}}}")
+
+
+def _suggest(word: str, choices: Sequence[str]) -> str:
+    close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def check_model_id(key: str, model_id: Any) -> str:
+    """Return ``model_id`` if it is a catalogue id, else raise ConfigError naming ``key``."""
+    if isinstance(model_id, str):
+        try:
+            mdl.definition(model_id)
+            return model_id
+        except mdl.ModelError:
+            pass
+    raise ConfigError(f"config key {key}: unknown model id {model_id!r}"
+                      f"{_suggest(model_id, mdl.ALL_IDS)}; allowed: {_allowed_ids()}")
+
+
+def _definition(config: Mapping, model_id: str) -> mdl.ModelDef:
+    return mdl.definition(model_id, scaling(config))
+
+
+def default_params(config: Mapping, model_id: str) -> dict[str, float]:
+    """Default parameter values of ``model_id`` under the configured scaling."""
+    return {p.name: p.default for p in _definition(config, model_id).params}
+
+
+def _entry(key: str, value: Any) -> tuple[str, tuple[float, ...]]:
+    """A grid entry as ('scale' | 'values', numbers)."""
+    if isinstance(value, Mapping):
+        kind, nums = next(iter(value.items())) if len(value) == 1 else (None, None)
+        if kind not in ("scale", "values"):
+            raise ConfigError(f"config key {key}: expected a list of scale factors, "
+                              f"{{scale: [...]}} or {{values: [...]}}, got {value!r}")
+        value = nums
+    else:
+        kind = "scale"
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not value:
+        raise ConfigError(f"config key {key}: expected a non-empty list of numbers, got {value!r}")
+    out = []
+    for x in value:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise ConfigError(f"config key {key}: grid values must be finite numbers, got {x!r}")
+        if kind == "scale" and x <= 0:
+            raise ConfigError(f"config key {key}: scale factors must be > 0, got {x!r}")
+        out.append(float(x))
+    if len(set(out)) != len(out):
+        raise ConfigError(f"config key {key}: repeated grid value in {value!r}")
+    return kind, tuple(out)
+
+
+def _combination_rename(config: Mapping, model_id: str) -> dict[str, str]:
+    """Damping-part parameter name -> name in the combination (its added parameters)."""
+    sid, did = model_id.split("+")
+    sdef, ddef = mdl.SINGLE[sid], mdl.SINGLE[did]
+    names = [p.name for p in _definition(config, model_id).params]
+    added = names[len(sdef.params):]
+    return dict(zip(ddef.extra, added))
+
+
+# --------------------------------------------------------------------------
+# grid
+# --------------------------------------------------------------------------
+
+def grid_sources(config: Mapping, model_id: str) -> dict[str, tuple[str, Any]]:
+    """Parameter -> (config key it came from, raw grid entry), in definition order."""
+    g = config.get("grid") or {}
+    d = _definition(config, model_id)
+    names = [p.name for p in d.params]
+    per_model = g.get("models") or {}
+    src: dict[str, tuple[str, Any]] = {}
+    for p, v in (g.get("default") or {}).items():
+        if p in names:
+            src[p] = (f"grid.default.{p}", v)
+    if d.family == "combination":
+        inherit = g.get("combinations", "both")
+        sid, did = model_id.split("+")
+        if inherit in ("both", "damping"):
+            rename = _combination_rename(config, model_id)
+            for p, v in (per_model.get(did) or {}).items():
+                if p in rename:
+                    src[rename[p]] = (f"grid.models.{did}.{p}", v)
+        if inherit in ("both", "stiffness"):
+            for p, v in (per_model.get(sid) or {}).items():
+                if p in names:
+                    src[p] = (f"grid.models.{sid}.{p}", v)
+    for p, v in (per_model.get(model_id) or {}).items():
+        src[p] = (f"grid.models.{model_id}.{p}", v)
+    return {p: src[p] for p in names if p in src} | {p: s for p, s in src.items() if p not in names}
+
+
+def grid_spec(config: Mapping, model_id: str) -> dict[str, tuple[str, tuple[float, ...]]]:
+    """Parameter -> ('scale' | 'values', numbers) of the model's grid."""
+    return {p: _entry(key, v) for p, (key, v) in grid_sources(config, model_id).items()}
+
+
+@dataclass(frozen=True)
+class GridPoint:
+    """One parameter set of a model's grid.
+
+    index: position in the model's grid (product order); coords: parameter ->
+    grid coordinate (scale factor, or the value for ``values`` entries);
+    params: the varied parameters' values [SI]; param_id: hash of the full
+    parameter set (``models.param_id``).
+    """
+
+    index: int
+    coords: dict
+    params: dict
+    param_id: str
+
+    @property
+    def coords_json(self) -> str:
+        return json.dumps(self.coords, sort_keys=True)
+
+
+def grid_points(config: Mapping, model_id: str) -> list[GridPoint]:
+    """All grid points of ``model_id`` (validated models), in product order."""
+    spec = grid_spec(config, model_id)
+    base = default_params(config, model_id)
+    sc = scaling(config)
+    names = list(spec)
+    axes = [spec[p][1] for p in names]
+    points = []
+    for i, combo in enumerate(itertools.product(*axes)):
+        coords = dict(zip(names, combo))
+        params = {p: (base[p] * x if spec[p][0] == "scale" else x) for p, x in coords.items()}
+        model = mdl.get_model(model_id, params, sc)
+        points.append(GridPoint(i, coords, params, model.param_id))
+    return points
+
+
+# --------------------------------------------------------------------------
+# forces
+# --------------------------------------------------------------------------
+
+def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
+    """Design name -> (lo, hi) multiples of p_ref for ``model_id``."""
+    f = config.get("forces") or {}
+    out = {k: (float(v[0]), float(v[1])) for k, v in (f.get("designs") or {}).items()}
+    per_model = f.get("models") or {}
+    chain = [model_id]
+    if "+" in model_id:
+        sid, did = model_id.split("+")
+        chain = [did, sid, model_id]
+    for mid in chain:
+        for k, v in (per_model.get(mid) or {}).items():
+            out[k] = (float(v[0]), float(v[1]))
+    return out
+
+
+def force_factors(config: Mapping, lo: float, hi: float) -> np.ndarray:
+    """The ``forces.levels`` multiples of p_ref from lo to hi (ascending)."""
+    f = config.get("forces") or {}
+    n = int(f.get("levels", 10))
+    if f.get("spacing", "log") == "linear":
+        return np.linspace(lo, hi, n)
+    return np.geomspace(lo, hi, n)
+
+
+def _hb_bias(config: Mapping) -> bool:
+    return bool((config.get("sweep") or {}).get("hb_bias", True))
+
+
+def reference_force(config: Mapping, model_id: str, params: Mapping[str, float] | None = None) -> float:
+    """p_ref [N]: HB phase-resonance force at the model's u_ref (``params``: None = defaults)."""
+    from . import hb
+
+    model = mdl.get_model(model_id, params, scaling(config))
+    pr = hb.phase_resonance(model, np.array([model.u_ref]), with_bias=_hb_bias(config))
+    p = float(np.asarray(pr["p_amp"])[0])
+    if not (math.isfinite(p) and p > 0):
+        raise ConfigError(f"model {model_id!r}: no phase resonance at u_ref = {model.u_ref:g} m "
+                          f"(p_ref = {p!r}); choose grid values where the model has a resonance")
+    return p
+
+
+@dataclass
+class ForceDesign:
+    """One force design of a batch: factors (n_levels,), p_ref (n_points,) [N],
+    p_amp (n_points, n_levels) [N]."""
+
+    name: str
+    lo: float
+    hi: float
+    factors: np.ndarray
+    p_ref: np.ndarray
+    p_amp: np.ndarray
+
+
+@dataclass
+class Batch:
+    """The work of one simulation job: one model, one method, one chunk of its grid."""
+
+    model_id: str
+    method: str
+    chunk: int
+    points: list[GridPoint]
+    designs: list[ForceDesign] = field(default_factory=list)
+
+    @property
+    def param_sets(self) -> list[dict]:
+        return [dict(p.params) for p in self.points]
+
+
+# --------------------------------------------------------------------------
+# jobs
+# --------------------------------------------------------------------------
+
+def chunk_size(config: Mapping, method: str) -> int:
+    cs = config.get("chunk_size", 8)
+    if isinstance(cs, Mapping):
+        cs = cs.get(method, 8)
+    return int(cs)
+
+
+def n_chunks(config: Mapping, model_id: str, method: str) -> int:
+    """Number of simulation jobs of ``model_id`` and ``method``."""
+    spec = grid_spec(config, model_id)
+    n = math.prod(len(v[1]) for v in spec.values()) if spec else 1
+    return max(1, math.ceil(n / chunk_size(config, method)))
+
+
+def jobs(config: Mapping) -> list[tuple[str, str, int]]:
+    """(model id, method, chunk) of every simulation job, in a stable order."""
+    return [(mid, meth, c) for mid in model_ids(config) for meth in methods(config)
+            for c in range(n_chunks(config, mid, meth))]
+
+
+def linearity_path(model_id: str, method: str, chunk: int, root: str = "results/linearity") -> str:
+    """Partition file of one simulation job (hive layout ``model=ID``)."""
+    return f"{root}/model={model_id}/{method}-chunk{chunk:03d}.parquet"
+
+
+def batch(config: Mapping, model_id: str, method: str, chunk: int) -> Batch:
+    """Grid points and force designs (p_amp arrays) of one simulation job."""
+    if method not in METHODS:
+        raise ConfigError(f"method {method!r}: allowed: {', '.join(METHODS)}")
+    pts = grid_points(config, model_id)
+    cs = chunk_size(config, method)
+    n = max(1, math.ceil(len(pts) / cs))
+    if not 0 <= chunk < n:
+        raise ConfigError(f"model {model_id!r}, method {method!r}: chunk {chunk} out of range 0..{n - 1}")
+    sel = pts[chunk * cs:(chunk + 1) * cs]
+    ref = (config.get("forces") or {}).get("reference", "default")
+    if ref == "default":
+        p0 = reference_force(config, model_id)
+        p_ref = np.full(len(sel), p0)
+    else:
+        p_ref = np.array([reference_force(config, model_id, p.params) for p in sel])
+    out = Batch(model_id, method, chunk, sel)
+    for name, (lo, hi) in designs(config, model_id).items():
+        fac = force_factors(config, lo, hi)
+        out.designs.append(ForceDesign(name, lo, hi, fac, p_ref, p_ref[:, None] * fac[None, :]))
+    return out
+
+
+def batches(config: Mapping, model_id: str, method: str) -> list[Batch]:
+    return [batch(config, model_id, method, c) for c in range(n_chunks(config, model_id, method))]
+
+
+def model_config(config: Mapping, model_id: str) -> dict:
+    """The part of the study configuration that determines ``model_id``'s simulations.
+
+    A valid study configuration by itself (models = [model_id], its grid and
+    force designs resolved): the grid functions give the same batches on it
+    as on ``config``. It leaves out ``methods`` (a job has one) and covers
+    both methods' chunk sizes. The workflow passes it to the grid job as
+    ``params``, so that a change elsewhere in the configuration does not
+    rerun the model's simulations.
+    """
+    spec = grid_spec(config, model_id)
+    f = config.get("forces") or {}
+    return {
+        "models": [model_id],
+        "scaling": dict(config.get("scaling") or {}),
+        "grid": {"combinations": "none", "default": {},
+                 "models": {model_id: {p: {k: list(v)} for p, (k, v) in spec.items()}}},
+        "forces": {"levels": int(f.get("levels", 10)), "spacing": f.get("spacing", "log"),
+                   "reference": f.get("reference", "default"),
+                   "designs": {k: list(v) for k, v in designs(config, model_id).items()},
+                   "models": {}},
+        "sweep": dict(config.get("sweep") or {}),
+        "chunk_size": {m: chunk_size(config, m) for m in METHODS},
+    }
+
+
+# --------------------------------------------------------------------------
+# validation (what the JSON schema cannot express)
+# --------------------------------------------------------------------------
+
+def _all_param_names(config: Mapping, ids: Sequence[str]) -> list[str]:
+    names: dict[str, None] = {}
+    for mid in ids:
+        for p in _definition(config, mid).params:
+            names[p.name] = None
+    return list(names)
+
+
+def validate_study(config: Mapping) -> None:
+    """Check model ids, grid parameters and values, force designs and settings.
+
+    Run after the JSON-schema validation (types, ranges, required keys).
+    Raises :class:`ConfigError` naming the config key, the bad value and the
+    allowed values; returns None if the study is valid.
+    """
+    m = config.get("models", "all")
+    if m != "all":
+        if isinstance(m, str) or not isinstance(m, Sequence) or not m:
+            raise ConfigError(f"config key models: expected 'all' or a non-empty list of model ids, got {m!r}")
+        for i, mid in enumerate(m):
+            check_model_id(f"models[{i}]", mid)
+    ids = model_ids(config)
+
+    try:
+        scaling(config)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"config key scaling: {e}") from None
+
+    g = config.get("grid") or {}
+    inherit = g.get("combinations", "both")
+    if inherit not in INHERIT:
+        raise ConfigError(f"config key grid.combinations: {inherit!r}; allowed: {', '.join(INHERIT)}")
+    known = _all_param_names(config, mdl.ALL_IDS)
+    for p, v in (g.get("default") or {}).items():
+        if p not in known:
+            raise ConfigError(f"config key grid.default: unknown parameter {p!r}"
+                              f"{_suggest(p, known)}; allowed: {', '.join(known)}")
+        _entry(f"grid.default.{p}", v)
+    for mid, entry in (g.get("models") or {}).items():
+        check_model_id(f"grid.models.{mid}", mid)
+        allowed = [p.name for p in _definition(config, mid).params]
+        if not isinstance(entry, Mapping) or not entry:
+            raise ConfigError(f"config key grid.models.{mid}: expected a non-empty mapping "
+                              f"parameter -> grid values, got {entry!r}; parameters: {', '.join(allowed)}")
+        for p, v in entry.items():
+            if p not in allowed:
+                raise ConfigError(f"config key grid.models.{mid}: unknown parameter {p!r}"
+                                  f"{_suggest(p, allowed)}; allowed: {', '.join(allowed)}")
+            _entry(f"grid.models.{mid}.{p}", v)
+
+    defaults_cache: dict[str, dict] = {}
+    for mid in ids:
+        src = grid_sources(config, mid)
+        base = defaults_cache.setdefault(mid, default_params(config, mid))
+        for p, (key, v) in src.items():
+            kind, _ = _entry(key, v)
+            if kind == "scale" and base[p] == 0:
+                raise ConfigError(f"config key {key}: scale factors of parameter {p!r} of model "
+                                  f"{mid!r} have no effect (its default is 0); use {{values: [...]}}")
+        try:
+            pts = grid_points(config, mid)
+        except mdl.ModelError as e:
+            keys = ", ".join(k for k, _ in src.values()) or "grid"
+            raise ConfigError(f"config key {keys}: a grid point of model {mid!r} is invalid: {e}") from None
+        seen: dict[str, int] = {}
+        for pt in pts:
+            if pt.param_id in seen:
+                raise ConfigError(f"grid of model {mid!r}: points {seen[pt.param_id]} and {pt.index} "
+                                  f"give the same parameter set {pt.params}")
+            seen[pt.param_id] = pt.index
+
+    f = config.get("forces") or {}
+    names = list((f.get("designs") or {}))
+    if not names:
+        raise ConfigError("config key forces.designs: at least one force design NAME: [lo, hi] is needed")
+
+    def _range(key, v):
+        if (isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) != 2
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
+            raise ConfigError(f"config key {key}: expected [lo, hi] multiples of p_ref, got {v!r}")
+        lo, hi = float(v[0]), float(v[1])
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ConfigError(f"config key {key}: need 0 < lo < hi (multiples of p_ref), got {list(v)!r}")
+
+    for k, v in (f.get("designs") or {}).items():
+        _range(f"forces.designs.{k}", v)
+    for mid, entry in (f.get("models") or {}).items():
+        check_model_id(f"forces.models.{mid}", mid)
+        for k, v in (entry or {}).items():
+            if k not in names:
+                raise ConfigError(f"config key forces.models.{mid}: unknown force design {k!r}"
+                                  f"{_suggest(k, names)}; allowed: {', '.join(names)}")
+            _range(f"forces.models.{mid}.{k}", v)
+
+    meths = methods(config)
+    for mth in meths:
+        if mth not in METHODS:
+            raise ConfigError(f"config key methods: unknown method {mth!r}; allowed: {', '.join(METHODS)}")
+
+    from .sweep import SweepError, SweepSettings
+    sw = dict(config.get("sweep") or {})
+    if "band" in sw and sw["band"] is not None:
+        sw["band"] = tuple(sw["band"])
+    try:
+        SweepSettings(**sw)
+    except TypeError as e:
+        fields = ", ".join(SweepSettings.__dataclass_fields__)
+        raise ConfigError(f"config key sweep: {e}; allowed: {fields}") from None
+    except SweepError as e:
+        raise ConfigError(f"config key sweep: {e}") from None
+
+    levels = int(f.get("levels", 10))
+    for n in (config.get("features") or {}).get("n_levels", []) or []:
+        if n > levels:
+            raise ConfigError(f"config key features.n_levels: {n} levels exceed forces.levels = {levels}")
+
+
+def sweep_settings(config: Mapping, threads: int | None = None):
+    """``SweepSettings`` from ``config.sweep`` (threads: engine threads of the job)."""
+    from .sweep import SweepSettings
+
+    sw = dict(config.get("sweep") or {})
+    if sw.get("band") is not None:
+        sw["band"] = tuple(sw["band"])
+    if threads is not None:
+        sw["threads"] = int(threads)
+    return SweepSettings(**sw)

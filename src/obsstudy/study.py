@@ -1,0 +1,390 @@
+"""The study's jobs: one function per workflow rule (``workflow/scripts/*.py``).
+
+Each ``run_*`` function is what one Snakemake job does: read its inputs,
+call the package (grid, simulate, features, classify, observability,
+plots) and write its outputs atomically. ``log`` (a path) receives the
+job's log messages, warnings and anything printed.
+
+Outputs (columns and units: docs/workflow.md):
+
+* ``results/grid/ID.json`` (:func:`run_grid`): the model's resolved grid,
+  force designs and reference forces;
+* ``results/linearity/model=ID/METHOD-chunkNNN.parquet``
+  (:func:`run_simulation_job`): linearity-plot rows (``obsstudy.io.COLUMNS``)
+  plus the grid coordinates :data:`GRID_COLUMNS`; the directory is one
+  hive-partitioned dataset (partition key ``model``);
+* ``results/features.parquet``, ``results/predictions.parquet``,
+  ``results/model/``, ``results/observability.{csv,md}``,
+  ``results/confusion/*.{csv,png}`` and the figures.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import grid
+
+log = logging.getLogger("obsstudy.study")
+
+#: grid columns added to the linearity rows: name -> (arrow type name, unit, meaning)
+GRID_COLUMNS: dict[str, tuple[str, str, str]] = {
+    "design": ("string", "", "force design name (config forces.designs)"),
+    "grid_point": ("int32", "", "index of the parameter set in the model's grid (product order)"),
+    "grid_coords": ("string", "", "grid coordinates, JSON {parameter: scale factor of the default "
+                                  "(or the value for {values: [...]} entries)}"),
+    "chunk": ("int32", "", "simulation job (chunk of the model's grid) that produced the row"),
+    "p_ref": ("float64", "N", "reference force: HB phase-resonance force at the model's u_ref"),
+    "force_factor": ("float64", "-", "p_amp / p_ref"),
+}
+
+#: label levels of the confusion matrices
+CONFUSION_LEVELS = ("model", "stiffness", "damping")
+
+
+# --------------------------------------------------------------------------
+# job plumbing
+# --------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def job_log(path: str | os.PathLike | None) -> Iterator[None]:
+    """Send logging, warnings, stdout and stderr of a job to ``path`` (None: leave as is)."""
+    if path is None:
+        yield
+        return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a", buffering=1) as fh:
+        handler = logging.StreamHandler(fh)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        root = logging.getLogger()
+        old_level = root.level
+        root.addHandler(handler)
+        root.setLevel(logging.INFO)
+        logging.captureWarnings(True)
+        t0 = time.perf_counter()
+        try:
+            with contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh):
+                yield
+        except BaseException:
+            log.exception("job failed after %.1f s", time.perf_counter() - t0)
+            raise
+        else:
+            log.info("done in %.1f s", time.perf_counter() - t0)
+        finally:
+            logging.captureWarnings(False)
+            root.removeHandler(handler)
+            root.setLevel(old_level)
+
+
+def _load_config(config: Mapping | str | os.PathLike) -> dict:
+    if isinstance(config, Mapping):
+        return dict(config)
+    with open(config) as fh:
+        data = json.load(fh)
+    return data["config"] if "config" in data else data
+
+
+def _jsonable(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(type(x))
+
+
+def _write_text(path, text: str) -> None:
+    from .io import atomic_path
+
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(text)
+
+
+# --------------------------------------------------------------------------
+# grid and simulation
+# --------------------------------------------------------------------------
+
+#: one model per compiled engine kernel family (smooth elements, Coulomb, hysteretic state)
+WARMUP_MODELS = ("linear", "coulomb_friction", "elasto_slip")
+
+
+def run_warmup(out_path, *, log_path=None) -> None:
+    """Compile (or load from numba's cache) the HB and engine kernels once.
+
+    Runs a tiny simulation of each of ``WARMUP_MODELS`` by both methods, so
+    that the simulation jobs that start in parallel load the compiled
+    kernels instead of each compiling them. Writes the timings as JSON.
+    """
+    from . import __version__
+    from .simulate import simulate_batch
+    from .sweep import SweepSettings
+
+    with job_log(log_path):
+        settings = SweepSettings(duration=0.5, band=(1.0, 2.0))
+        times = {}
+        for mid in WARMUP_MODELS:
+            t0 = time.perf_counter()
+            for method in ("hb", "time"):
+                simulate_batch(mid, [{}], np.array([1.0]), method, settings=settings)
+            times[mid] = round(time.perf_counter() - t0, 3)
+            log.info("warm-up %s: %.1f s", mid, times[mid])
+        _write_text(out_path, json.dumps({"obsstudy_version": __version__, "seconds": times},
+                                         indent=1, sort_keys=True) + "\n")
+
+
+def grid_table(config: Mapping, model_id: str) -> dict:
+    """The resolved grid of one model: config, points, designs with p_ref and forces."""
+    mc = grid.model_config(config, model_id)
+    points = grid.grid_points(mc, model_id)
+    ref = mc["forces"]["reference"]
+    p_def = grid.reference_force(mc, model_id) if ref == "default" else None
+    out_points = []
+    for p in points:
+        p_ref = p_def if p_def is not None else grid.reference_force(mc, model_id, p.params)
+        out_points.append({"grid_point": p.index, "param_id": p.param_id, "coords": p.coords,
+                           "params": p.params, "p_ref": p_ref})
+    designs = {name: {"lo": lo, "hi": hi, "factors": grid.force_factors(mc, lo, hi).tolist()}
+               for name, (lo, hi) in grid.designs(mc, model_id).items()}
+    chunks = {m: grid.n_chunks(mc, model_id, m) for m in grid.methods(mc)}
+    return {"model": model_id, "config": mc, "points": out_points, "designs": designs,
+            "chunks": chunks}
+
+
+def run_grid(config: Mapping, model_id: str, out_path, *, log_path=None) -> None:
+    """Write ``results/grid/ID.json`` (:func:`grid_table`)."""
+    with job_log(log_path):
+        table = grid_table(config, model_id)
+        log.info("model %s: %d grid points, designs %s, jobs %s", model_id,
+                 len(table["points"]), list(table["designs"]), table["chunks"])
+        _write_text(out_path, json.dumps(table, indent=1, sort_keys=True, default=_jsonable) + "\n")
+
+
+def simulate_job(config: Mapping, model_id: str, method: str, chunk: int,
+                 threads: int | None = None) -> pd.DataFrame:
+    """Linearity rows of one simulation job (all designs, levels and sweeps of a chunk)."""
+    from .simulate import simulate_batch
+
+    b = grid.batch(config, model_id, method, chunk)
+    settings = grid.sweep_settings(config, threads)
+    sc = grid.scaling(config)
+    frames = []
+    for d in b.designs:
+        t0 = time.perf_counter()
+        df = simulate_batch(model_id, b.param_sets, d.p_amp, method, settings=settings, scaling=sc)
+        log.info("%s %s chunk %d design %s: %d points x %d levels -> %d rows in %.1f s",
+                 model_id, method, chunk, d.name, len(b.points), d.factors.size, len(df),
+                 time.perf_counter() - t0)
+        row_of = {p.param_id: i for i, p in enumerate(b.points)}
+        ii = np.array([row_of[pid] for pid in df["param_id"]], dtype=np.int64)
+        pts = [b.points[i] for i in ii]
+        lev = df["level"].to_numpy(np.int64)
+        df["design"] = pd.Series([d.name] * len(df), dtype=object)
+        df["grid_point"] = np.array([p.index for p in pts], dtype=np.int32)
+        df["grid_coords"] = pd.Series([p.coords_json for p in pts], dtype=object)
+        df["chunk"] = np.int32(chunk)
+        df["p_ref"] = d.p_ref[ii]
+        df["force_factor"] = d.factors[lev]
+        frames.append(df)
+    out = pd.concat(frames, ignore_index=True)
+    out["chunk"] = out["chunk"].astype(np.int32)
+    return out
+
+
+#: the hive partition key of the linearity dataset (stored in the path, not in the files)
+PARTITION_KEY = "model"
+
+
+def run_simulation_job(config: Mapping | str | os.PathLike, model_id: str, method: str, chunk: int,
+                       out_path, *, log_path=None, threads: int | None = None) -> None:
+    """One simulation job -> ``results/linearity/model=ID/METHOD-chunkNNN.parquet``.
+
+    ``config``: the study configuration, its :func:`obsstudy.grid.model_config`
+    part, or the path of the model's grid file (``results/grid/ID.json``).
+    """
+    from .io import config_hash, write_parquet
+
+    with job_log(log_path):
+        cfg = _load_config(config)
+        df = simulate_job(cfg, model_id, method, int(chunk), threads)
+        bad = df["status"] != "ok"
+        log.info("%d rows, %d flagged: %s", len(df), int(bad.sum()),
+                 df.loc[bad, "status"].value_counts().to_dict())
+        mc = grid.model_config(cfg, model_id)
+        meta = {"model": model_id, "method": method, "chunk": str(int(chunk)),
+                "study_config": json.dumps(mc, sort_keys=True), "config_hash": config_hash(mc)}
+        # the model id is the hive partition (directory model=ID): not stored in
+        # the file, so that every reader sees one 'model' column
+        df = df.drop(columns=[PARTITION_KEY])
+        write_parquet(df, out_path, metadata=meta,
+                      extra_docs={k: (u, d) for k, (_, u, d) in GRID_COLUMNS.items()})
+
+
+def partition_model(path: str | os.PathLike) -> str:
+    """Model id of a linearity partition file from its ``model=ID`` directory."""
+    parent = Path(path).parent.name
+    key, sep, value = parent.partition("=")
+    if key != PARTITION_KEY or not sep:
+        raise ValueError(f"{path}: not in a '{PARTITION_KEY}=ID' partition directory")
+    return value
+
+
+def read_linearity(paths: Iterable[str | os.PathLike]) -> pd.DataFrame:
+    """The linearity rows of the given partition files as one DataFrame.
+
+    Reads exactly these files (not the whole directory, which may hold
+    partitions of another configuration) and restores the ``model`` column
+    from the partition directory, in first position as in ``io.COLUMNS``.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for p in paths:
+        t = pq.read_table(p)
+        mid = partition_model(p)
+        if PARTITION_KEY in t.column_names:
+            t = t.drop([PARTITION_KEY])
+        tables.append(t.add_column(0, PARTITION_KEY, pa.array([mid] * t.num_rows, pa.string())))
+    if not tables:
+        raise ValueError("no linearity files")
+    return pa.concat_tables(tables, promote_options="default").to_pandas()
+
+
+# --------------------------------------------------------------------------
+# features and classifier
+# --------------------------------------------------------------------------
+
+def run_features(cfg_features: Mapping, seed: int, linearity_paths: Sequence, out_path, *,
+                 log_path=None) -> None:
+    """``results/features.parquet``: one row per curve, noise level, n_levels, replicate."""
+    from . import features
+    from .io import write_parquet
+
+    with job_log(log_path):
+        lin = read_linearity(linearity_paths)
+        log.info("%d linearity rows from %d files", len(lin), len(linearity_paths))
+        feats = features.build_features(lin, dict(cfg_features), int(seed))
+        log.info("%d feature rows (%d usable)", len(feats), len(features.usable(feats)))
+        write_parquet(feats, out_path, metadata={"features_config": json.dumps(cfg_features, sort_keys=True),
+                                                  "seed": str(seed)})
+
+
+def run_classify(cfg_classifier: Mapping, seed: int, features_path, predictions_path, model_dir, *,
+                 log_path=None) -> None:
+    """``results/predictions.parquet`` and the trained classifier in ``results/model/``."""
+    from . import classify
+    from .io import write_parquet
+
+    with job_log(log_path):
+        feats = pd.read_parquet(features_path)
+        pred, bundle = classify.fit_evaluate(feats, dict(cfg_classifier), int(seed))
+        log.info("%d predictions", len(pred))
+        write_parquet(pred, predictions_path,
+                      metadata={"classifier_config": json.dumps(cfg_classifier, sort_keys=True),
+                                "seed": str(seed)})
+        classify.save_model(bundle, model_dir)
+
+
+# --------------------------------------------------------------------------
+# observability, confusion matrices, figures
+# --------------------------------------------------------------------------
+
+def noise_tag(x: float) -> str:
+    return f"{float(x):g}"
+
+
+def confusion_files(out_dir: str, methods: Sequence[str], noise: Sequence[float], ext: str) -> list[str]:
+    """Paths of the confusion matrices: ``{out_dir}/{level}-{method}-noise{noise}.{ext}``."""
+    return [f"{out_dir}/{lv}-{m}-noise{noise_tag(s)}.{ext}"
+            for lv in CONFUSION_LEVELS for m in methods for s in noise]
+
+
+TREND_BY = {"noise": "noise", "levels": "n_levels"}
+
+
+def trend_path(x: str) -> str:
+    """Trend table of the observability against ``x`` ('noise' or 'levels')."""
+    return f"results/observability_vs_{x}.csv"
+
+
+def run_observability(cfg_verdict: Mapping, predictions_path, paper_csv, out_csv, out_md,
+                      trend_csv: Mapping[str, str], *, log_path=None) -> None:
+    """``results/observability.{csv,md}`` (reference condition, per method and model)
+    and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``)."""
+    from . import observability
+    from .io import atomic_path
+
+    with job_log(log_path):
+        pred = pd.read_parquet(predictions_path)
+        cfg = dict(cfg_verdict)
+        cond = observability.reference_condition(pred, cfg)
+        log.info("reference condition %s", cond)
+        table = observability.build_table(pred, paper_csv, cfg)
+        trends = {}
+        for x, path in trend_csv.items():
+            by = TREND_BY[x]
+            trends[by] = observability.trend_table(pred, cfg, by=by)
+            with atomic_path(path) as tmp:
+                trends[by].to_csv(tmp, index=False)
+        observability.write_table(table, out_csv, out_md, trends)
+        log.info("observability table: %d rows", len(table))
+
+
+def run_confusion(cfg_verdict: Mapping, methods: Sequence[str], noise: Sequence[float],
+                  predictions_path, out_csv: Sequence[str], out_png: Sequence[str], *,
+                  log_path=None) -> None:
+    """Row-normalised confusion matrices per label level, method and noise level,
+    at the reference number of levels and design of the observability table."""
+    from . import observability, plots
+    from .io import atomic_path
+
+    with job_log(log_path):
+        pred = pd.read_parquet(predictions_path)
+        cond = observability.reference_condition(pred, dict(cfg_verdict))
+        for key in ("n_levels", "design"):
+            v = cond.get(key, "all")
+            if key in pred and not (isinstance(v, str) and v == "all"):
+                pred = pred[pred[key].astype(type(v)) == v]
+        want_csv = confusion_files(os.path.dirname(out_csv[0]), methods, noise, "csv")
+        want_png = confusion_files(os.path.dirname(out_png[0]), methods, noise, "png")
+        if sorted(map(str, out_csv)) != sorted(want_csv) or sorted(map(str, out_png)) != sorted(want_png):
+            raise ValueError("confusion outputs do not match obsstudy.study.confusion_files")
+        k = 0
+        for lv in CONFUSION_LEVELS:
+            for m in methods:
+                for s in noise:
+                    cm = observability.confusion(pred, lv, method=m, noise=float(s))
+                    with atomic_path(want_csv[k]) as tmp:
+                        cm.to_csv(tmp)
+                    n = int(((pred["method"] == m) & np.isclose(pred["noise"], float(s))).sum())
+                    title = (f"{lv} labels, method {m}, noise {noise_tag(s)}, "
+                             f"{cond.get('n_levels')} levels ({n} curves)")
+                    plots.confusion_figure(cm, want_png[k], title)
+                    k += 1
+        log.info("%d confusion matrices at %s", k, cond)
+
+
+def run_linearity_figure(model_id: str, linearity_paths: Sequence, out_png, *, log_path=None) -> None:
+    """``results/figures/linearity/ID.png``: the paper-style two-panel linearity plot."""
+    from . import plots
+
+    with job_log(log_path):
+        df = read_linearity(linearity_paths)
+        plots.linearity_figure(df, model_id, out_png)
+
+
+def run_trend_figure(table_csv, x: str, out_png, *, log_path=None) -> None:
+    """``results/figures/observability_vs_{noise,levels}.png`` from a trend table
+    (``x``: its column, 'noise' or 'n_levels')."""
+    from . import plots
+
+    with job_log(log_path):
+        table = pd.read_csv(table_csv)
+        plots.observability_trend(table, out_png, x)

@@ -1,0 +1,113 @@
+# Observability table, confusion matrices and figures (all in the report).
+
+
+rule observability:
+    input:
+        predictions="results/predictions.parquet",
+        paper=config["paper_table"],
+    output:
+        csv=report(
+            "results/observability.csv",
+            caption="../report/observability.rst",
+            category="Observability",
+            labels={"table": "observability (reference condition)"},
+        ),
+        md="results/observability.md",
+        noise=report(
+            study.trend_path("noise"),
+            caption="../report/trend_table.rst",
+            category="Observability",
+            labels={"table": "observability vs noise"},
+        ),
+        levels=report(
+            study.trend_path("levels"),
+            caption="../report/trend_table.rst",
+            category="Observability",
+            labels={"table": "observability vs number of levels"},
+        ),
+    log:
+        "results/logs/observability.log",
+    params:
+        verdict=config["verdict"],
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    conda:
+        "../envs/obsstudy.yaml"
+    script:
+        "../scripts/observability.py"
+
+
+rule confusion:
+    input:
+        predictions="results/predictions.parquet",
+    output:
+        csv=confusion_files("csv"),
+        png=report(
+            confusion_files("png"),
+            caption="../report/confusion.rst",
+            category="Confusion matrices",
+        ),
+    log:
+        "results/logs/confusion.log",
+    params:
+        verdict=config["verdict"],
+        methods=METHODS,
+        noise=NOISE,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
+    conda:
+        "../envs/obsstudy.yaml"
+    script:
+        "../scripts/confusion.py"
+
+
+rule linearity_figure:
+    input:
+        linearity=model_linearity_files,
+    output:
+        report(
+            "results/figures/linearity/{model}.png",
+            caption="../report/linearity.rst",
+            category="Linearity plots",
+            labels={"model": "{model}"},
+        ),
+    log:
+        "results/logs/figures/linearity/{model}.log",
+    params:
+        methods=METHODS,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/obsstudy.yaml"
+    script:
+        "../scripts/linearity_figure.py"
+
+
+rule trend_figure:
+    input:
+        table="results/observability_vs_{x}.csv",
+    output:
+        report(
+            "results/figures/observability_vs_{x}.png",
+            caption="../report/trend.rst",
+            category="Observability",
+            labels={"figure": "observability vs {x}"},
+        ),
+    log:
+        "results/logs/figures/observability_vs_{x}.log",
+    params:
+        column=lambda wildcards: {"noise": "noise", "levels": "n_levels"}[wildcards.x],
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/obsstudy.yaml"
+    script:
+        "../scripts/trend_figure.py"

@@ -1,0 +1,297 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: obsstudy study configuration
+description: >
+  The study definition (config.yaml, config/quick.yaml). Snakemake's validate
+  checks this schema and fills in defaults; obsstudy.grid.validate_study then
+  checks what a schema cannot express (model ids, parameter names and ranges
+  of every grid point, force-design names). Units: SI; force designs are
+  multiples of the reference force p_ref (see docs/workflow.md).
+type: object
+additionalProperties: false
+
+$defs:
+  positive:
+    type: number
+    exclusiveMinimum: 0
+  nonneg:
+    type: number
+    minimum: 0
+  grid_entry:
+    description: >
+      Scale factors of the model's default value (a list), or absolute values
+      ({values: [...]}, SI units), or {scale: [...]}.
+    oneOf:
+      - type: array
+        minItems: 1
+        uniqueItems: true
+        items: {$ref: "#/$defs/positive"}
+      - type: object
+        additionalProperties: false
+        required: [scale]
+        properties:
+          scale:
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {$ref: "#/$defs/positive"}
+      - type: object
+        additionalProperties: false
+        required: [values]
+        properties:
+          values:
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: number}
+  param_grid:
+    description: parameter name -> grid entry (cartesian product over parameters)
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/grid_entry"}
+  force_range:
+    description: "[lo, hi] multiples of p_ref, 0 < lo < hi"
+    type: array
+    minItems: 2
+    maxItems: 2
+    items: {$ref: "#/$defs/positive"}
+  design_set:
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/force_range"}
+  model_id:
+    type: string
+    pattern: "^[a-z][a-z0-9_]*(\\+[a-z][a-z0-9_]*)?$"
+
+properties:
+  models:
+    description: model ids of the study, or "all" (linear, 15 single nonlinearities, 44 combinations)
+    default: all
+    oneOf:
+      - const: all
+      - type: array
+        minItems: 1
+        uniqueItems: true
+        items: {$ref: "#/$defs/model_id"}
+
+  scaling:
+    description: hysteretic elements in combinations, relative to the host (models.HysteresisScaling)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      jenkins_stiffness_ratio: {$ref: "#/$defs/positive", default: 0.8}
+      valanis_E0_ratio: {$ref: "#/$defs/positive", default: 3.6666666666666665}
+      valanis_Et_ratio: {$ref: "#/$defs/positive", default: 0.23333333333333334}
+      slip_ratio: {$ref: "#/$defs/positive", default: 0.5}
+
+  grid:
+    description: parameter grid per model (see docs/workflow.md, "Grid")
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      combinations:
+        description: which part's grid a combination inherits (its own entries take precedence)
+        enum: [both, stiffness, damping, none]
+        default: both
+      default:
+        description: grid applied to every model that has the parameter (e.g. c)
+        type: object
+        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
+        additionalProperties: {$ref: "#/$defs/grid_entry"}
+        default: {}
+      models:
+        description: model id -> parameter grid
+        type: object
+        propertyNames: {$ref: "#/$defs/model_id"}
+        additionalProperties: {$ref: "#/$defs/param_grid"}
+        default: {}
+
+  forces:
+    description: excitation design; levels per design, designs as multiples of p_ref
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      levels:
+        description: force levels per design (level 0 = smallest)
+        type: integer
+        minimum: 3
+        maximum: 100
+        default: 10
+      spacing: {enum: [log, linear], default: log}
+      reference:
+        description: >
+          default: p_ref of the model at its default parameters (the same forces
+          for every grid point); own: p_ref of each grid point
+        enum: [default, own]
+        default: default
+      designs:
+        $ref: "#/$defs/design_set"
+        default: {low: [0.05, 1.0], high: [0.25, 5.0]}
+      models:
+        description: "model id -> {design: [lo, hi]}, overriding forces.designs"
+        type: object
+        propertyNames: {$ref: "#/$defs/model_id"}
+        additionalProperties: {$ref: "#/$defs/design_set"}
+        default: {}
+
+  methods:
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items: {enum: [hb, time]}
+    default: [hb, time]
+
+  sweep:
+    description: swept-sine design (obsstudy.sweep.SweepSettings; engine threads come from the job)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      points_per_cycle: {type: number, minimum: 8}
+      lag: {$ref: "#/$defs/positive"}
+      lag_rel: {$ref: "#/$defs/positive"}
+      margin_bandwidths: {$ref: "#/$defs/positive"}
+      margin_min: {type: number, minimum: 0, exclusiveMaximum: 1}
+      band_ratio: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      settle_tau: {$ref: "#/$defs/positive"}
+      max_cycles: {$ref: "#/$defs/positive"}
+      band:
+        oneOf:
+          - type: "null"
+          - type: array
+            minItems: 2
+            maxItems: 2
+            items: {$ref: "#/$defs/positive"}
+      duration:
+        oneOf:
+          - type: "null"
+          - $ref: "#/$defs/positive"
+      zeta_floor: {$ref: "#/$defs/positive"}
+      jump_u_tol: {$ref: "#/$defs/positive"}
+      jump_f_tol: {$ref: "#/$defs/positive"}
+      hb_bias: {type: boolean}
+      u_limit_factor: {$ref: "#/$defs/positive"}
+
+  chunk_size:
+    description: parameter sets per simulation job (one number, or per method)
+    default: {hb: 64, time: 8}
+    oneOf:
+      - type: integer
+        minimum: 1
+      - type: object
+        additionalProperties: false
+        minProperties: 1
+        properties:
+          hb: {type: integer, minimum: 1}
+          time: {type: integer, minimum: 1}
+
+  features:
+    description: measurement model of the features (obsstudy.features.build_features)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      noise:
+        description: relative standard deviations of the measured force and amplitude
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {$ref: "#/$defs/nonneg"}
+        default: [0.0, 0.01, 0.03]
+      freq_noise_ratio:
+        description: frequency noise as a fraction of the amplitude noise
+        $ref: "#/$defs/nonneg"
+        default: 0.1
+      n_levels:
+        description: numbers of force levels the classifier sees (each <= forces.levels)
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 3}
+        default: [4, 7, 10]
+      replicates:
+        description: noise draws per curve and noise level
+        type: integer
+        minimum: 1
+        default: 1
+
+  classifier:
+    description: classifier candidates and cross-validation (obsstudy.classify.fit_evaluate)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      candidates:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [hgb, logreg, extra_trees]}
+        default: [hgb, logreg]
+      folds: {type: integer, minimum: 2, default: 5}
+      max_train_rows: {type: integer, minimum: 100, default: 60000}
+      hgb:
+        type: object
+        additionalProperties: false
+        properties:
+          max_iter: {type: integer, minimum: 1}
+          learning_rate: {$ref: "#/$defs/positive"}
+          max_leaf_nodes: {type: integer, minimum: 2}
+          min_samples_leaf: {type: integer, minimum: 1}
+          l2_regularization: {$ref: "#/$defs/nonneg"}
+          n_iter_no_change: {type: integer, minimum: 1}
+      logreg:
+        type: object
+        additionalProperties: false
+        properties:
+          C: {$ref: "#/$defs/positive"}
+          max_iter: {type: integer, minimum: 1}
+      extra_trees:
+        type: object
+        additionalProperties: false
+        properties:
+          n_estimators: {type: integer, minimum: 1}
+          min_samples_leaf: {type: integer, minimum: 1}
+          n_jobs: {type: integer, minimum: 1}
+
+  verdict:
+    description: >
+      measured verdict (obsstudy.observability): possible iff the Wilson lower bound
+      of recall >= recall_lower and detectability >= detectability (nonlinear models),
+      at the reference condition noise / n_levels / design
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      recall_lower: {type: number, minimum: 0, maximum: 1, default: 0.5}
+      detectability: {type: number, minimum: 0, maximum: 1, default: 0.9}
+      confidence: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.95}
+      noise:
+        description: "reference noise level: null = lowest present, 'all' = pooled, or a value"
+        oneOf:
+          - type: "null"
+          - const: all
+          - $ref: "#/$defs/nonneg"
+      n_levels:
+        description: "reference number of levels: null = largest present, 'all', or a value"
+        oneOf:
+          - type: "null"
+          - const: all
+          - {type: integer, minimum: 3}
+      design:
+        description: "reference force design: 'all' = pooled, or a design name"
+        type: string
+        default: all
+
+  paper_table:
+    description: the paper's Table 2 verdicts (CSV model,paper_verdict,paper_row,note)
+    type: string
+    default: workflow/resources/paper_table2.csv
+
+  seed:
+    type: integer
+    minimum: 0
+    default: 20050101

@@ -1,0 +1,12 @@
+"""Rule classify: grouped cross-validated predictions and the trained classifier."""
+
+from obsstudy import study
+
+study.run_classify(
+    snakemake.params.classifier,
+    snakemake.params.seed,
+    snakemake.input.features,
+    snakemake.output.predictions,
+    snakemake.output.model,
+    log_path=snakemake.log[0],
+)

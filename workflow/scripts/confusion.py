@@ -1,0 +1,13 @@
+"""Rule confusion: row-normalised confusion matrices (CSV and PNG)."""
+
+from obsstudy import study
+
+study.run_confusion(
+    snakemake.params.verdict,
+    snakemake.params.methods,
+    snakemake.params.noise,
+    snakemake.input.predictions,
+    list(snakemake.output.csv),
+    list(snakemake.output.png),
+    log_path=snakemake.log[0],
+)

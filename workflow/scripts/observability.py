@@ -1,0 +1,13 @@
+"""Rule observability: the measured observability table next to the paper's Table 2."""
+
+from obsstudy import study
+
+study.run_observability(
+    snakemake.params.verdict,
+    snakemake.input.predictions,
+    snakemake.input.paper,
+    snakemake.output.csv,
+    snakemake.output.md,
+    {"noise": snakemake.output.noise, "levels": snakemake.output.levels},
+    log_path=snakemake.log[0],
+)

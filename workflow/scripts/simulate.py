@@ -1,0 +1,13 @@
+"""Rule simulate: linearity rows of one model x method x chunk of its grid."""
+
+from obsstudy import study
+
+study.run_simulation_job(
+    snakemake.input.grid,
+    snakemake.wildcards.model,
+    snakemake.wildcards.method,
+    snakemake.params.chunk,
+    snakemake.output[0],
+    log_path=snakemake.log[0],
+    threads=snakemake.threads,
+)

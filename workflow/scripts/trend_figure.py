@@ -1,0 +1,10 @@
+"""Rule trend_figure: observability against noise or the number of levels."""
+
+from obsstudy import study
+
+study.run_trend_figure(
+    snakemake.input.table,
+    snakemake.params.column,
+    snakemake.output[0],
+    log_path=snakemake.log[0],
+)
