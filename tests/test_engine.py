@@ -475,22 +475,25 @@ def test_batch_invariance_and_threads(mid):
     pars = np.repeat(M.pars[None], n, 0)
     pars[:, 0, 0] *= rng.uniform(0.9, 1.1, n)  # host stiffness varies per system
     p = rng.uniform(0.05, 2.0, n)
-    dt = np.where(np.arange(n) % 3 == 0, 1 / 500, 1 / 450)   # two step groups
+    dt = np.where(np.arange(n) % 3 == 0, 1 / 500, 1 / 450)
+    T = rng.uniform(5.0, 7.0, n)               # step counts differ within a lane group
     kw = dict(kinds=M.kinds, pars=pars, m=M.m, p_amp=p, f_start=9.0, f_end=11.0,
-              duration=6.0, dt=dt, t_settle=1.0)
+              duration=T, dt=dt, t_settle=1.0)
     r1 = E.run_sweeps(**kw, threads=1)
     r2 = E.run_sweeps(**kw, threads=2)
     fields = ("u_max", "u_min", "u_amp", "u_mean", "f_res", "t_res", "status", "n_steps")
     for f in fields:
         np.testing.assert_array_equal(getattr(r1, f), getattr(r2, f))
+    assert np.all(r1.n_steps == np.ceil(T / dt - 1e-9))
     for j in (0, 5, 36):
         alone = E.run_sweeps(**{**kw, "pars": pars[j:j + 1], "p_amp": p[j:j + 1],
-                                "dt": dt[j:j + 1]})
+                                "dt": dt[j:j + 1], "duration": T[j:j + 1]})
         for f in fields:
             assert getattr(alone, f)[0] == getattr(r1, f)[j] or (
                 np.isnan(getattr(alone, f)[0]) and np.isnan(getattr(r1, f)[j]))
     # reversing the batch order changes nothing
-    rev = E.run_sweeps(**{**kw, "pars": pars[::-1], "p_amp": p[::-1], "dt": dt[::-1]})
+    rev = E.run_sweeps(**{**kw, "pars": pars[::-1], "p_amp": p[::-1], "dt": dt[::-1],
+                          "duration": T[::-1]})
     np.testing.assert_array_equal(rev.u_amp[::-1], r1.u_amp)
 
 
@@ -531,7 +534,9 @@ def test_validation_messages():
         (dict(dt=2.0), "dt must be <= duration"),
         (dict(t_settle=1.0), "t_settle must be < duration"),
         (dict(f_end=-1.0), "f_end must be > 0"),
-        (dict(u_limit=np.nan), "u_limit must be finite"),
+        (dict(u_limit=np.nan), r"u_limit must be a number \(inf allowed\)"),
+        (dict(u_limit=0.0), "u_limit must be > 0"),
+        (dict(duration=np.inf), "duration must be finite"),
         (dict(z_init=1.0), "z_init must be 0"),
         (dict(pars=np.full((1, 3, 4), np.inf)), "pars must be finite"),
     ]

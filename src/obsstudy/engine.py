@@ -69,8 +69,10 @@ in the fused per-stage loop), so that LLVM vectorises over the systems (SIMD;
 numba has no SLP vectoriser by default). Every lane performs the same
 operations on its own data (no cross-lane arithmetic, no FMA contraction
 without fastmath), so a system's result is bitwise independent of its lane,
-of the other systems and of the thread count. Systems are grouped by step
-count; padding lanes stay at rest and are discarded.
+of the other systems and of the thread count. Systems are sorted by step
+count and cut into groups of _L; a group runs to its largest count, and a lane
+that reaches its own count is finalised and parked at rest (as are padding
+lanes and stopped systems).
 
 With a COULOMB element the lane step runs with each lane's friction frozen
 at s Fc; lanes that are stuck, or whose velocity reached zero, then redo the
@@ -80,7 +82,9 @@ happen. A model with both a COULOMB and a state element runs the automaton
 alone (``_run_coulomb``, one system at a time).
 
 ``threads > 1`` runs the groups in a ``parallel=True`` kernel (prange over
-groups), ``threads=None`` or 1 the serial one. All kernels are
+groups, ``numba.set_num_threads``), ``threads=1`` the serial one;
+``threads=None`` means numba's current thread count (``NUMBA_NUM_THREADS``,
+default all cores). All kernels are
 ``@njit(cache=True, error_model="numpy")``: a division by zero yields inf or
 NaN, which the status check catches, instead of raising inside the batch.
 
@@ -490,7 +494,7 @@ def _bad(u, v, ulim):
 # rows of the lane work array W[_NW, nl] (A1..A4 and V2..V4 must stay contiguous)
 (_U, _V, _Z, _UO, _VO, _US, _V2, _V3, _V4, _A1, _A2, _A3, _A4, _PA, _PB, _PC,
  _MINV, _AMP, _F0, _HB, _H, _TS, _ULIM, _EV, _SMAX, _TMAX, _SMIN, _TMIN, _ALIVE,
- _KS, _CV, _CQ, _ZN, _FF, _STK, _CS, _FX, _CST, _NW) = range(39)
+ _KS, _CV, _CQ, _ZN, _FF, _STK, _CS, _FX, _CST, _NS, _DONE, _NW) = range(41)
 
 
 @njit(cache=True, error_model="numpy")
@@ -507,7 +511,12 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
     purpose: array-passing helpers would put reference counting in the loop."""
     nl = _L  # a compile-time constant: the rows of W are at constant offsets
     i0 = idx[0]
-    n = n_steps[i0]
+    # lanes may have different step counts: the group runs to the largest,
+    # a lane is finalised and parked at its own end
+    n = 0
+    for l in range(nl):
+        if idx[l] >= 0 and n_steps[idx[l]] > n:
+            n = n_steps[idx[l]]
     n_el = kinds.shape[0]
     zk = kinds[iz] if iz >= 0 else -1
     jz = iz if iz >= 0 else 0
@@ -529,6 +538,7 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
         tracker_init(tr, l)
         if i >= 0:
             W[_ALIVE, l] = 1.0
+            W[_NS, l] = n_steps[i]
             W[_AMP, l] = p_amp[i]
             W[_ULIM, l] = u_limit[i]
             W[_U, l] = u_init[i]
@@ -581,6 +591,10 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                 exact = False
     # rows of the current / previous state and of p(t) / p(t + h) (rotated)
     cu, cv, ou, ov, cpa, cpc, cz, nz = _U, _V, _UO, _VO, _PA, _PC, _Z, _ZN
+    kend = n
+    for l in range(nl):
+        if idx[l] >= 0 and n_steps[idx[l]] < kend:
+            kend = n_steps[idx[l]]
     for k in range(n):
         # excitation at t + h/2 and t + h (closed-form phase); stage 1 starts
         for l in range(nl):
@@ -800,28 +814,59 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                         W[_STK, l] = 0.0
                         W[cpa, l] = 0.0
                         W[_EV, l] = 0.0
+            nalive = 0
+            for l in range(nl):
+                if W[_ALIVE, l] != 0.0:
+                    nalive += 1
+            if nalive == 0:
+                break
         if nev > 0:
             for l in range(nl):
                 if W[_EV, l] != 0.0 and W[_ALIVE, l] != 0.0:
                     hl = W[_H, l]
                     tracker_peak(tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l],
                                  (k + 1.0) * hl, W[cu, l], W[cv, l])
+        if k + 1 == kend:
+            # lanes at their last step: results out, lane parked at rest
+            kend = n + 1
+            for l in range(nl):
+                if W[_ALIVE, l] == 0.0:
+                    continue
+                if W[_NS, l] == k + 1:
+                    i = idx[l]
+                    status[i] = 0
+                    steps[i] = k + 1
+                    tr[l, 20] = W[_SMAX, l]
+                    tr[l, 21] = W[_TMAX, l]
+                    tr[l, 22] = W[_SMIN, l]
+                    tr[l, 23] = W[_TMIN, l]
+                    a, b, c = tracker_result(tr, l)
+                    out[i, 0] = a
+                    out[i, 1] = b
+                    out[i, 2] = c
+                    W[_DONE, l] = 1.0
+                    W[_ALIVE, l] = 0.0
+                    W[_AMP, l] = 0.0
+                    W[cu, l] = 0.0
+                    W[cv, l] = 0.0
+                    W[cz, l] = 0.0
+                    W[_FF, l] = 0.0
+                    W[_STK, l] = 0.0
+                    W[cpa, l] = 0.0
+                elif W[_NS, l] < kend:
+                    kend = int(W[_NS, l])
+        if kend == n + 1:
+            nalive = 0
+            for l in range(nl):
+                if W[_ALIVE, l] != 0.0:
+                    nalive += 1
+                    if W[_NS, l] < kend:
+                        kend = int(W[_NS, l])
+            if nalive == 0:
+                break
     for l in range(nl):
         i = idx[l]
-        if i < 0:
-            continue
-        if W[_ALIVE, l] != 0.0:
-            status[i] = 0
-            steps[i] = n
-            tr[l, 20] = W[_SMAX, l]
-            tr[l, 21] = W[_TMAX, l]
-            tr[l, 22] = W[_SMIN, l]
-            tr[l, 23] = W[_TMIN, l]
-            a, b, c = tracker_result(tr, l)
-            out[i, 0] = a
-            out[i, 1] = b
-            out[i, 2] = c
-        else:
+        if i >= 0 and W[_DONE, l] == 0.0:      # stopped (diverged / non-finite)
             out[i, 0] = _NAN
             out[i, 1] = _NAN
             out[i, 2] = _NAN
@@ -1128,7 +1173,8 @@ def _vec(name, x, n, *, positive=False, nonneg=False, allow_inf=False):
     bad = np.isnan(a) if allow_inf else ~np.isfinite(a)
     if bad.any():
         j = int(np.argmax(bad))
-        raise ValueError(f"{name} must be finite, got {a[j]!r} for system {j}")
+        what = "a number (inf allowed)" if allow_inf else "finite"
+        raise ValueError(f"{name} must be {what}, got {a[j]!r} for system {j}")
     if positive and (a <= 0).any():
         j = int(np.argmax(a <= 0))
         raise ValueError(f"{name} must be > 0, got {a[j]!r} for system {j}")
@@ -1164,18 +1210,13 @@ def _structure(kinds):
 
 
 def _groups(n_steps):
-    """Lane groups: systems with equal n_steps, _L per group, -1 = padding."""
-    order = np.argsort(n_steps, kind="stable")
-    rows = []
-    j = 0
-    while j < order.shape[0]:
-        ns = n_steps[order[j]]
-        row = []
-        while j < order.shape[0] and n_steps[order[j]] == ns and len(row) < _L:
-            row.append(int(order[j]))
-            j += 1
-        rows.append(row + [-1] * (_L - len(row)))
-    return np.array(rows, dtype=np.int64).reshape(-1, _L)
+    """Lane groups of _L systems (-1 = padding), sorted by n_steps so that the
+    systems of a group need similar numbers of steps."""
+    order = np.argsort(n_steps, kind="stable").astype(np.int64)
+    n_groups = -(-order.shape[0] // _L)
+    groups = np.full(n_groups * _L, -1, dtype=np.int64)
+    groups[:order.shape[0]] = order
+    return groups.reshape(n_groups, _L)
 
 
 def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
@@ -1189,9 +1230,16 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
     (extraction starts there, 0 <= t_settle < duration), u_init [m], v_init
     [m/s], z_init [N] (state element force; default zeros), u_limit [m]
     (|u| beyond it => diverged; default inf): scalars or float64[n_sys].
-    threads: None or 1 = serial kernel; n > 1 = parallel kernel on n
-    threads (capped by numba's thread count). Raises ValueError on bad input.
+    threads: 1 = serial kernel; n > 1 = parallel kernel on n threads (capped
+    by numba's thread count); None = numba's current thread count
+    (``numba.get_num_threads()``, i.e. NUMBA_NUM_THREADS or all cores).
+    Results do not depend on it. Raises ValueError on bad input.
     """
+    if threads is None:
+        threads = numba.get_num_threads()
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads must be None or an integer >= 1, got {threads!r}")
+    threads = int(threads)
     k, sidx, ridx, iz, ic = _structure(kinds)
     n_el = k.shape[0]
     P = np.asarray(pars, dtype=np.float64)
@@ -1261,11 +1309,6 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
         groups = _groups(n_steps)
     args = (groups, k, sidx, ridx, iz, ic, P, m, p_amp, f_start, f_end, duration, n_steps,
             h, t_settle, u_init, v_init, z_init, u_limit, out, status, steps)
-    if threads is None:
-        threads = 1
-    if isinstance(threads, bool) or int(threads) != threads or threads < 1:
-        raise ValueError(f"threads must be None or an integer >= 1, got {threads!r}")
-    threads = int(threads)
     if threads == 1 or groups.shape[0] == 1:
         _kernel_serial(*args)
     else:

@@ -32,10 +32,10 @@ def time_status(code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float,
     """Status string of one swept-sine simulation (see module doc)."""
     if code != 0:
         return ENGINE_STATUS.get(code, "non_finite")
+    if math.isfinite(u_amp) and u_amp < 1e-9 * u_ref:  # stuck throughout: f_res is NaN
+        return "no_motion"
     if not (math.isfinite(f_res) and math.isfinite(u_amp)):
         return "non_finite"
-    if u_amp < 1e-9 * u_ref:
-        return "no_motion"
     edge = 0.25 * margin
     if f_res < f_lo + edge or f_res > f_hi - edge:
         return "band_edge"
