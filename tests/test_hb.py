@@ -492,4 +492,6 @@ def test_amplitude_range():
     lo, hi = hb.amplitude_range(M.get_model("linear"))
     assert lo == pytest.approx(1e-8) and hi == pytest.approx(10.0)
     m = M.get_model("elasto_slip")
-    assert hb.amplitude_range(m)[1] == pytest.approx(1e3 * 12.0 / 80.0)
+    # elasto-slip: the largest scale is where the viscous term takes over
+    # from the slider, 4 Fs / (pi W0 c) with W0 = sqrt((k0 + k1) / m)
+    assert hb.amplitude_range(m)[1] == pytest.approx(1e3 * 4 * 12.0 / (np.pi * np.sqrt(180.0) * 1.0))
