@@ -55,6 +55,9 @@ if [[ -s $WORK/run/slurmctld.pid ]] && kill -0 "$(cat "$WORK/run/slurmctld.pid")
 fi
 stop slurmd    "$WORK/run/slurmd.pid"
 stop slurmctld "$WORK/run/slurmctld.pid"
+# accounting mode (slurm-up.sh --accounting)
+[[ -e $WORK/run/slurmdbd.pid ]] && stop slurmdbd "$WORK/run/slurmdbd.pid"
+[[ -e $WORK/run/mariadbd.pid ]] && stop mariadbd "$WORK/run/mariadbd.pid"
 # munged: only if slurm-up.sh started it (it copies munged's pid file into $WORK/run)
 if [[ -s $WORK/run/munged.pid ]]; then
     stop munged "$WORK/run/munged.pid"
@@ -65,9 +68,9 @@ fi
 
 if (( PURGE )); then
     rm -rf -- "$WORK"
-    if [[ -f /etc/slurm/slurm.conf ]] && grep -qF "$MARKER" /etc/slurm/slurm.conf; then
-        rm -f /etc/slurm/slurm.conf; say "removed /etc/slurm/slurm.conf (ours)"
-    fi
+    for f in /etc/slurm/slurm.conf /etc/slurm/slurmdbd.conf; do
+        if [[ -f $f ]] && grep -qF "$MARKER" "$f"; then rm -f "$f"; say "removed $f (ours)"; fi
+    done
     say "purged $WORK"
 fi
 exit $rc
