@@ -30,6 +30,9 @@ include: "workflow/rules/report.smk"
 
 localrules:
     all,
+    observability,
+    confusion,
+    trend_figure,
 
 
 rule all:

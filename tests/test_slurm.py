@@ -6,7 +6,8 @@ plugin) the cluster tests are skipped with the reason -- unless ``OBSSTUDY_REQUI
 (set in CI), which turns every such skip into a failure.
 
 Environment:
-    OBSSTUDY_REQUIRE_SLURM=1   never skip: CI must really run these tests
+    OBSSTUDY_SLURM_TESTS=1     run the cluster tests (opt-in for now; otherwise skipped)
+    OBSSTUDY_REQUIRE_SLURM=1   run them and never skip: CI must really run these tests
     OBSSTUDY_SLURM_KEEP=1      leave the cluster running afterwards (no slurm-down.sh)
     OBSSTUDY_SLURM_TEST_TMP    keep the run directories here instead of pytest's tmp dir
 """

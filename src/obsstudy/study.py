@@ -202,15 +202,22 @@ PARTITION_KEY = "model"
 
 
 def run_simulation_job(config: Mapping | str | os.PathLike, model_id: str, method: str, chunk: int,
-                       out_path, *, log_path=None, threads: int | None = None) -> None:
+                       out_path, *, log_path=None, threads: int | None = None,
+                       fail_job: str | None = None) -> None:
     """One simulation job -> ``results/linearity/model=ID/METHOD-chunkNNN.parquet``.
 
     ``config``: the study configuration, its :func:`obsstudy.grid.model_config`
     part, or the path of the model's grid file (``results/grid/ID.json``).
+    ``fail_job``: config key ``debug.fail_job``; when it names this job
+    (``MODEL/METHOD/CHUNK``) the job fails on purpose (tests of failure
+    reporting), before anything is written.
     """
     from .io import config_hash, write_parquet
 
     with job_log(log_path):
+        if fail_job == f"{model_id}/{method}/{int(chunk)}":
+            log.error("debug.fail_job: injected failure of simulation job %s", fail_job)
+            raise RuntimeError(f"debug.fail_job: injected failure of simulation job {fail_job}")
         cfg = _load_config(config)
         df = simulate_job(cfg, model_id, method, int(chunk), threads)
         bad = df["status"] != "ok"

@@ -295,3 +295,12 @@ properties:
     type: integer
     minimum: 0
     default: 20050101
+
+  debug:
+    description: fault injection for testing failure reporting (docs/cluster.md)
+    type: object
+    properties:
+      fail_job:
+        description: "MODEL/METHOD/CHUNK of one simulation job that raises an error when it runs"
+        type: string
+    additionalProperties: false

@@ -10,4 +10,5 @@ study.run_simulation_job(
     snakemake.output[0],
     log_path=snakemake.log[0],
     threads=snakemake.threads,
+    fail_job=snakemake.config.get("debug", {}).get("fail_job"),
 )
