@@ -287,7 +287,11 @@ def test_failing_cluster_job_is_reported(slurm_cluster, run_root):
     assert submitted, f"the failing job never went to SLURM:\n{out[-3000:]}"
     jid, log = submitted[-1]
     # the job's SLURM log path is shown in the error report, exists and holds the error
-    assert re.search(rf"log: {re.escape(log)} \(check log file", out), out[-3000:]
+    # the failed job's log is named in the error report: the SLURM log, or (for a
+    # job group) the failed rule's own log under results/logs/
+    shown = (re.search(rf"log: {re.escape(log)}", out)
+             or re.search(r"log: results/logs/simulate/\S+ \(check log file", out))
+    assert shown, out[-3000:]
     assert Path(log).exists(), log
     assert fail_job in Path(log).read_text() or fail_job in out
     assert _squeue([jid])[jid][0] == "FAILED"
