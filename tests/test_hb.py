@@ -263,6 +263,26 @@ def test_valanis_first_loading_slope_and_slip_line():
         assert 0 < (c[0] - m.c) * W < x * E0
 
 
+@pytest.mark.parametrize("u0, f0, du", [
+    (0.0, 0.0, 1e-9), (0.0, 0.0, 1e-5), (0.0, 0.0, 1e-3), (1e-4, 20.0, -3e-4),
+    (1e-4, -20.0, 5e-5), (2e-4, 40.0, -1e-2), (0.0, 49.0, 1e-6)])
+def test_valanis_exact_map_against_dop853_and_rk4(u0, f0, du):
+    """elements.valanis_map (closed form + monotone root) vs eq. 30 integrated
+    by DOP853 at rtol 1e-13 and by the engine's RK4 step, sub-stepped finely."""
+    m = M.get_model("valanis")
+    E0, Et, s0, kappa = _valanis_params(m)
+    d = 1.0 if du > 0 else -1.0
+    sol = solve_ivp(lambda u, f: [el.valanis_slope(E0, Et, s0, kappa, u, f[0], d)],
+                    (u0, u0 + du), [f0], method="DOP853", rtol=1e-13, atol=1e-13 * s0)
+    exact = el.valanis_map(E0, Et, s0, kappa, u0, f0, du)
+    assert exact == pytest.approx(sol.y[0, -1], rel=1e-11, abs=1e-11 * s0)
+    n = 20000
+    f, h = f0, du / n
+    for i in range(n):
+        f = el.valanis_update(E0, Et, s0, kappa, u0 + i * h, f, h)
+    assert exact == pytest.approx(f, rel=1e-10, abs=1e-10 * s0)
+
+
 def valanis_reference(E0, Et, s0, kappa, A):
     """Independent steady loop of eq. 30: y = F - Et u obeys dy/du = psi(+-y).
 
@@ -301,7 +321,7 @@ def test_valanis_df_against_independent_integration():
     m = M.get_model("valanis")
     E0, Et, s0, kappa = _valanis_params(m)
     lam = E0 / (s0 * (1 - kappa * Et / E0))
-    A = np.array([0.1, 1.0, 3.0, 10.0]) / lam
+    A = np.array([0.1, 1.0, 3.0, 10.0, 100.0, 1000.0]) / lam
     W = 50.0
     k, c = hb.describing_function(m, A, W=W)
     for i, a in enumerate(A):

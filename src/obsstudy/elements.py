@@ -193,6 +193,71 @@ def valanis_update(E0, Et, sigma0, kappa, u, fv, du):
 
 
 @njit(cache=True)
+def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
+    """F_V [N] after an increment du [m] from (u, F_V): exact solution of eq. 30.
+
+    With s = sgn(du), w = s (Et u - F_V), P = E0 - Et, Q = lambda (E0 - kappa
+    Et) / E0 and v = P + Q w, eq. 30 becomes dv/du = -s Q^2 v / (B + C v)
+    (B = lambda (1 - kappa), C = kappa lambda / E0), which integrates to
+
+        B ln(v1 / v0) + C (v1 - v0) = -Q^2 |du|.
+
+    t = ln(v1/v0) is the root of a monotone function, convex for C v0 > 0
+    and concave otherwise; Newton from the side where it converges
+    monotonically (bracketed, 1e-15 relative) gives it. v relaxes towards
+    0, the slip line F_V = Et u + s P/Q. The map is exact for any size of du,
+    so harmonic balance evaluates the loop at its quadrature nodes only.
+    States outside the law's domain (B + C v0 <= 0, where the slope of eq.
+    30 is singular) fall back to one RK4 step (``valanis_update``).
+    """
+    if du == 0.0:
+        return fv
+    s = 1.0 if du > 0.0 else -1.0
+    lam = valanis_lambda(E0, Et, sigma0, kappa)
+    P = E0 - Et
+    Q = lam * (E0 - kappa * Et) / E0
+    B = lam * (1.0 - kappa)
+    C = kappa * lam / E0
+    w0 = s * (Et * u - fv)
+    v0 = P + Q * w0
+    if v0 == 0.0:
+        return Et * (u + du) - s * w0
+    c = C * v0
+    if B + c <= 0.0:
+        return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
+    g = Q * Q * abs(du)
+    if c == 0.0:
+        t = -g / B
+    else:
+        # bracket of the root; Newton from the end where it is monotone
+        if c > 0.0:
+            t = min(0.0, (c - g) / B)
+            lo = -g / B
+            hi = t
+        else:
+            t = -(g - c) / B
+            lo = t
+            hi = -g / B
+        for _ in range(60):
+            e = math.exp(t)
+            h = B * t + c * (e - 1.0) + g
+            dt = -h / (B + c * e)
+            tn = t + dt
+            if tn < lo or tn > hi:
+                tn = 0.5 * (lo + hi)
+            if h > 0.0:
+                hi = min(hi, t)
+            else:
+                lo = max(lo, t)
+            if abs(tn - t) <= 1e-15 * max(1.0, abs(t)):
+                t = tn
+                break
+            t = tn
+    w1 = w0 + v0 * math.expm1(t) / Q
+    return Et * (u + du) - s * w1
+
+
+@njit(cache=True)
 def static_force_sum(kinds, pars, u):
     """Sum of the static element forces [N] at u [m] for one system.
 
@@ -242,7 +307,9 @@ def hysteretic_path(kinds, pars, u, z0):
     u: float64[n] displacement samples [m] (monotone between samples);
     z0: initial element force [N]. Returns float64[n]; zeros if the model
     has no state element. Used by harmonic balance for converged loops and
-    by the tests; the engine applies the same updates step by step.
+    by the tests. Valanis: the exact map ``valanis_map`` (any sample
+    spacing); the engine steps the same law with ``valanis_update`` (one RK4
+    step in u per time step, ~1e-12 relative at its step sizes).
     """
     n = u.shape[0]
     out = np.zeros(n)
@@ -256,8 +323,8 @@ def hysteretic_path(kinds, pars, u, z0):
                 if k == JENKINS:
                     z = jenkins_update(pars[e, 0], pars[e, 1], pars[e, 2], z, du, 0.0)
                 else:
-                    z = valanis_update(pars[e, 0], pars[e, 1], pars[e, 2], pars[e, 3],
-                                       u[i - 1], z, du)
+                    z = valanis_map(pars[e, 0], pars[e, 1], pars[e, 2], pars[e, 3],
+                                    u[i - 1], z, du)
                 out[i] = z
             return out
     return out

@@ -42,13 +42,14 @@ k_stick A) (F_ref = Fs or sigma0) and (b) the documented criterion holds:
 the maximum change of z over all nodes between two consecutive cycles is
 below ``CYCLE_TOL`` = 1e-10 * z_scale (<= 1e-10 Fs); otherwise a
 RuntimeWarning is issued and the amplitude gives NaN. The exact Jenkins
-map is evaluated at the nodes and is exact (keq, ceq to ~1e-14). For the
-smooth laws (Valanis: one RK4 step in u per sample; smoothed Jenkins: one
-midpoint step) the path between nodes is sub-stepped with steps graded from
-0.005 l after each reversal up to 1 l, l the element's relaxation length
-((1-kappa)/lambda for Valanis, 0.1 Fs/(k1 s) for the smoothed Jenkins);
-Valanis keq, ceq are then accurate to ~1e-9 relative (test against an
-independent DOP853 integration), the smoothed Jenkins to ~1e-6.
+map is evaluated at the nodes and is exact (keq, ceq to ~1e-14). So is the
+Valanis map (``elements.valanis_map``, eq. 30 integrated in closed form up
+to a scalar monotone root): the loop is evaluated at its graded nodes only,
+and keq, ceq are accurate to the quadrature (~1e-12 relative against an
+independent DOP853 integration). For the smoothed Jenkins law (one
+midpoint step per sample) the path between nodes is sub-stepped with steps
+graded from 0.005 l after each reversal up to 1 l, l = 0.1 Fs/(k1 s) its
+relaxation length; keq, ceq are accurate to ~1e-6.
 Below the slip amplitude the exact Jenkins element sticks for ever and
 every state is periodic: the loop of the element started from rest at u0
 is used (keq = k1, no dissipation).
@@ -267,9 +268,8 @@ def _state_element(model: Model) -> _State | None:
             ell = 0.0 if s <= 0.0 else 0.1 * fs / (k1 * s)
             return _State(el.JENKINS, p4, fs, k1, ell)
         if kind == el.VALANIS:
-            e0, et, sig0, kappa = p4
-            lam = el.valanis_lambda(e0, et, sig0, kappa)
-            return _State(el.VALANIS, p4, sig0, e0, (1.0 - kappa) / lam)
+            # exact map (elements.valanis_map): evaluated at the nodes only
+            return _State(el.VALANIS, p4, p4[2], p4[0], 0.0)
     return None
 
 
@@ -344,15 +344,16 @@ def _jenkins_slip_theta(st: _State, A: float, u0: float, z: float, up: bool) -> 
 
 
 @functools.lru_cache(maxsize=128)
-def _smooth_pattern(octave: int) -> _Layout:
+def _smooth_pattern(octave: int | None) -> _Layout:
     """Cycle layout of a smooth law in xi = (u - u0)/A (independent of A, u0, z).
 
     Graded panels towards the reversals; the path samples are the nodes plus
-    the sub-steps of a half-cycle of length 2^octave l (``_substep_fractions``).
+    the sub-steps of a half-cycle of length 2^octave l (``_substep_fractions``),
+    or the nodes only (octave None: exact map).
     """
     th_all, w_all, xi_all, pos_all = [], [], [np.array([-1.0])], []
     n = 1
-    frac = _substep_fractions(octave)
+    frac = np.empty(0) if octave is None else _substep_fractions(octave)
     for (a, b), xa, xb in ((_REVERSALS[:2], -1.0, 1.0), (_REVERSALS[1:], 1.0, -1.0)):
         th, w = _rule(np.array([a, b]), _LEVELS_GRADED)
         xi, pos = _merge(np.concatenate([[xa], np.sin(th), [xb]]), frac)
@@ -376,8 +377,8 @@ def _layout(model: Model, st: _State, A: float, u0: float, z_b: float) -> _Layou
     A and u0). Exact Jenkins: the slip onsets (which depend on the reversal
     states) are extra breakpoints; its return map is exact at any samples.
     """
-    if not st.exact:
-        pat = _smooth_pattern(_octave(2.0 * A, st.ell))
+    if st.kind == el.VALANIS or not st.exact:
+        pat = _smooth_pattern(None if st.exact else _octave(2.0 * A, st.ell))
         return pat._replace(samples=u0 + A * pat.samples)
     halves = ((True, _REVERSALS[:2], u0 - A, u0 + A), (False, _REVERSALS[1:], u0 + A, u0 - A))
     z = z_b
@@ -430,7 +431,8 @@ def _steady_loop(model: Model, st: _State, A: float, u0: float) -> _Cycle:
     scale = min(st.f_ref, st.k_stick * A)
     z0 = _path(model, st, np.array([u0, u0 - A]), 0.0)   # from rest at u0
     c0 = _cycle(model, st, A, u0, z0)
-    shared = None if st.exact else c0.layout           # smooth laws: one layout
+    jenkins = st.exact and st.kind == el.JENKINS
+    shared = None if jenkins else c0.layout            # layout independent of z
     f0 = c0.z_end - z0
     z1, c1, f1 = z0, c0, f0
     if abs(f0) > _FIXED_POINT_TOL * scale:
