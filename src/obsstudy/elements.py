@@ -204,7 +204,8 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
 
     t = ln(v1/v0) is the root of a monotone function, convex for C v0 > 0
     and concave otherwise; Newton from the side where it converges
-    monotonically (bracketed, 1e-15 relative) gives it. v relaxes towards
+    monotonically (bracketed, to 1e-15 relative in t, so that tiny steps keep
+    their relative accuracy) gives it. v relaxes towards
     0, the slip line F_V = Et u + s P/Q. The map is exact for any size of du,
     so harmonic balance evaluates the loop at its quadrature nodes only.
     States outside the law's domain (B + C v0 <= 0, where the slope of eq.
@@ -239,17 +240,17 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
             lo = t
             hi = -g / B
         for _ in range(60):
-            e = math.exp(t)
-            h = B * t + c * (e - 1.0) + g
-            dt = -h / (B + c * e)
-            tn = t + dt
-            if tn < lo or tn > hi:
-                tn = 0.5 * (lo + hi)
+            h = B * t + c * math.expm1(t) + g
+            if h == 0.0:
+                break
             if h > 0.0:
                 hi = min(hi, t)
             else:
                 lo = max(lo, t)
-            if abs(tn - t) <= 1e-15 * max(1.0, abs(t)):
+            tn = t - h / (B + c * math.exp(t))
+            if not lo <= tn <= hi:
+                tn = 0.5 * (lo + hi)
+            if abs(tn - t) <= 1e-15 * abs(t):
                 t = tn
                 break
             t = tn

@@ -33,9 +33,11 @@ Converged hysteresis loop
 -------------------------
 The state element has a scalar state z (element force [N]); a cycle starts
 at the lower reversal th = -pi/2 (u = u0 - A). The element starts from rest
-(z = 0) at u0, is moved to u0 - A, and the cycle map z -> g(z) (state after
-one full cycle) is iterated with secant acceleration of g(z) - z = 0
-(the loop of Valanis elements contracts only slowly at small amplitude).
+(z = 0) at u0 (Jenkins) or from its virgin state at u = 0 (Valanis, whose
+law is not translation invariant), is moved to u0 - A, and the cycle map
+z -> g(z) (state after one full cycle) is iterated with secant acceleration
+of g(z) - z = 0, the iterates kept between the element's slip limits (the
+loop of Valanis elements contracts only slowly at small amplitude).
 The loop is accepted when (a) the secant step or the residual g(z) - z is
 below 1e-13 resp. 1e-14 of the loop force scale z_scale = min(F_ref,
 k_stick A) (F_ref = Fs or sigma0) and (b) the documented criterion holds:
@@ -426,10 +428,24 @@ def loop(model: Model, A: float, u0: float = 0.0) -> tuple[np.ndarray, np.ndarra
     return c.th, c.w, c.z
 
 
+def _state_band(st: _State, u: float) -> tuple[float, float]:
+    """Reachable element forces [N] at displacement u [m]: between the slip
+    limits (Jenkins: +-Fs; Valanis: the slip lines Et u +- sigma0 (1 - Et/E0))."""
+    if st.kind == el.JENKINS:
+        return -st.f_ref, st.f_ref
+    e0, et, sig0 = st.p[0], st.p[1], st.p[2]
+    half = sig0 * (1.0 - et / e0)
+    return et * u - half, et * u + half
+
+
 def _steady_loop(model: Model, st: _State, A: float, u0: float) -> _Cycle:
     """Converged cycle (secant-accelerated fixed point of the cycle map)."""
     scale = min(st.f_ref, st.k_stick * A)
-    z0 = _path(model, st, np.array([u0, u0 - A]), 0.0)   # from rest at u0
+    lo, hi = _state_band(st, u0 - A)
+    # Jenkins from rest at u0 (translation invariant); Valanis from its virgin
+    # state at u = 0 (F_V = 0 at u0 != 0 can lie beyond its slip lines)
+    start = u0 if st.kind == el.JENKINS else 0.0
+    z0 = _path(model, st, np.array([start, u0 - A]), 0.0)
     c0 = _cycle(model, st, A, u0, z0)
     jenkins = st.exact and st.kind == el.JENKINS
     shared = None if jenkins else c0.layout            # layout independent of z
@@ -447,7 +463,7 @@ def _steady_loop(model: Model, st: _State, A: float, u0: float) -> _Cycle:
             if not math.isfinite(step):
                 step = f1
             z0, f0 = z1, f1
-            z1 = z1 + step
+            z1 = min(max(z1 + step, lo), hi)
             c1 = _cycle(model, st, A, u0, z1, shared)
             f1 = c1.z_end - z1
             if abs(step) <= _STEP_TOL * scale:
@@ -456,7 +472,7 @@ def _steady_loop(model: Model, st: _State, A: float, u0: float) -> _Cycle:
     nxt = _cycle(model, st, A, u0, c1.z_end, c1.layout)
     change = float(np.max(np.abs(nxt.z - c1.z)))
     if not change <= CYCLE_TOL * scale:
-        warnings.warn(f"hb: hysteresis loop of {model.id} at A={A:g} m not converged "
+        warnings.warn(f"hb: hysteresis loop of {model.id} at A={A:.17g} m, u0={u0:.17g} m not converged "
                       f"(cycle change {change:.3g} N > {CYCLE_TOL:g} * {scale:.3g} N)",
                       RuntimeWarning, stacklevel=3)
         return c1._replace(z=np.full_like(c1.z, np.nan), z_end=math.nan)

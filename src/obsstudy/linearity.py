@@ -7,8 +7,9 @@ history is stored. This module turns engine results into row statuses:
 
 * ``diverged`` / ``non_finite``: the engine stopped the system;
 * ``no_motion``: the response stayed at rest (e.g. stuck Coulomb friction);
-* ``band_edge``: the peak lies within a quarter of the band margin of an end
-  of the band, so the resonance may lie outside it;
+* ``band_edge``: the peak lies within a quarter of the band margin (the one
+  realised beyond the backbone, ``SweepDesign.margin``) of an end of the
+  band, or on it, so the resonance may lie outside it;
 * ``ok`` otherwise.
 
 ``jump``: the up and down sweeps at one force level disagree, by more than
@@ -37,7 +38,7 @@ def time_status(code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float,
     if not (math.isfinite(f_res) and math.isfinite(u_amp)):
         return "non_finite"
     edge = 0.25 * margin
-    if f_res < f_lo + edge or f_res > f_hi - edge:
+    if f_res <= f_lo + edge or f_res >= f_hi - edge:
         return "band_edge"
     return "ok"
 

@@ -139,7 +139,8 @@ class SweepDesign:
     (NaN where HB has no solution); sigma [1/s]: amplitude relaxation rate
     (see :func:`amplitude_relaxation`); rate [Hz/s]; duration [s]; dt [s];
     t_settle [s]; u_init [m] / v_init [m/s] at f_lo (up sweep) and f_hi
-    (down sweep) as ``u_init_up`` etc.; u_limit [m]; margin [Hz].
+    (down sweep) as ``u_init_up`` etc.; u_limit [m]; margin [Hz]: band margin
+    beyond the backbone actually realised (smaller side).
     """
 
     f_lo: np.ndarray
@@ -287,7 +288,9 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         out["dt"][i] = 1.0 / (s.points_per_cycle * f_fast)
         out["t_settle"][i] = min(s.settle_tau * tau, 0.25 * duration)
         out["u_limit"][i] = s.u_limit_factor * a_scale
-        out["margin"][i] = margin
+        # margin realised on the tighter side (the band may be clipped by
+        # band_ratio or an explicit band): the band-edge test uses it
+        out["margin"][i] = max(min(margin, lo - band_lo, band_hi - hi), 0.0)
 
     # equivalent linear system at small amplitude for the initial state
     keq0, ceq0 = hb.describing_function(model, np.array([a_lo]),
