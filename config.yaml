@@ -18,7 +18,10 @@ scaling:
 # A combination inherits the entries of its parts (`combinations`), a
 # damping part only the parameters it adds (cnl, Fc, Nf, sigma0).
 grid:
-  combinations: both
+  # a combination varies its stiffness part's parameters (and c); its damping
+  # part keeps the default (6 instead of 18 parameter sets per combination:
+  # the 20-minute budget of the default study)
+  combinations: stiffness
   default:
     c: [1.0, 2.0]                 # viscous damping 0.8 N s/m (elasto-slip: 1.0) and twice that
   models:
@@ -95,7 +98,7 @@ features:
 
 # classifier: best of the candidates by cross-validation grouped by parameter set
 classifier:
-  candidates: [hgb, logreg]
+  candidates: [extra_trees, logreg]   # hgb: similar accuracy, 5-10x slower at 60 classes
   folds: 5
   max_train_rows: 60000
 
