@@ -77,6 +77,20 @@ def _series(samples):
     return t[keep], u[keep], v[keep]
 
 
+def _slip_phase(p, m, c, k, f_slip, direction, t, T, u, v):
+    """One slip phase of m u'' + c u' + k u + f_slip = p(t) from (t, u, v),
+    DOP853 up to the velocity zero crossing in ``direction`` (terminal event)."""
+    def rhs(tt, y):
+        return [y[1], (p(tt) - c * y[1] - k * y[0] - f_slip) / m]
+
+    def ev(tt, y):
+        return y[1]
+    ev.terminal = True
+    ev.direction = direction
+    return solve_ivp(rhs, (t, T), [u, v], method="DOP853", rtol=1e-11,
+                     atol=[1e-14, 1e-12], dense_output=True, events=ev)
+
+
 def coulomb_reference(m, c, k, fc, p_amp, f0, f1, T, per_cycle=80):
     """Exact stick/slip dynamics of m u'' + c u' + k u + Fc sgn(u') = p(t) from
     rest: solve_ivp (DOP853) per slip phase with a v = 0 event, breakaway
@@ -110,15 +124,7 @@ def coulomb_reference(m, c, k, fc, p_amp, f0, f1, T, per_cycle=80):
             stuck = False
             continue
 
-        def rhs(tt, y, s=s):
-            return [y[1], (p(tt) - c * y[1] - k * y[0] - s * fc) / m]
-
-        def ev(tt, y):
-            return y[1]
-        ev.terminal = True
-        ev.direction = -s
-        sol = solve_ivp(rhs, (t, T), [u, v], method="DOP853", rtol=1e-11,
-                        atol=[1e-14, 1e-12], dense_output=True, events=ev)
+        sol = _slip_phase(p, m, c, k, s * fc, -s, t, T, u, v)
         t_end = sol.t[-1]
         inside = grid[(grid > t) & (grid < t_end)]
         if inside.size:
@@ -167,15 +173,7 @@ def jenkins_reference(m, c, k0, k1, fs, p_amp, f0, f1, T, per_cycle=80):
             sol = solve_ivp(rhs, (t, T), [u, v, r], method="DOP853", rtol=1e-11,
                             atol=[1e-14, 1e-12, 1e-11], dense_output=True, events=(up, dn))
         else:
-            def rhs(tt, y, s=s):
-                return [y[1], (p(tt) - c * y[1] - k0 * y[0] - s * fs) / m]
-
-            def ev(tt, y):
-                return y[1]
-            ev.terminal = True
-            ev.direction = -s
-            sol = solve_ivp(rhs, (t, T), [u, v], method="DOP853", rtol=1e-11,
-                            atol=[1e-14, 1e-12], dense_output=True, events=ev)
+            sol = _slip_phase(p, m, c, k0, s * fs, -s, t, T, u, v)
         t_end = sol.t[-1]
         inside = grid[(grid > t) & (grid < t_end)]
         if inside.size:
