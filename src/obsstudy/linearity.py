@@ -33,7 +33,10 @@ def time_status(code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float,
     """Status string of one swept-sine simulation (see module doc)."""
     if code != 0:
         return ENGINE_STATUS.get(code, "non_finite")
-    if math.isfinite(u_amp) and u_amp < 1e-9 * u_ref:  # stuck throughout: f_res is NaN
+    # stuck throughout (f_res is NaN): at rest, or held where the start-up
+    # transient left it (u_amp is then that offset, far below u_ref)
+    if math.isfinite(u_amp) and (u_amp < 1e-9 * u_ref
+                                 or (not math.isfinite(f_res) and u_amp < 1e-6 * u_ref)):
         return "no_motion"
     if not (math.isfinite(f_res) and math.isfinite(u_amp)):
         return "non_finite"

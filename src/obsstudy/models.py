@@ -524,7 +524,7 @@ def get_model(model_id: str, params: Mapping[str, float] | None = None,
             raise ModelError(f"model {model_id!r}: parameter {name!r} must be a number, got {value!r}")
         try:
             x = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ModelError(f"model {model_id!r}: parameter {name!r} must be a number, "
                              f"got {value!r}") from None
         P[name] = x

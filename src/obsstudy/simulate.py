@@ -76,7 +76,10 @@ def _z_init(model: Model, u0: np.ndarray) -> np.ndarray:
         if kind == el.JENKINS:
             return np.clip(p[0] * u0, -p[1], p[1])
         if kind == el.VALANIS:
-            return p[0] * u0
+            # virgin loading from rest at 0 (E0 u0 lies beyond the slip lines
+            # once |u0| exceeds a few relaxation lengths: eq. 30 is singular there)
+            return np.array([el.valanis_map(p[0], p[1], p[2], p[3], 0.0, 0.0, float(u))
+                             for u in np.ravel(u0)]).reshape(np.shape(u0))
     return np.zeros_like(u0)
 
 

@@ -33,7 +33,10 @@ branch. A passage through a jump (saddle-node) converges more slowly: its
 position depends on the rate by nature. A simulation is capped at
 ``max_cycles`` excitation cycles; the rows record band and duration.
 
-The band is kept within [band_ratio, 1/band_ratio] x f_peak. A model with no
+The band always holds the backbone [lo, hi] between the small-amplitude
+resonance and the top amplitude's (an up sweep of a hardening system starts
+below the former, or it would stay on the lower branch); its margin beyond
+is at most down to band_ratio x lo and up to hi / band_ratio. A model with no
 stiffness at rest (clearance) has a backbone starting at 0 Hz; its up sweep
 starts at rest, at band_ratio/5 x f_peak, low enough for the free mass to
 reach the stops and ride the resonant branch.
@@ -267,9 +270,15 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         # amplitude relaxation, but never faster than the resonance's own zeta omega
         sigma = min(max(sigma, s.zeta_floor * 2 * math.pi * f_pk), 2 * math.pi * f_pk * z)
         margin = max(s.margin_bandwidths * 2 * z * f_pk, s.margin_min * f_pk)
-        ratio = s.band_ratio if k0 > 0 else s.band_ratio / 5
-        band_lo = max(lo - margin, ratio * f_pk)
-        band_hi = min(hi + margin, f_pk / s.band_ratio)
+        if k0 > 0:
+            # the band always holds the backbone [lo, hi] (an up sweep of a
+            # hardening system must start below its small-amplitude resonance
+            # to climb the upper branch); the margin is at most the ratio
+            band_lo = max(lo - margin, s.band_ratio * lo)
+            band_hi = min(hi + margin, hi / s.band_ratio)
+        else:
+            band_lo = max(lo - margin, s.band_ratio / 5 * f_pk)
+            band_hi = min(hi + margin, f_pk / s.band_ratio)
         if s.band is not None:
             band_lo, band_hi = s.band
         rate = sigma * f_pk * min(s.lag * z, s.lag_rel)
