@@ -15,38 +15,40 @@ scaling:
 
 # Parameter grid: per model, lists of scale factors of the default value
 # (or {values: [...]} in SI units); cartesian product over the parameters.
-# A combination inherits the entries of its parts (`combinations`), a
-# damping part only the parameters it adds (cnl, Fc, Nf, sigma0).
+# Single models: 5 values of the nonlinearity parameter x 3 of c (15 sets);
+# combinations: their stiffness part's 5 values at the default c (5 sets; the
+# damping part at its default), within the 20-minute budget of the study.
 grid:
-  # a combination varies its stiffness part's parameters (and c); its damping
-  # part keeps the default (6 instead of 18 parameter sets per combination:
-  # the 20-minute budget of the default study)
   combinations: stiffness
   default:
-    c: [1.0, 2.0]                 # viscous damping 0.8 N s/m (elasto-slip: 1.0) and twice that
+    c: [0.5, 1.0, 2.0]          # viscous damping 0.8 N s/m (elasto-slip: 1.0) x 0.5, 1, 2
+  combination_default:
+    c: [1.0]
   models:
-    linear:                     {c: [0.75, 1.0, 1.5, 2.0]}
-    piecewise_linear:           {b: [0.5, 1.0, 2.0]}
-    preloaded_piecewise_linear: {b: [0.5, 1.0, 1.5]}       # needs b < g = 0.1 m
-    bilinear:                   {k2: [0.5, 1.0, 1.5]}
-    bilinear_offset:            {b: [0.5, 1.0, 2.0]}
-    clearance:                  {b: [0.5, 1.0, 2.0]}
-    offcenter_clearance:        {g: [0.5, 1.0, 1.5]}
-    saturation:                 {b: [0.5, 1.0, 2.0]}
-    cubic_softening:            {knl: [0.5, 1.0, 1.5]}      # forces stay below the fold (see forces)
-    cubic_hardening:            {knl: [0.5, 1.0, 2.0]}
-    arctan_pos:                 {alpha: [1.0, 10.0, 50.0]}  # paper's alpha = 1 barely shows
-    arctan_neg:                 {alpha: [1.0, 10.0, 50.0]}  # k + alpha beta > 0 up to 150
-    quadratic_damping:          {cnl: [0.5, 1.0, 2.0]}
-    coulomb_friction:           {Fc: [0.5, 1.0, 2.0]}
-    elasto_slip:                {Nf: [0.5, 1.0, 2.0]}       # slip force mu Nf
-    valanis:                    {sigma0: [0.5, 1.0, 2.0]}
+    linear:                     {k: [0.8, 1.0, 1.25], c: [0.5, 0.75, 1.0, 1.5, 2.0]}
+    piecewise_linear:           {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    preloaded_piecewise_linear: {b: [0.5, 0.75, 1.0, 1.25, 1.5]}   # needs b < g = 0.1 m
+    bilinear:                   {k2: [0.5, 0.75, 1.0, 1.25, 1.5]}
+    bilinear_offset:            {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    clearance:                  {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    offcenter_clearance:        {g: [0.5, 0.75, 1.0, 1.25, 1.5]}
+    saturation:                 {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    cubic_softening:            {knl: [0.5, 0.75, 1.0, 1.25, 1.5], c: [0.75, 1.0, 2.0]}  # below the fold (see forces)
+    cubic_hardening:            {knl: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    arctan_pos:                 {alpha: [1.0, 3.0, 10.0, 25.0, 50.0]}  # paper's alpha = 1 barely shows
+    arctan_neg:                 {alpha: [1.0, 3.0, 10.0, 25.0, 50.0]}  # k + alpha beta > 0 up to 150
+    quadratic_damping:          {cnl: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    coulomb_friction:           {Fc: [0.5, 0.7, 1.0, 1.4, 2.0]}
+    elasto_slip:                {Nf: [0.5, 0.7, 1.0, 1.4, 2.0]}       # slip force mu Nf
+    valanis:                    {sigma0: [0.5, 0.7, 1.0, 1.4, 2.0]}
     # softening combinations: the same absolute forces must stay below every grid
     # point's fold; less damping (cnl x 0.5) or a later slip (Nf, sigma0 x 2)
-    # lowers the maximum phase-resonance force below the design's top force
-    cubic_softening+quadratic_damping: {cnl: [1.0, 1.5, 2.0]}
-    cubic_softening+elasto_slip:       {Nf: [0.5, 0.75, 1.0]}
-    cubic_softening+valanis:           {sigma0: [0.5, 0.75, 1.0]}
+    # lowers the maximum phase-resonance force below the design's top force;
+    # c x 0.5 does too, so these keep c at its default (own entry)
+    cubic_softening+quadratic_damping: {c: [1.0], cnl: [1.0, 1.5, 2.0]}
+    cubic_softening+coulomb_friction:  {c: [1.0]}
+    cubic_softening+elasto_slip:       {c: [1.0], Nf: [0.5, 0.75, 1.0]}
+    cubic_softening+valanis:           {c: [1.0], sigma0: [0.5, 0.75, 1.0]}
 
 # Excitation: `levels` forces per design, from lo*p_ref to hi*p_ref, where
 # p_ref = HB phase-resonance force at the model's characteristic amplitude u_ref.
@@ -62,6 +64,9 @@ forces:
     # potential barrier is at u_ref; keep the top force well below the maximum
     # phase-resonance force (1.15 p_ref at default knl, less for knl x 1.5)
     cubic_softening: {low: [0.02, 0.3], high: [0.1, 0.6]}
+    # with Coulomb friction the window is between the stick limit 4 Fc/pi
+    # (0.52 p_ref) and the fold (1.07 p_ref at the default knl, 0.98 at x 1.5)
+    cubic_softening+coulomb_friction: {low: [0.55, 0.8], high: [0.6, 0.95]}
     # p_ref = 8 Fc/pi: 4 Fc/pi = 0.5 p_ref is the stick limit; the low design
     # starts below it, the high design is viscous-dominated (friction adds
     # 33 % to 3 % of c). Combinations with friction (stick limit 0.1-0.5 of
@@ -84,7 +89,7 @@ sweep:
   lag: 0.15                     # peak lag in half-bandwidths zeta f (default 0.05)
   lag_rel: 0.001                # and relative to f (default 2e-4)
   points_per_cycle: 24          # RK4 steps per period of the fastest motion (default 40)
-  max_cycles: 40000             # cap on excitation cycles per simulation (default 4e5)
+  max_cycles: 100000            # cap on excitation cycles per simulation (default 4e5)
 
 # parameter sets per simulation job
 chunk_size: {hb: 64, time: 9}

@@ -19,9 +19,9 @@ grid:
   default:
     c: [1.0]
   models:
-    linear:            {c: [0.75, 1.0, 1.5]}
+    linear:            {k: [1.0], c: [0.75, 1.0, 1.5]}
     cubic_hardening:   {knl: [0.5, 1.0, 2.0]}
-    cubic_softening:   {knl: [0.5, 1.0, 1.5]}
+    cubic_softening:   {knl: [0.5, 1.0, 1.5], c: [1.0]}
     quadratic_damping: {cnl: [0.5, 1.0, 2.0]}
     coulomb_friction:  {Fc: [0.5, 1.0, 2.0]}
     elasto_slip:       {Nf: [0.5, 1.0, 2.0]}

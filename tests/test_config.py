@@ -120,6 +120,8 @@ BAD = [
      ["grid.models.cubic_hardening", "unknown parameter 'kk'", "allowed: m, c, k, knl"]),
     ("unknown default parameter", _set("grid.default.cc", [1.0]),
      ["grid.default", "unknown parameter 'cc'", "allowed:"]),
+    ("unknown combination-default parameter", _set("grid.combination_default.knll", [1.0]),
+     ["grid.combination_default", "unknown parameter 'knll'", "did you mean 'knl'", "allowed:"]),
     ("negative force", _set("forces.designs.low", [-0.1, 1.0]),
      ["['forces']['designs']['low'][0]", "-0.1"]),
     ("zero force in a model override", _set("forces.models.clearance.low", [0.0, 1.0]),
@@ -241,13 +243,14 @@ def test_snakemake_dry_run_of_default_study(workflow_copy):
 def test_grid_points_are_the_cartesian_product_in_order():
     c = check(load())
     pts = grid.grid_points(c, "cubic_hardening")
-    assert [p.index for p in pts] == list(range(6))
+    assert [p.index for p in pts] == list(range(15))
     d = models.defaults("cubic_hardening")
+    knl = (0.5, 0.7, 1.0, 1.4, 2.0)
     assert [(p.coords["c"], p.coords["knl"]) for p in pts] == \
-        [(1.0, 0.5), (1.0, 1.0), (1.0, 2.0), (2.0, 0.5), (2.0, 1.0), (2.0, 2.0)]
-    assert pts[5].params == {"c": 2.0 * d["c"], "knl": 2.0 * d["knl"]}
-    assert pts[1].param_id == models.get_model("cubic_hardening").param_id  # defaults
-    assert len({p.param_id for p in pts}) == 6
+        [(cc, kk) for cc in (0.5, 1.0, 2.0) for kk in knl]   # first parameter slowest
+    assert pts[14].params == {"c": 2.0 * d["c"], "knl": 2.0 * d["knl"]}
+    assert pts[7].param_id == models.get_model("cubic_hardening").param_id  # defaults
+    assert len({p.param_id for p in pts}) == 15
 
 
 def test_grid_ids_are_stable_across_calls_and_configs():
@@ -263,17 +266,22 @@ def test_grid_ids_are_stable_across_calls_and_configs():
 
 def test_combination_inherits_the_grids_of_its_parts():
     c = check(load())
+    # default study: the stiffness part's grid, c from grid.combination_default
     spec = grid.grid_spec(c, "cubic_hardening+elasto_slip")
-    assert spec == {"c": ("scale", (1.0, 2.0)), "knl": ("scale", (0.5, 1.0, 2.0)),
-                    "Nf": ("scale", (0.5, 1.0, 2.0))}
-    c2 = check(load({"grid": {"combinations": "stiffness"}}))
-    assert set(grid.grid_spec(c2, "cubic_hardening+elasto_slip")) == {"c", "knl"}
+    assert spec == {"c": ("scale", (1.0,)), "knl": ("scale", (0.5, 0.7, 1.0, 1.4, 2.0))}
+    c2 = check(load({"grid": {"combinations": "both"}}))
+    assert grid.grid_spec(c2, "cubic_hardening+elasto_slip") == dict(
+        spec, Nf=("scale", (0.5, 0.7, 1.0, 1.4, 2.0)))
+    # grid.combination_default applies to combinations only, over grid.default
+    assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (0.5, 1.0, 2.0))
+    c5 = check(load({"grid": {"combination_default": {"c": [3.0]}}}))
+    assert grid.grid_spec(c5, "clearance+valanis")["c"] == ("scale", (3.0,))
     # an own entry takes precedence over the parts'
     assert grid.grid_spec(c, "cubic_softening+elasto_slip")["Nf"] == ("scale", (0.5, 0.75, 1.0))
     c3 = check(load(_set("grid.models.cubic_hardening+elasto_slip", {"knl": [1.0]})))
     assert grid.grid_spec(c3, "cubic_hardening+elasto_slip")["knl"] == ("scale", (1.0,))
     # elasto-slip's stick stiffness is k1 alone but k1_es in a combination
-    c4 = check(load(_set("grid.models.elasto_slip.k1", [1.0, 2.0])))
+    c4 = check(load({"grid": {"combinations": "both", "models": {"elasto_slip": {"k1": [1.0, 2.0]}}}}))
     assert "k1_es" in grid.grid_spec(c4, "piecewise_linear+elasto_slip")
 
 
@@ -288,7 +296,9 @@ def test_designs_precedence():
     assert grid.designs(c, "linear") == {"low": (0.05, 1.0), "high": (0.25, 5.0)}
     assert grid.designs(c, "coulomb_friction")["low"] == (0.4, 5.0)
     # a combination takes its stiffness part's override before its damping part's
-    assert grid.designs(c, "cubic_softening+coulomb_friction") == grid.designs(c, "cubic_softening")
+    assert grid.designs(c, "cubic_softening+elasto_slip") == grid.designs(c, "cubic_softening")
+    assert grid.designs(c, "cubic_softening+coulomb_friction") == {"low": (0.55, 0.8),
+                                                                   "high": (0.6, 0.95)}  # own
     assert grid.designs(c, "cubic_hardening+coulomb_friction") == grid.designs(c, "coulomb_friction")
 
 

@@ -11,7 +11,8 @@ parameter. A list of numbers is a list of *scale factors* of the model's
 default value; ``{values: [...]}`` gives absolute values [SI units]. The
 lists come from, in increasing precedence:
 
-1. ``grid.default`` (for the parameters the model has, e.g. ``c``);
+1. ``grid.default`` (for the parameters the model has, e.g. ``c``), for a
+   combination then ``grid.combination_default`` (e.g. a coarser ``c``);
 2. for a combination ``STIFFNESS+DAMPING`` without its own entry for a
    parameter: the entries of its parts (``grid.combinations``: ``both``,
    ``stiffness``, ``damping`` or ``none``); a damping part contributes only
@@ -161,6 +162,9 @@ def grid_sources(config: Mapping, model_id: str) -> dict[str, tuple[str, Any]]:
         if p in names:
             src[p] = (f"grid.default.{p}", v)
     if d.family == "combination":
+        for p, v in (g.get("combination_default") or {}).items():
+            if p in names:
+                src[p] = (f"grid.combination_default.{p}", v)
         inherit = g.get("combinations", "both")
         sid, did = model_id.split("+")
         if inherit in ("both", "damping"):
@@ -362,7 +366,7 @@ def model_config(config: Mapping, model_id: str) -> dict:
     return {
         "models": [model_id],
         "scaling": dict(config.get("scaling") or {}),
-        "grid": {"combinations": "none", "default": {},
+        "grid": {"combinations": "none", "default": {}, "combination_default": {},
                  "models": {model_id: {p: {k: list(v)} for p, (k, v) in spec.items()}}},
         "forces": {"levels": int(f.get("levels", 10)), "spacing": f.get("spacing", "log"),
                    "reference": f.get("reference", "default"),
@@ -410,11 +414,13 @@ def validate_study(config: Mapping) -> None:
     if inherit not in INHERIT:
         raise ConfigError(f"config key grid.combinations: {inherit!r}; allowed: {', '.join(INHERIT)}")
     known = _all_param_names(config, mdl.ALL_IDS)
-    for p, v in (g.get("default") or {}).items():
-        if p not in known:
-            raise ConfigError(f"config key grid.default: unknown parameter {p!r}"
-                              f"{_suggest(p, known)}; allowed: {', '.join(known)}")
-        _entry(f"grid.default.{p}", v)
+    known_comb = _all_param_names(config, mdl.COMBINATION_IDS)
+    for key, allowed_names in (("default", known), ("combination_default", known_comb)):
+        for p, v in (g.get(key) or {}).items():
+            if p not in allowed_names:
+                raise ConfigError(f"config key grid.{key}: unknown parameter {p!r}"
+                                  f"{_suggest(p, allowed_names)}; allowed: {', '.join(allowed_names)}")
+            _entry(f"grid.{key}.{p}", v)
     for mid, entry in (g.get("models") or {}).items():
         check_model_id(f"grid.models.{mid}", mid)
         allowed = [p.name for p in _definition(config, mid).params]

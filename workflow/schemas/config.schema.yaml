@@ -102,6 +102,12 @@ properties:
         propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
         additionalProperties: {$ref: "#/$defs/grid_entry"}
         default: {}
+      combination_default:
+        description: grid applied to every combination that has the parameter, over grid.default
+        type: object
+        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
+        additionalProperties: {$ref: "#/$defs/grid_entry"}
+        default: {}
       models:
         description: model id -> parameter grid
         type: object
