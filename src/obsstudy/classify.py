@@ -40,8 +40,11 @@ from . import features as fx
 from . import models as M
 
 #: bump when the meaning of a saved bundle changes
-FORMAT_VERSION = 1
+#: (2: per-method training summary, ``MethodModel.training``)
+FORMAT_VERSION = 2
 PROBA_PREFIX = "proba__"
+#: training quantiles kept per feature (``training_summary``)
+TRAINING_QUANTILES = (0.005, 0.995)
 
 DEFAULT_CFG = {
     "candidates": ["hgb", "extra_trees", "logreg"],
@@ -243,6 +246,20 @@ class MethodModel:
     labels: list[str]
     chosen: str
     cv_scores: dict = field(default_factory=dict)
+    #: what the classifier was trained on (``training_summary``)
+    training: dict = field(default_factory=dict)
+
+    def predict_proba(self, features_df: pd.DataFrame, threads: int = 1) -> pd.DataFrame:
+        """Class probabilities of feature rows: one column per label (``labels`` order).
+
+        Raises ``KeyError`` naming the missing feature columns.
+        """
+        missing = [c for c in self.features if c not in features_df]
+        if missing:
+            raise KeyError(f"feature columns missing for method {self.method!r}: {missing}")
+        X = features_df[self.features].to_numpy(np.float64)
+        proba = _predict_proba(self.estimator, X, self.labels, int(threads))
+        return pd.DataFrame(proba, columns=list(self.labels), index=features_df.index)
 
 
 @dataclass
@@ -262,11 +279,7 @@ class ClassifierBundle:
             part = d[d["method"] == method]
             if part.empty:
                 continue
-            missing = [c for c in mm.features if c not in part]
-            if missing:
-                raise KeyError(f"feature columns missing for method {method!r}: {missing}")
-            X = part[mm.features].to_numpy(np.float64)
-            proba = _predict_proba(mm.estimator, X, mm.labels, int(self.cfg.get("threads", 1)))
+            proba = mm.predict_proba(part, int(self.cfg.get("threads", 1))).to_numpy()
             out.append(_prediction_frame(part, mm.labels, proba, None, mm.chosen))
         if not out:
             return pd.DataFrame()
@@ -279,6 +292,42 @@ def _versions() -> dict:
             "numpy": np.__version__, "pandas": pd.__version__,
             "python": platform.python_version(), "format": FORMAT_VERSION,
             "feature_version": fx.FEATURE_VERSION}
+
+
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def training_summary(d: pd.DataFrame, feats: list[str]) -> dict:
+    """What a method's classifier was trained on, to judge new curves by.
+
+    ``d``: the usable training feature rows of one method. Returns a
+    JSON-serialisable dict: ``quantiles`` (``TRAINING_QUANTILES``),
+    ``features`` (per feature ``q_lo``, ``q_hi`` (those quantiles), ``min``,
+    ``max``), ``n_levels`` and ``noise`` (sorted distinct values of the
+    rows), ``p_span`` (``{"min", "max"}`` of the force span [decades],
+    ``None`` if the rows have no ``p_span`` column) and ``n_rows``.
+    """
+    X = d[feats].to_numpy(np.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN feature
+        q = np.nanquantile(X, TRAINING_QUANTILES, axis=0) if len(X) else \
+            np.full((2, len(feats)), np.nan)
+        lo, hi = (np.nanmin(X, axis=0), np.nanmax(X, axis=0)) if len(X) else q
+    fsum = {f: {"q_lo": _finite_or_none(q[0, i]), "q_hi": _finite_or_none(q[1, i]),
+                "min": _finite_or_none(lo[i]), "max": _finite_or_none(hi[i])}
+            for i, f in enumerate(feats)}
+    span = None
+    if "p_span" in d:
+        ps = pd.to_numeric(d["p_span"], errors="coerce").to_numpy(np.float64)
+        ps = ps[np.isfinite(ps)]
+        if len(ps):
+            span = {"min": float(ps.min()), "max": float(ps.max())}
+    return {"quantiles": list(TRAINING_QUANTILES), "features": fsum,
+            "n_levels": sorted(int(v) for v in pd.unique(d["n_levels"])) if "n_levels" in d else [],
+            "noise": sorted(float(v) for v in pd.unique(d["noise"])) if "noise" in d else [],
+            "p_span": span, "n_rows": int(len(d))}
 
 
 def _prediction_frame(part: pd.DataFrame, labels, proba, fold, chosen) -> pd.DataFrame:
@@ -317,7 +366,9 @@ def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = Non
     ``pred_damping``, ``fold`` (test fold of the row), ``classifier`` (chosen
     candidate) and ``proba__<label>`` (float32, labels in family order).
     Excluded feature rows (``exclude_reason != ''``) are skipped. The result
-    does not depend on the row order of ``features_df``.
+    does not depend on the row order of ``features_df``. The bundle keeps per
+    method a ``training_summary`` of the rows (feature quantiles, n_levels,
+    noise levels, force span) to judge new curves by.
     """
     cfg = _cfg(cfg_classifier)
     df = fx.usable(features_df)
@@ -365,7 +416,8 @@ def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = Non
         mms[method] = MethodModel(method, est, feats, labels, best,
                                   {"chosen": best, "folds": int(fold.max() + 1),
                                    "n_rows": int(len(y)), "n_groups": int(len(np.unique(groups))),
-                                   "candidates": scores})
+                                   "candidates": scores},
+                                  training_summary(d, feats))
         parts.append(_prediction_frame(d, labels, probas[best], fold, best))
     bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
     return _concat_predictions(parts), bundle
@@ -391,8 +443,9 @@ def _atomic_bytes(path: Path, write):
 def save_model(bundle: ClassifierBundle, directory) -> Path:
     """Write ``<dir>/<method>.joblib`` (fitted Pipeline) and ``<dir>/model.json``.
 
-    The JSON holds per method the feature list, label set, chosen candidate
-    and CV scores, plus the seed, configuration and package versions.
+    The JSON holds per method the feature list, label set, chosen candidate,
+    CV scores and training summary (``training_summary``), plus the seed,
+    configuration and package versions.
     """
     import joblib
     d = Path(directory)
@@ -402,7 +455,8 @@ def save_model(bundle: ClassifierBundle, directory) -> Path:
         fname = f"{method}.joblib"
         _atomic_bytes(d / fname, lambda fh, e=mm.estimator: joblib.dump(e, fh))
         meta["methods"][method] = {"file": fname, "features": mm.features, "labels": mm.labels,
-                                   "chosen": mm.chosen, "cv_scores": mm.cv_scores}
+                                   "chosen": mm.chosen, "cv_scores": mm.cv_scores,
+                                   "training": mm.training}
     blob = json.dumps(meta, indent=2, sort_keys=True).encode()
     _atomic_bytes(d / "model.json", lambda fh: fh.write(blob))
     return d
@@ -427,6 +481,9 @@ def load_model(directory) -> ClassifierBundle:
     if not mf.exists():
         raise FileNotFoundError(f"no classifier at {d}: {mf} is missing")
     meta = json.loads(mf.read_text())
+    if not isinstance(meta, dict):
+        raise ModelCompatibilityError(f"{mf} does not describe a classifier (a JSON object "
+                                      f"written by save_model); retrain it")
     v = meta.get("versions", {})
     problems = []
     if meta.get("format") != FORMAT_VERSION:
@@ -444,5 +501,5 @@ def load_model(directory) -> ClassifierBundle:
     for method, m in meta["methods"].items():
         est = joblib.load(d / m["file"])
         mms[method] = MethodModel(method, est, list(m["features"]), list(m["labels"]),
-                                  m["chosen"], m.get("cv_scores", {}))
+                                  m["chosen"], m.get("cv_scores", {}), m.get("training", {}))
     return ClassifierBundle(mms, int(meta.get("seed", 0)), meta.get("cfg", {}), v)

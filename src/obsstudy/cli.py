@@ -1,4 +1,4 @@
-"""Command line: ``obsstudy models`` and ``obsstudy simulate``.
+"""Command line: ``obsstudy models``, ``obsstudy simulate`` and ``obsstudy classify``.
 
 Errors in the input (unknown model or parameter, bad value, bad option)
 print one line ``obsstudy: error: ...`` naming what is wrong and exit with
@@ -71,6 +71,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time method: sweep duration [s] instead of the automatic one")
     s.add_argument("--threads", type=int, default=None, help="engine threads (default: all cores)")
     s.add_argument("--out", required=True, metavar="FILE.parquet", help="output Parquet file")
+
+    c = sub.add_parser("classify",
+                       help="classify a measured linearity plot (CSV, docs/measured.md)")
+    c.add_argument("measured", metavar="MEASURED.csv",
+                   help="columns p_amp [N], u_amp [m], f_res [Hz], optional sweep (up|down)")
+    c.add_argument("--model-dir", default="results/model", metavar="DIR",
+                   help="trained classifier (default results/model, written by the study)")
+    c.add_argument("--top", type=int, default=5, metavar="N",
+                   help="model ids in the ranking (default 5)")
+    c.add_argument("--method", choices=("auto", "hb", "time"), default="auto",
+                   help="classifier: time (swept sine), hb (phase resonance); auto (default): "
+                        "time if the plot has up and down sweeps, else hb")
+    c.add_argument("--json", action="store_true", help="print the result as one JSON object")
     return p
 
 
@@ -137,6 +150,18 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_classify(args) -> int:
+    from .measured import classify_measured, format_result
+
+    res = classify_measured(args.measured, args.model_dir, args.top, args.method)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(f"measured plot: {args.measured}")
+        print(format_result(res))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -145,6 +170,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "models":
             return _cmd_models(args)
+        if args.command == "classify":
+            return _cmd_classify(args)
         return _cmd_simulate(args)
     except InputError as exc:
         print(f"obsstudy: error: {exc}", file=sys.stderr)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 from typing import Iterable, Mapping
 
 import numpy as np
@@ -354,6 +355,37 @@ def _updown_features(u, f, j, pu, pf, pj, has_partner):
     return out
 
 
+def _as_curves(p, u, f):
+    """p, u, f as float arrays (n_curves, n_levels) (a 1-d input is one curve)."""
+    p, u, f = (np.asarray(a, float) for a in (p, u, f))
+    if p.ndim == 1:
+        p, u, f = p[None], u[None], f[None]
+    return p, u, f
+
+
+def _valid_levels(p, u, f):
+    """Levels with finite, positive p, u and f (the levels a curve uses)."""
+    return np.isfinite(p) & np.isfinite(u) & np.isfinite(f) & (p > 0) & (u > 0) & (f > 0)
+
+
+def force_span(p, u, f):
+    """Force span [decades] of curves given as arrays (n_curves, n_levels).
+
+    ``log10(p_max / p_min)`` over the valid levels (those the features use);
+    NaN for a curve with fewer than ``MIN_LEVELS`` valid levels. Not a
+    feature (the classifier does not see it; docs/measured.md); saved
+    classifiers keep its training range to warn about a measured plot whose
+    span lies outside it.
+    """
+    p, u, f = _as_curves(p, u, f)
+    valid = _valid_levels(p, u, f)
+    pm = np.where(valid, p, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows
+        span = np.log10(np.nanmax(pm, axis=1) / np.nanmin(pm, axis=1))
+    return np.where(valid.sum(axis=1) >= MIN_LEVELS, span, np.nan)
+
+
 def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None,
                          partner_jump=None):
     """Features of curves given as arrays (n_curves, n_levels), NaN = missing level.
@@ -361,11 +393,9 @@ def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None,
     Returns (dict feature -> array, n_valid). Rows with fewer than
     ``MIN_LEVELS`` valid levels get NaN features.
     """
-    p, u, f = (np.asarray(a, float) for a in (p, u, f))
-    if p.ndim == 1:
-        p, u, f = p[None], u[None], f[None]
+    p, u, f = _as_curves(p, u, f)
     n = len(p)
-    valid = np.isfinite(p) & np.isfinite(u) & np.isfinite(f) & (p > 0) & (u > 0) & (f > 0)
+    valid = _valid_levels(p, u, f)
     nv = valid.sum(axis=1)
     ok = nv >= MIN_LEVELS
     pm = np.where(valid, p, np.nan)
@@ -440,7 +470,8 @@ def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = No
     n_levels (common random numbers), so results do not depend on row order.
 
     Columns: ``KEY_COLUMNS``, carried grid columns, ``n_valid`` (levels used),
-    ``exclude_reason`` ('' for a usable row; 'n_levels_gt_levels' or
+    ``p_span`` (force span [decades] of the levels used, ``force_span``; not a
+    feature), ``exclude_reason`` ('' for a usable row; 'n_levels_gt_levels' or
     'too_few_valid_levels' otherwise, with NaN features) and ``FEATURES``.
     """
     cfg = _cfg(cfg_features)
@@ -468,6 +499,7 @@ def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = No
             for nl in cfg["n_levels"]:
                 feats = {k: np.full(n, np.nan) for k in FEATURES}
                 nvalid = np.zeros(n, np.int64)
+                pspan = np.full(n, np.nan)
                 reason = np.full(n, "", dtype=object)
                 for L in np.unique(cur.L):
                     rows = np.flatnonzero(cur.L == L)
@@ -488,6 +520,8 @@ def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = No
                     for k in FEATURES:
                         feats[k][rows] = vals[k]
                     nvalid[rows] = nv
+                    pspan[rows] = force_span(Pn[rows][:, sel], Un[rows][:, sel],
+                                             Fn[rows][:, sel])
                     reason[rows[nv < MIN_LEVELS]] = "too_few_valid_levels"
                 b = keydf[list(CURVE_KEYS)].copy()
                 b["noise"] = s
@@ -496,14 +530,15 @@ def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = No
                 for c, v in cur.carry.items():
                     b[c] = v
                 b["n_valid"] = nvalid
+                b["p_span"] = pspan
                 b["exclude_reason"] = reason.astype(str)
                 for k in FEATURES:
                     b[k] = feats[k]
                 blocks.append(b)
     if not blocks:
-        cols = list(KEY_COLUMNS) + ["n_valid", "exclude_reason"] + list(FEATURES)
-        return pd.DataFrame({c: pd.Series(dtype=float if c.startswith("feat_") else object)
-                             for c in cols})
+        cols = list(KEY_COLUMNS) + ["n_valid", "p_span", "exclude_reason"] + list(FEATURES)
+        return pd.DataFrame({c: pd.Series(dtype=float if c.startswith("feat_") or c == "p_span"
+                                          else object) for c in cols})
     out = pd.concat(blocks, ignore_index=True)
     out["n_levels"] = out["n_levels"].astype(np.int64)
     out["replicate"] = out["replicate"].astype(np.int64)
