@@ -633,18 +633,12 @@ def _huge_case(draw):
                                      min_size=1, max_size=3))
 
 
-@pytest.mark.xfail(raises=OverflowError, strict=False,
-                   reason="models.get_model: float(value) of an int/Fraction beyond the float "
-                          "range raises OverflowError, not ModelError (owner: lead)")
 @settings(max_examples=100, **PROP)
 @given(_huge_case())
 def test_property_get_model_huge_numbers(case):
     _get_model_property(case)
 
 
-@pytest.mark.xfail(raises=OverflowError, strict=True,
-                   reason="models.get_model: knl=10**400 raises OverflowError, not ModelError "
-                          "(owner: lead)")
 @pytest.mark.parametrize("value", [10 ** 400, Fraction(10 ** 400, 3)], ids=["int", "fraction"])
 def test_get_model_value_beyond_float_range(value):
     with pytest.raises(M.ModelError, match="knl"):
