@@ -190,3 +190,140 @@ def test_confusion_figure_60_classes(tmp_path):
     from matplotlib.image import imread
     h, w = imread(f).shape[:2]
     assert w > 1500 and h > 1500   # about 5.5 pt labels at 150 dpi
+
+
+# --------------------------------------------------------------------------
+# curves excluded from classification
+# --------------------------------------------------------------------------
+
+def _lin_rows(model, method, pid, statuses, sweep=None, extra_ok_root=False):
+    """Linearity rows of one curve: level i has status statuses[i] (NaN values unless 'ok';
+    'ok_nan' = status 'ok' with a NaN amplitude); p = u = 10^(i/4) [N, m], f = 1 Hz."""
+    s, d = C.families(model)
+    rows = []
+    sweeps = [sweep] if sweep else (["phase_resonance"] if method == "hb" else ["up", "down"])
+    for sw in sweeps:
+        for lv, st in enumerate(statuses[sw] if isinstance(statuses, dict) else statuses):
+            p = 10 ** (lv / 4)
+            good = st == "ok"
+            base = dict(model=model, stiffness=s, damping=d, param_id=pid, design="d",
+                        method=method, sweep=sw, level=lv, p_amp=p, jump=False)
+            if extra_ok_root:   # hb: a falling middle root next to the ok upper one
+                rows.append(dict(base, branch=0, u_amp=0.5 * p, f_res=1.0,
+                                 status="falling_branch"))
+            rows.append(dict(base, branch=1 if extra_ok_root else 0,
+                             u_amp=p if good else np.nan, f_res=1.0 if good else np.nan,
+                             status="ok" if st == "ok_nan" else st))
+    return rows
+
+
+def _excl_case():
+    """Linearity, features and (perfect) predictions with excluded curves.
+
+    time linear: 2 param sets, all ok. time coulomb_friction: C0 all ok; C1 up:
+    levels 0-2 diverged, 3 band_edge; C1 down: 0-1 band_edge, 2 non_finite.
+    hb cubic_hardening: levels 0-3 no_hb_solution, level 4 'ok' with NaN
+    amplitude: every curve excluded. hb linear: a falling root beside the ok one.
+    """
+    from obsstudy import features as F
+    ok5 = ["ok"] * 5
+    rows = (_lin_rows("linear", "time", "L0", ok5) + _lin_rows("linear", "time", "L1", ok5)
+            + _lin_rows("coulomb_friction", "time", "C0", ok5)
+            + _lin_rows("coulomb_friction", "time", "C1",
+                        {"up": ["diverged"] * 3 + ["band_edge", "ok"],
+                         "down": ["band_edge"] * 2 + ["non_finite", "ok", "ok"]})
+            + _lin_rows("cubic_hardening", "hb", "H0", ["no_hb_solution"] * 4 + ["ok_nan"])
+            + _lin_rows("linear", "hb", "L0", ok5, extra_ok_root=True))
+    lin = pd.DataFrame(rows)
+    feats = F.build_features(lin, {"noise": [0.0], "n_levels": [3, 5, 7]}, seed=1)
+    use = F.usable(feats)
+    pred = use[list(F.KEY_COLUMNS)].copy()
+    pred["true"] = pred["model"]
+    pred["pred"] = pred["model"]
+    pred["pred_stiffness"] = pred["stiffness"]
+    pred["pred_damping"] = pred["damping"]
+    pred["fold"] = 0
+    pred["classifier"] = "x"
+    return lin, feats, pred
+
+
+def test_point_flags_and_causes():
+    lin, feats, _ = _excl_case()
+    pf = O.point_flags(lin)
+    got = pf.groupby(["method", "model", "param_id", "sweep"])["flag"].apply(list).to_dict()
+    assert got == {
+        ("time", "coulomb_friction", "C1", "up"): ["diverged"] * 3 + ["band_edge"],
+        ("time", "coulomb_friction", "C1", "down"): ["band_edge", "band_edge", "non_finite"],
+        ("hb", "cubic_hardening", "H0", "phase_resonance"): ["no_hb_solution"] * 4 + ["non_finite"],
+    }   # hb linear: the falling root does not flag a level that has an ok root
+    assert (pf["L"] == 5).all()
+    ex = O.exclusion_causes(feats, lin).set_index(["model", "param_id", "sweep", "n_levels"])
+    assert ex.loc[("coulomb_friction", "C1", "up", 5), "cause"] == "diverged"      # 3 of 4
+    assert ex.loc[("coulomb_friction", "C1", "down", 5), "cause"] == "band_edge"   # 2 of 3
+    # 3 levels [0, 2, 4]: up 0, 2 diverged; down band_edge vs non_finite 1:1 -> more severe
+    assert ex.loc[("coulomb_friction", "C1", "up", 3), "cause"] == "diverged"
+    assert ex.loc[("coulomb_friction", "C1", "down", 3), "cause"] == "non_finite"
+    assert ex.loc[("cubic_hardening", "H0", "phase_resonance", 5), "cause"] == "no_hb_solution"
+    assert (ex.xs(7, level="n_levels")["cause"] == "n_levels_gt_levels").all()
+    # without the linearity table the cause is the feature table's reason
+    assert set(O.exclusion_causes(feats)["cause"]) == {"too_few_valid_levels",
+                                                       "n_levels_gt_levels"}
+
+
+def test_table_counts_excluded_curves():
+    lin, feats, pred = _excl_case()
+    t = O.build_table(pred, PAPER, {}, features_df=feats, linearity_df=lin)
+    t = t.set_index(["method", "model"])
+    assert list(t.columns[7:13]) == list(O.EXCLUSION_COLUMNS)
+    assert t["n_levels"].unique().tolist() == [5]       # largest n_levels with predictions
+    c = t.loc[("time", "coulomb_friction")]
+    assert (c["n_curves"], c["n_excluded"]) == (2, 2)
+    assert c["excluded_reasons"] == "diverged: 1; band_edge: 1"
+    # n_levels 3: 2 (diverged, non_finite), 5: 2 (diverged, band_edge), 7: 4 curves
+    assert c["n_excluded_all"] == 8
+    assert c["excluded_reasons_all"] == ("n_levels_gt_levels: 4; diverged: 2; non_finite: 1; "
+                                         "band_edge: 1")
+    assert c["n_flagged_points"] == 7
+    assert c["flagged_points"] == "diverged: 3; band_edge: 3; non_finite: 1"
+    lt = t.loc[("time", "linear")]
+    assert (lt["n_curves"], lt["n_excluded"], lt["excluded_reasons"]) == (4, 0, "")
+    assert (lt["n_excluded_all"], lt["n_flagged_points"]) == (4, 0)
+    assert t.loc[("hb", "linear"), "n_flagged_points"] == 0
+    # a model every curve of which was excluded still has its row
+    h = t.loc[("hb", "cubic_hardening")]
+    assert h["n_curves"] == 0 and h["n_param_sets"] == 1
+    assert (h["n_excluded"], h["excluded_reasons"]) == (1, "no_hb_solution: 1")
+    assert h["excluded_reasons_all"] == "no_hb_solution: 2; n_levels_gt_levels: 1"
+    assert h["flagged_points"] == "no_hb_solution: 4; non_finite: 1"
+    assert np.isnan(h["recall"]) and h["verdict"] == "not possible"
+    assert h["stiffness"] == "cubic_hardening" and h["damping"] == "viscous"
+    assert list(t.loc["hb"].index) == C.label_order(["linear", "cubic_hardening"])
+    # without the feature table: unknown (<NA>), not 0
+    t0 = O.build_table(pred, PAPER, {})
+    assert t0["n_excluded"].isna().all() and (t0["excluded_reasons"] == "").all()
+    # without the linearity table: the feature table's reasons
+    t1 = O.build_table(pred, PAPER, {}, features_df=feats).set_index(["method", "model"])
+    assert t1.loc[("time", "coulomb_friction"), "excluded_reasons"] == "too_few_valid_levels: 2"
+    assert t1.loc[("time", "coulomb_friction"), "n_flagged_points"] == 0
+
+
+def test_excluded_curves_in_csv_and_markdown(tmp_path):
+    lin, feats, pred = _excl_case()
+    t = O.build_table(pred, PAPER, {}, features_df=feats, linearity_df=lin)
+    O.write_table(t, tmp_path / "obs.csv", tmp_path / "obs.md")
+    back = pd.read_csv(tmp_path / "obs.csv", keep_default_na=False)
+    assert list(back.columns) == list(t.columns)
+    r = back[(back["method"] == "time") & (back["model"] == "coulomb_friction")].iloc[0]
+    assert int(r["n_excluded"]) == 2 and r["excluded_reasons"] == "diverged: 1; band_edge: 1"
+    md = (tmp_path / "obs.md").read_text()
+    assert "| coulomb_friction | 2 | 2 (diverged: 1; band_edge: 1) |" in md
+    sec = md[md.index("## Curves excluded from classification"):]
+    assert ("| hb | cubic_hardening | 0 | 1 (no_hb_solution: 1) | "
+            "3 (no_hb_solution: 2; n_levels_gt_levels: 1) | "
+            "5 (no_hb_solution: 4; non_finite: 1) |") in sec
+    # n_levels 7 > 5 levels: excluded at that condition only, no flagged point
+    assert "| time | linear | 4 | 0 | 4 (n_levels_gt_levels: 4) | 0 |" in sec
+    t2 = O.build_table(pred, PAPER, {}, features_df=feats[feats["n_levels"] < 7], linearity_df=lin)
+    sec2 = O.to_markdown(t2).split("## Curves excluded from classification")[1]
+    assert "| linear |" not in sec2 and "| coulomb_friction |" in sec2
+    assert "(no curve classified)" in md

@@ -1,26 +1,24 @@
 """The quick study end to end: ``snakemake -j2 --configfile config/quick.yaml``.
 
-Runs once per test session (module fixture) in a temporary copy of the
-workflow, then checks the artifacts' contents: the Parquet dataset's schema
-and readers, the grid files, features, predictions (grouped folds), the
-observability table, the confusion matrices, the figures, the report and
-that a rerun has nothing to do.
+Runs once per test session (the ``quick_study`` fixture of tests/conftest.py,
+shared with the other test files) in a temporary copy of the workflow, then
+checks the artifacts' contents: the Parquet dataset's schema and readers,
+the grid files, features, predictions (grouped folds), the observability
+table, the confusion matrices, the figures, the report and that a rerun has
+nothing to do.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
 
 from obsstudy import grid, io, models, study
 
@@ -37,28 +35,10 @@ def _snakemake(cwd: Path, *args: str, timeout: float = 1800) -> subprocess.Compl
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """The quick study, run once: (directory, merged config, wall time [s])."""
-    d = tmp_path_factory.mktemp("quick_study")
-    shutil.copy(ROOT / "Snakefile", d)
-    shutil.copy(ROOT / "config.yaml", d)
-    shutil.copytree(ROOT / "config", d / "config")
-    shutil.copytree(ROOT / "workflow", d / "workflow")
-    t0 = time.perf_counter()
-    r = _snakemake(d, "-j2", "--configfile", "config/quick.yaml")
-    wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        logs = "\n".join(f"--- {p}\n{p.read_text()[-2000:]}"
-                         for p in sorted((d / "results" / "logs").rglob("*.log"))
-                         if "Traceback" in p.read_text())
-        pytest.fail(f"quick study failed:\n{r.stderr[-5000:]}\n{logs}")
-    (d / "wall_time.txt").write_text(f"{wall:.1f}\n")
-    print(f"\nquick study: {wall:.1f} s wall with -j2")
-    from snakemake.utils import update_config, validate
-    cfg = yaml.safe_load((d / "config.yaml").read_text())
-    update_config(cfg, yaml.safe_load((d / "config" / "quick.yaml").read_text()))
-    validate(cfg, str(d / "workflow" / "schemas" / "config.schema.yaml"))
-    return d, cfg, wall
+def run(quick_study):
+    """The quick study (the session fixture of tests/conftest.py, run once per session):
+    (directory, merged config, wall time [s])."""
+    return quick_study
 
 
 def test_quick_study_runs_within_budget(run):

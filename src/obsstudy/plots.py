@@ -16,8 +16,6 @@ in the target directory, then ``os.replace``).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -37,19 +35,14 @@ SWEEP_STYLE = {"phase_resonance": dict(ls="-", marker="o"),
 
 
 def _save(fig: Figure, path, dpi: int = 130) -> Path:
+    """Render ``fig`` to ``path`` atomically (``io.atomic_path``: temporary file, os.replace)."""
+    from .io import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fmt = path.suffix.lstrip(".").lower() or "png"
     FigureCanvasAgg(fig)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, format=fmt, dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 

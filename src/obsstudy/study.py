@@ -16,6 +16,11 @@ Outputs (columns and units: docs/workflow.md):
 * ``results/features.parquet``, ``results/predictions.parquet``,
   ``results/model/``, ``results/observability.{csv,md}``,
   ``results/confusion/*.{csv,png}`` and the figures.
+
+Every output is written atomically (temporary file in the target directory,
+then ``os.replace``): a job that fails or is killed leaves no partial file;
+a temporary file left by a killed job is removed when the job reruns
+(:func:`clear_stale_temp`). Column dictionary of every output: docs/data.md.
 """
 
 from __future__ import annotations
@@ -100,6 +105,38 @@ def _jsonable(x):
     raise TypeError(type(x))
 
 
+def clear_stale_temp(*paths) -> list[Path]:
+    """Remove temporary files a killed writer of these outputs left behind.
+
+    Every artifact is written to a temporary file next to it and renamed
+    into place (``io.atomic_path``: ``.NAME.XXXXXXXX.tmp``; the classifier's
+    files ``NAME.XXXXXXXX.tmp``), so a job killed while writing (SIGKILL,
+    power loss) leaves no partial output but may leave such a temporary
+    file. Inside ``results/linearity/`` that would break readers that take
+    every file of the directory (``polars.scan_parquet(dir)``); the rerun of
+    the job removes it before writing. A directory in ``paths`` is cleared of
+    the temporary files directly in it. Returns the removed paths.
+    """
+    removed = []
+    for path in paths:
+        target = Path(path)
+        if target.is_dir():
+            cands = [q for q in target.glob("*.tmp") if q.is_file()]
+        else:
+            d = target.parent
+            if not d.is_dir():
+                continue
+            cands = list(d.glob(f".{target.name}.*.tmp")) + list(d.glob(f"{target.name}.*.tmp"))
+        for q in cands:
+            with contextlib.suppress(FileNotFoundError):
+                q.unlink()
+                removed.append(q)
+    if removed:
+        log.warning("removed %d temporary file(s) of an interrupted earlier run: %s",
+                    len(removed), ", ".join(str(q) for q in removed))
+    return removed
+
+
 def _write_text(path, text: str) -> None:
     from .io import atomic_path
 
@@ -127,6 +164,7 @@ def run_warmup(out_path, *, log_path=None) -> None:
     from .sweep import SweepSettings
 
     with job_log(log_path):
+        clear_stale_temp(out_path)
         settings = SweepSettings(duration=0.5, band=(1.0, 2.0))
         times = {}
         for mid in WARMUP_MODELS:
@@ -160,6 +198,7 @@ def grid_table(config: Mapping, model_id: str) -> dict:
 def run_grid(config: Mapping, model_id: str, out_path, *, log_path=None) -> None:
     """Write ``results/grid/ID.json`` (:func:`grid_table`)."""
     with job_log(log_path):
+        clear_stale_temp(out_path)
         table = grid_table(config, model_id)
         log.info("model %s: %d grid points, designs %s, jobs %s", model_id,
                  len(table["points"]), list(table["designs"]), table["chunks"])
@@ -218,6 +257,7 @@ def run_simulation_job(config: Mapping | str | os.PathLike, model_id: str, metho
         if fail_job == f"{model_id}/{method}/{int(chunk)}":
             log.error("debug.fail_job: injected failure of simulation job %s", fail_job)
             raise RuntimeError(f"debug.fail_job: injected failure of simulation job {fail_job}")
+        clear_stale_temp(out_path)
         cfg = _load_config(config)
         df = simulate_job(cfg, model_id, method, int(chunk), threads)
         bad = df["status"] != "ok"
@@ -275,6 +315,7 @@ def run_features(cfg_features: Mapping, seed: int, linearity_paths: Sequence, ou
     from .io import write_parquet
 
     with job_log(log_path):
+        clear_stale_temp(out_path)
         lin = read_linearity(linearity_paths)
         log.info("%d linearity rows from %d files", len(lin), len(linearity_paths))
         feats = features.build_features(lin, dict(cfg_features), int(seed))
@@ -290,6 +331,7 @@ def run_classify(cfg_classifier: Mapping, seed: int, features_path, predictions_
     from .io import write_parquet
 
     with job_log(log_path):
+        clear_stale_temp(predictions_path, model_dir)
         feats = pd.read_parquet(features_path)
         pred, bundle = classify.fit_evaluate(feats, dict(cfg_classifier), int(seed))
         log.info("%d predictions", len(pred))
@@ -322,18 +364,31 @@ def trend_path(x: str) -> str:
 
 
 def run_observability(cfg_verdict: Mapping, predictions_path, paper_csv, out_csv, out_md,
-                      trend_csv: Mapping[str, str], *, log_path=None) -> None:
+                      trend_csv: Mapping[str, str], *, features_path=None,
+                      linearity_paths: Sequence | None = None, log_path=None) -> None:
     """``results/observability.{csv,md}`` (reference condition, per method and model)
-    and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``)."""
+    and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``).
+
+    ``features_path`` (``results/features.parquet``) and ``linearity_paths``
+    (the partition files) give the table its counts of curves excluded from
+    classification and the simulation flags behind them
+    (``observability.exclusion_table``)."""
     from . import observability
     from .io import atomic_path
 
     with job_log(log_path):
+        clear_stale_temp(out_csv, out_md, *trend_csv.values())
         pred = pd.read_parquet(predictions_path)
+        feats = pd.read_parquet(features_path) if features_path is not None else None
+        lin = read_linearity(linearity_paths) if linearity_paths else None
         cfg = dict(cfg_verdict)
         cond = observability.reference_condition(pred, cfg)
         log.info("reference condition %s", cond)
-        table = observability.build_table(pred, paper_csv, cfg)
+        table = observability.build_table(pred, paper_csv, cfg, features_df=feats, linearity_df=lin)
+        if feats is not None:
+            for r in table[table["n_excluded_all"] > 0].itertuples(index=False):
+                log.info("%s %s: %d feature rows excluded (%s); %d at the reference condition",
+                         r.method, r.model, r.n_excluded_all, r.excluded_reasons_all, r.n_excluded)
         trends = {}
         for x, path in trend_csv.items():
             by = TREND_BY[x]
@@ -353,6 +408,7 @@ def run_confusion(cfg_verdict: Mapping, methods: Sequence[str], noise: Sequence[
     from .io import atomic_path
 
     with job_log(log_path):
+        clear_stale_temp(*out_csv, *out_png)
         pred = pd.read_parquet(predictions_path)
         cond = observability.reference_condition(pred, dict(cfg_verdict))
         for key in ("n_levels", "design"):
@@ -383,6 +439,7 @@ def run_linearity_figure(model_id: str, linearity_paths: Sequence, out_png, *, l
     from . import plots
 
     with job_log(log_path):
+        clear_stale_temp(out_png)
         df = read_linearity(linearity_paths)
         plots.linearity_figure(df, model_id, out_png)
 
@@ -393,5 +450,6 @@ def run_trend_figure(table_csv, x: str, out_png, *, log_path=None) -> None:
     from . import plots
 
     with job_log(log_path):
+        clear_stale_temp(out_png)
         table = pd.read_csv(table_csv)
         plots.observability_trend(table, out_png, x)

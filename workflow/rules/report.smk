@@ -4,6 +4,9 @@
 rule observability:
     input:
         predictions="results/predictions.parquet",
+        # excluded curves (exclude_reason) and the simulation flags behind them
+        features="results/features.parquet",
+        linearity=linearity_files(),
         paper=config["paper_table"],
     output:
         csv=report(

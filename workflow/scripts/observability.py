@@ -9,5 +9,7 @@ study.run_observability(
     snakemake.output.csv,
     snakemake.output.md,
     {"noise": snakemake.output.noise, "levels": snakemake.output.levels},
+    features_path=snakemake.input.features,
+    linearity_paths=list(snakemake.input.linearity),
     log_path=snakemake.log[0],
 )
