@@ -23,9 +23,7 @@ seeded) to bound the run time; predictions are always made for every row.
 from __future__ import annotations
 
 import json
-import os
 import platform
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -428,16 +426,10 @@ def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = Non
 # --------------------------------------------------------------------------
 
 def _atomic_bytes(path: Path, write):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``path`` atomically (``io.atomic_path``): write(fh) on a temp file."""
+    from .io import atomic_path
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
 
 
 def save_model(bundle: ClassifierBundle, directory) -> Path:

@@ -85,7 +85,12 @@ def schema_for(df: pd.DataFrame, extra_docs: Mapping[str, tuple[str, str]] | Non
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success move it into place.
 
-    On an exception the temporary file is removed and ``path`` is untouched.
+    The temporary file (``.NAME.XXXXXXXX.tmp`` in the target's directory) is
+    flushed to disk (fsync) before the rename, so that after a crash or power
+    loss ``path`` is either the old or the complete new file. On an exception
+    the temporary file is removed and ``path`` is untouched; a writer killed
+    outright leaves the temporary file, which the rerun of its job removes
+    (``study.clear_stale_temp``).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -95,6 +100,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     os.umask(umask)
     try:
         yield Path(tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual mode
         os.replace(tmp, target)
     except BaseException:
