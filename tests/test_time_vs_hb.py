@@ -83,3 +83,27 @@ def test_halving_the_time_step_does_not_move_the_answer(mid):
     ch = _changes(mid, CONVERGENCE[mid], points_per_cycle=2 * BASE.points_per_cycle)
     assert ch[:, 0].max() < 2e-3, ch
     assert ch[:, 1].max() < 5e-3, ch
+
+
+def test_up_sweep_of_strong_hardening_climbs_the_upper_branch():
+    """The band starts below the small-amplitude resonance, so the up sweep at
+    a force far into the hardening (f_res twice the linear one) rides the
+    upper branch to its top (regression: the band used to start at
+    band_ratio x f_peak, above it, and the sweep stayed on the lower branch
+    at 1/25 of HB's amplitude with status 'ok')."""
+    from obsstudy import grid, models
+    from obsstudy.sweep import design
+    p = 5.0 * grid.reference_force({}, "cubic_hardening")
+    params = {"knl": 7e6}
+    m = models.get_model("cubic_hardening", params)
+    f_small = np.sqrt(m.k_small() / m.m) / (2 * np.pi)
+    d = design(m, np.array([p]), BASE)
+    assert d.f_lo[0] < f_small < 2.0 * f_small < d.f_peak[0] < d.f_hi[0]
+    hb = simulate_batch("cubic_hardening", [params], [p], "hb")
+    h = hb[hb["status"] == "ok"]
+    h = h.loc[h["u_amp"].idxmax()]
+    up = simulate_batch("cubic_hardening", [params], [p], "time", sweeps=("up",),
+                        settings=BASE).iloc[0]
+    assert up["status"] == "ok"
+    assert up["u_amp"] == pytest.approx(h["u_amp"], rel=3e-2)    # measured: +2.2 %
+    assert up["f_res"] == pytest.approx(h["f_res"], rel=1e-2)    # measured: 0.3 %
