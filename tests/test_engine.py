@@ -77,6 +77,16 @@ def _series(samples):
     return t[keep], u[keep], v[keep]
 
 
+def _collect_phase(samples, grid, t, sol):
+    """Collect the dense output of one phase on the grid points inside it; its end time."""
+    t_end = sol.t[-1]
+    inside = grid[(grid > t) & (grid < t_end)]
+    if inside.size:
+        y = sol.sol(inside)
+        _collect(samples, inside, y[0], y[1])
+    return t_end
+
+
 def _slip_phase(p, m, c, k, f_slip, direction, t, T, u, v):
     """One slip phase of m u'' + c u' + k u + f_slip = p(t) from (t, u, v),
     DOP853 up to the velocity zero crossing in ``direction`` (terminal event)."""
@@ -125,11 +135,7 @@ def coulomb_reference(m, c, k, fc, p_amp, f0, f1, T, per_cycle=80):
             continue
 
         sol = _slip_phase(p, m, c, k, s * fc, -s, t, T, u, v)
-        t_end = sol.t[-1]
-        inside = grid[(grid > t) & (grid < t_end)]
-        if inside.size:
-            y = sol.sol(inside)
-            _collect(samples, inside, y[0], y[1])
+        t_end = _collect_phase(samples, grid, t, sol)
         if sol.status != 1:
             _collect(samples, t_end, sol.y[0, -1], sol.y[1, -1])
             break
@@ -174,11 +180,7 @@ def jenkins_reference(m, c, k0, k1, fs, p_amp, f0, f1, T, per_cycle=80):
                             atol=[1e-14, 1e-12, 1e-11], dense_output=True, events=(up, dn))
         else:
             sol = _slip_phase(p, m, c, k0, s * fs, -s, t, T, u, v)
-        t_end = sol.t[-1]
-        inside = grid[(grid > t) & (grid < t_end)]
-        if inside.size:
-            y = sol.sol(inside)
-            _collect(samples, inside, y[0], y[1])
+        t_end = _collect_phase(samples, grid, t, sol)
         _collect(samples, t_end, sol.y[0, -1], sol.y[1, -1])
         if sol.status != 1:
             break
