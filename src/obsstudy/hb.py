@@ -47,8 +47,8 @@ RuntimeWarning is issued and the amplitude gives NaN. The exact Jenkins
 map is evaluated at the nodes and is exact (keq, ceq to ~1e-14). So is the
 Valanis map (``elements.valanis_map``, eq. 30 integrated in closed form up
 to a scalar monotone root): the loop is evaluated at its graded nodes only,
-and keq, ceq are accurate to the quadrature (~1e-12 relative against an
-independent DOP853 integration). For the smoothed Jenkins law (one
+and keq, ceq agree with an independent DOP853 loop to 1e-14 .. 1.3e-9
+relative for A = 0.1 .. 1000 relaxation lengths (test tolerance 1e-8). For the smoothed Jenkins law (one
 midpoint step per sample) the path between nodes is sub-stepped with steps
 graded from 0.005 l after each reversal up to 1 l, l = 0.1 Fs/(k1 s) its
 relaxation length; keq, ceq are accurate to ~1e-6.
