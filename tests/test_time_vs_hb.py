@@ -107,3 +107,23 @@ def test_up_sweep_of_strong_hardening_climbs_the_upper_branch():
     assert up["status"] == "ok"
     assert up["u_amp"] == pytest.approx(h["u_amp"], rel=3e-2)    # measured: +2.2 %
     assert up["f_res"] == pytest.approx(h["f_res"], rel=1e-2)    # measured: 0.3 %
+
+
+@pytest.mark.parametrize("mid, factor, sweeps, tol_u", [
+    ("valanis", 3.0, ("up", "down"), 5e-3),             # measured: 1e-4
+    ("clearance+valanis", 20.0, ("up",), 2e-2),          # measured: 1.1e-3
+])
+def test_valanis_time_matches_hb_at_large_amplitude(mid, factor, sweeps, tol_u):
+    """Valanis elements moved by hundreds of relaxation lengths per cycle
+    (regression: one RK4 step in u per time step was unstable there and the
+    clearance+valanis sweeps peaked at the band edges, 100 m off HB)."""
+    from obsstudy import grid
+    p = factor * grid.reference_force({}, mid)
+    hb = simulate_batch(mid, None, [p], "hb")
+    h = hb[hb["status"] == "ok"]
+    h = h.loc[h["u_amp"].idxmax()]
+    tm = simulate_batch(mid, None, [p], "time", sweeps=sweeps, settings=BASE)
+    assert (tm["status"] == "ok").all()
+    t = branch_row(tm, 0)
+    assert t["u_amp"] == pytest.approx(h["u_amp"], rel=tol_u)
+    assert t["f_res"] == pytest.approx(h["f_res"], rel=5e-3)

@@ -203,9 +203,10 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
         B ln(v1 / v0) + C (v1 - v0) = -Q^2 |du|.
 
     t = ln(v1/v0) is the root of a monotone function, convex for C v0 > 0
-    and concave otherwise; Newton from the side where it converges
-    monotonically (bracketed, to 1e-15 relative in t, so that tiny steps keep
-    their relative accuracy) gives it. v relaxes towards
+    and concave otherwise; Newton from its linearisation at t = 0, which lies
+    on the side where Newton converges monotonically (bracketed, to 1e-15
+    relative in t, so that tiny steps keep their relative accuracy; 2-3
+    iterations for the steps of a time integration), gives it. v relaxes towards
     0, the slip line F_V = Et u + s P/Q. The map is exact for any size of du,
     so harmonic balance evaluates the loop at its quadrature nodes only.
     States outside the law's domain (B + C v0 <= 0, where the slope of eq.
@@ -230,15 +231,17 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
     if c == 0.0:
         t = -g / B
     else:
-        # bracket of the root; Newton from the end where it is monotone
+        # bracket of the root; Newton from the linearisation at t = 0,
+        # t0 = -g / (B + c), which lies on the side of the root from which
+        # Newton converges monotonically (h(t0) = c (e^t0 - 1 - t0): >= 0 for
+        # the convex case c > 0, <= 0 for the concave one), error O(t0^2)
         if c > 0.0:
-            t = min(0.0, (c - g) / B)
             lo = -g / B
-            hi = t
+            hi = min(0.0, (c - g) / B)
         else:
-            t = -(g - c) / B
-            lo = t
+            lo = -(g - c) / B
             hi = -g / B
+        t = min(max(-g / (B + c), lo), hi)
         for _ in range(60):
             h = B * t + c * math.expm1(t) + g
             if h == 0.0:
@@ -256,6 +259,30 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
             t = tn
     w1 = w0 + v0 * math.expm1(t) / Q
     return Et * (u + du) - s * w1
+
+
+#: |ln(v1/v0)| (relaxation per increment) below which ``valanis_step`` takes
+#: one RK4 step (local error ~ x^5/120 < 1e-7 relative, far below the sweep
+#: errors; RK4 is stable up to x ~ 2.8) instead of the map
+VALANIS_RK4_MAX = 0.1
+
+
+@njit(cache=True)
+def valanis_step(E0, Et, sigma0, kappa, u, fv, du):
+    """F_V [N] after an increment du [m]: the engine's Valanis update.
+
+    One RK4 step (``valanis_update``, no transcendental calls) where the
+    increment relaxes the state by less than ``VALANIS_RK4_MAX`` in
+    ln v (see ``valanis_map``), the exact map otherwise: unconditionally
+    stable where a time step moves u by many relaxation lengths.
+    """
+    lam = valanis_lambda(E0, Et, sigma0, kappa)
+    Q = lam * (E0 - kappa * Et) / E0
+    v0 = (E0 - Et) + Q * (1.0 if du > 0.0 else -1.0) * (Et * u - fv)
+    den = lam * (1.0 - kappa) + kappa * lam / E0 * v0
+    if den > 0.0 and Q * Q * abs(du) <= VALANIS_RK4_MAX * den:
+        return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
+    return valanis_map(E0, Et, sigma0, kappa, u, fv, du)
 
 
 @njit(cache=True)

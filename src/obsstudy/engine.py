@@ -26,7 +26,10 @@ Integration
 * State elements (at most one per model: JENKINS or VALANIS, force z). Inside
   the RK4 stages the element force is evaluated from the step-start state:
   ``z_stage = update(z_n, u_stage - u_n)`` (``elements.jenkins_update`` /
-  ``elements.valanis_update``); at the end of the step the state is committed
+  ``elements.valanis_step``: one RK4 step in u for small increments, the
+  exact map ``valanis_map`` where a time step moves u by about a relaxation
+  length or more, as at large amplitudes, where one RK4 step is unstable);
+  at the end of the step the state is committed
   with the accepted increment, ``z_{n+1} = update(z_n, u_{n+1} - u_n)``. If
   the velocity changes sign inside the step, the accepted increment is split
   at the turning point (the extremum of the cubic Hermite interpolant of the
@@ -153,9 +156,16 @@ static_force = _inlined(el.static_force)
 rate_force = _inlined(el.rate_force)
 jenkins_update = _inlined(el.jenkins_update,
                           _jenkins_smooth_slope=_inlined(el._jenkins_smooth_slope))
+# the engine's Valanis increment: one RK4 step in u for small relaxations,
+# the exact map where a time step moves u by a relaxation length or more
+# (large amplitudes), where one RK4 step is inaccurate or unstable
+_valanis_lambda = _inlined(el.valanis_lambda)
+_valanis_rk4 = _inlined(el.valanis_update,
+                        valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_valanis_lambda))
 valanis_update = _inlined(
-    el.valanis_update,
-    valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_inlined(el.valanis_lambda)))
+    el.valanis_step, valanis_lambda=_valanis_lambda, valanis_update=_valanis_rk4,
+    valanis_map=_inlined(el.valanis_map, valanis_lambda=_valanis_lambda,
+                         valanis_update=_valanis_rk4))
 
 __all__ = ["SweepResult", "run_sweeps", "extract_series", "STATUS_OK", "STATUS_DIVERGED",
            "STATUS_NON_FINITE", "STATUS_NAMES", "hermite_extremum", "envelope_vertex"]
