@@ -111,7 +111,7 @@ def test_up_sweep_of_strong_hardening_climbs_the_upper_branch():
 
 @pytest.mark.parametrize("mid, factor, sweeps, tol_u", [
     ("valanis", 3.0, ("up", "down"), 5e-3),             # measured: 1e-4
-    ("clearance+valanis", 20.0, ("up",), 2e-2),          # measured: 1.1e-3
+    ("clearance+valanis", 20.0, ("up",), 2e-2),          # measured: 1.2e-3
 ])
 def test_valanis_time_matches_hb_at_large_amplitude(mid, factor, sweeps, tol_u):
     """Valanis elements moved by hundreds of relaxation lengths per cycle
