@@ -193,7 +193,7 @@ def valanis_update(E0, Et, sigma0, kappa, u, fv, du):
 
 
 @njit(cache=True)
-def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
+def valanis_map(E0, Et, sigma0, kappa, u, fv, du, rk4_max=0.0):
     """F_V [N] after an increment du [m] from (u, F_V): exact solution of eq. 30.
 
     With s = sgn(du), w = s (Et u - F_V), P = E0 - Et, Q = lambda (E0 - kappa
@@ -210,7 +210,10 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
     0, the slip line F_V = Et u + s P/Q. The map is exact for any size of du,
     so harmonic balance evaluates the loop at its quadrature nodes only.
     States outside the law's domain (B + C v0 <= 0, where the slope of eq.
-    30 is singular) fall back to one RK4 step (``valanis_update``).
+    30 is singular) fall back to one RK4 step (``valanis_update``), and so
+    do increments that relax ln v by at most ``rk4_max`` (0: never; the
+    engine's ``valanis_step``), where RK4 is accurate and needs no
+    transcendental calls.
     """
     if du == 0.0:
         return fv
@@ -225,9 +228,9 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du):
     if v0 == 0.0:
         return Et * (u + du) - s * w0
     c = C * v0
-    if B + c <= 0.0:
-        return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
     g = Q * Q * abs(du)
+    if B + c <= 0.0 or g <= rk4_max * (B + c):
+        return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
     if c == 0.0:
         t = -g / B
     else:
@@ -276,13 +279,7 @@ def valanis_step(E0, Et, sigma0, kappa, u, fv, du):
     ln v (see ``valanis_map``), the exact map otherwise: unconditionally
     stable where a time step moves u by many relaxation lengths.
     """
-    lam = valanis_lambda(E0, Et, sigma0, kappa)
-    Q = lam * (E0 - kappa * Et) / E0
-    v0 = (E0 - Et) + Q * (1.0 if du > 0.0 else -1.0) * (Et * u - fv)
-    den = lam * (1.0 - kappa) + kappa * lam / E0 * v0
-    if den > 0.0 and Q * Q * abs(du) <= VALANIS_RK4_MAX * den:
-        return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
-    return valanis_map(E0, Et, sigma0, kappa, u, fv, du)
+    return valanis_map(E0, Et, sigma0, kappa, u, fv, du, VALANIS_RK4_MAX)
 
 
 @njit(cache=True)

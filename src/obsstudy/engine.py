@@ -163,7 +163,7 @@ _valanis_lambda = _inlined(el.valanis_lambda)
 _valanis_rk4 = _inlined(el.valanis_update,
                         valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_valanis_lambda))
 valanis_update = _inlined(
-    el.valanis_step, valanis_lambda=_valanis_lambda, valanis_update=_valanis_rk4,
+    el.valanis_step,
     valanis_map=_inlined(el.valanis_map, valanis_lambda=_valanis_lambda,
                          valanis_update=_valanis_rk4))
 
