@@ -80,7 +80,7 @@ forces:
 
 methods: [hb, time]
 
-# swept-sine design (obsstudy.sweep.SweepSettings); omitted keys keep its (converged)
+# swept-sine design (obsstudy.physics.sweep.SweepSettings); omitted keys keep its (converged)
 # defaults. The study sweeps 3-10x faster than those: amplitudes within about 1 %
 # and resonance frequencies within 0.3 % of the converged sweeps (measured on linear,
 # cubic, clearance, quadratic-damping, Coulomb and elasto-slip models), with the

@@ -1,7 +1,7 @@
 """Generate ``examples/measured_cubic_hardening.csv``: a realistic measured plot.
 
 A swept-sine test (up and down sweeps, time integration by
-``obsstudy.simulate.simulate_batch``) of a cubic hardening oscillator with
+``obsstudy.physics.simulate.simulate_batch``) of a cubic hardening oscillator with
 ``knl`` 1.3 x its default, at 7 log-spaced force levels from 0.05 to 1 times
 the study's reference force p_ref (the ``low`` design of config.yaml), with
 1 % multiplicative Gaussian noise (seeded) on the recorded force and
@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from obsstudy import grid, models
-from obsstudy.simulate import simulate_batch
+from obsstudy.physics import models
+from obsstudy.physics.simulate import simulate_batch
+from obsstudy.study import grid
 
 MODEL = "cubic_hardening"
 KNL_FACTOR = 1.3
@@ -31,7 +32,7 @@ KNL_FACTOR = 1.3
 # up sweep misses the upper branch (checked by _check_against_hb)
 DESIGN = (0.05, 1.0)
 LEVELS = 7
-NOISE = 0.01           # relative std of p_amp and u_amp
+NOISE = 0.01  # relative std of p_amp and u_amp
 SEED = 2024
 
 
@@ -42,13 +43,15 @@ def _check_against_hb(df, params, forces, rtol=0.03) -> None:
     up = df[df["sweep"] == "up"].set_index("level")["u_amp"]
     err = (up / top - 1).abs()
     if not (err <= rtol).all():
-        raise SystemExit(f"up sweep departs from the HB upper branch by {err.max():.1%}:\n"
-                         f"{up.to_frame('time').join(top.rename('hb'))}")
+        raise SystemExit(
+            f"up sweep departs from the HB upper branch by {err.max():.1%}:\n"
+            f"{up.to_frame('time').join(top.rename('hb'))}"
+        )
 
 
 def make(out: Path) -> Path:
     params = {"knl": KNL_FACTOR * models.defaults(MODEL)["knl"]}
-    p_ref = grid.reference_force({}, MODEL)            # default parameters, as the study
+    p_ref = grid.reference_force({}, MODEL)  # default parameters, as the study
     forces = p_ref * np.geomspace(*DESIGN, LEVELS)
     df = simulate_batch(MODEL, [params], forces, "time")
     bad = df[df["status"] != "ok"]
@@ -66,6 +69,9 @@ def make(out: Path) -> Path:
 
 
 if __name__ == "__main__":
-    target = Path(sys.argv[1]) if len(sys.argv) > 1 else \
-        Path(__file__).resolve().parent / "measured_cubic_hardening.csv"
+    target = (
+        Path(sys.argv[1])
+        if len(sys.argv) > 1
+        else Path(__file__).resolve().parent / "measured_cubic_hardening.csv"
+    )
     print(f"wrote {make(target)}")

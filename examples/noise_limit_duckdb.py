@@ -61,8 +61,9 @@ order by r.method, r.model, r.noise
 """
 
 
-def noise_limits(predictions: Path, threshold: float = DEFAULT_THRESHOLD,
-                 n_levels: int | None = None) -> dict:
+def noise_limits(
+    predictions: Path, threshold: float = DEFAULT_THRESHOLD, n_levels: int | None = None
+) -> dict:
     """The answer as a dict: ``n_levels``, ``noise`` (levels studied), ``threshold``, ``rows``.
 
     ``rows``: one dict per (method, model), ordered by method and model, with
@@ -71,20 +72,30 @@ def noise_limits(predictions: Path, threshold: float = DEFAULT_THRESHOLD,
     for 'never'). Raises ValueError if no prediction has ``n_levels``.
     """
     con = duckdb.connect()
-    rec = con.execute(QUERY, {"path": str(predictions), "n_levels": n_levels,
-                              "threshold": float(threshold)}).fetchall()
+    rec = con.execute(
+        QUERY, {"path": str(predictions), "n_levels": n_levels, "threshold": float(threshold)}
+    ).fetchall()
     if not rec:
-        have = [r[0] for r in con.execute("select distinct n_levels from read_parquet($path) "
-                                          "order by 1", {"path": str(predictions)}).fetchall()]
-        raise ValueError(f"{predictions}: no predictions with n_levels = {n_levels}; "
-                         f"present: {have}")
+        have = [
+            r[0]
+            for r in con.execute(
+                "select distinct n_levels from read_parquet($path) order by 1", {"path": str(predictions)}
+            ).fetchall()
+        ]
+        raise ValueError(f"{predictions}: no predictions with n_levels = {n_levels}; present: {have}")
     rows = {}
     for method, model, noise, n, recall, lim, _ in rec:
-        r = rows.setdefault((method, model), {"method": method, "model": model, "n_curves": n,
-                                              "recall": {}, "noise_limit": lim})
+        r = rows.setdefault(
+            (method, model),
+            {"method": method, "model": model, "n_curves": n, "recall": {}, "noise_limit": lim},
+        )
         r["recall"][noise] = recall
-    return {"n_levels": int(rec[0][6]), "noise": sorted({r[2] for r in rec}),
-            "threshold": float(threshold), "rows": list(rows.values())}
+    return {
+        "n_levels": int(rec[0][6]),
+        "noise": sorted({r[2] for r in rec}),
+        "threshold": float(threshold),
+        "rows": list(rows.values()),
+    }
 
 
 def _fmt_noise(x: float) -> str:
@@ -97,18 +108,24 @@ def _fmt_limit(x) -> str:
 
 def format_table(ans: dict) -> str:
     """Fixed-width text table of :func:`noise_limits`' answer."""
-    head = ["method", "model", "n_curves"] + [f"recall@{_fmt_noise(s)}" for s in ans["noise"]] \
-        + ["noise_limit"]
+    head = (
+        ["method", "model", "n_curves"] + [f"recall@{_fmt_noise(s)}" for s in ans["noise"]] + ["noise_limit"]
+    )
     body = []
     for r in ans["rows"]:
         rec = [("" if s not in r["recall"] else f"{r['recall'][s]:.3f}") for s in ans["noise"]]
         body.append([r["method"], r["model"], str(r["n_curves"])] + rec + [_fmt_limit(r["noise_limit"])])
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    line = lambda cells: "  ".join(c.ljust(w[i]) if i < 2 else c.rjust(w[i])  # noqa: E731
-                                   for i, c in enumerate(cells))
-    out = [f"noise limit: lowest noise level with recall < {ans['threshold']:g} "
-           f"(n_levels = {ans['n_levels']}; 'never' = identifiable over the studied range)",
-           line(head), line(["-" * x for x in w])]
+
+    def line(cells):
+        return "  ".join(c.ljust(w[i]) if i < 2 else c.rjust(w[i]) for i, c in enumerate(cells))
+
+    out = [
+        f"noise limit: lowest noise level with recall < {ans['threshold']:g} "
+        f"(n_levels = {ans['n_levels']}; 'never' = identifiable over the studied range)",
+        line(head),
+        line(["-" * x for x in w]),
+    ]
     return "\n".join(out + [line(b) for b in body])
 
 
@@ -117,28 +134,48 @@ def write_csv(ans: dict, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["method", "model", "n_levels", "n_curves"]
-                   + [f"recall_noise_{_fmt_noise(s)}" for s in ans["noise"]] + ["noise_limit"])
+        w.writerow(
+            ["method", "model", "n_levels", "n_curves"]
+            + [f"recall_noise_{_fmt_noise(s)}" for s in ans["noise"]]
+            + ["noise_limit"]
+        )
         for r in ans["rows"]:
-            w.writerow([r["method"], r["model"], ans["n_levels"], r["n_curves"]]
-                       + [repr(r["recall"][s]) if s in r["recall"] else "" for s in ans["noise"]]
-                       + [_fmt_limit(r["noise_limit"])])
+            w.writerow(
+                [r["method"], r["model"], ans["n_levels"], r["n_curves"]]
+                + [repr(r["recall"][s]) if s in r["recall"] else "" for s in ans["noise"]]
+                + [_fmt_limit(r["noise_limit"])]
+            )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--results", type=Path, default=Path("results"),
-                    help="the study's results directory (default: results)")
-    ap.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD,
-                    help="recall below which a model is lost (default: 0.5)")
-    ap.add_argument("--n-levels", type=int, default=None,
-                    help="number of force levels seen (default: the largest in the file)")
+    ap.add_argument(
+        "--results",
+        type=Path,
+        default=Path("results"),
+        help="the study's results directory (default: results)",
+    )
+    ap.add_argument(
+        "--threshold",
+        type=float,
+        default=DEFAULT_THRESHOLD,
+        help="recall below which a model is lost (default: 0.5)",
+    )
+    ap.add_argument(
+        "--n-levels",
+        type=int,
+        default=None,
+        help="number of force levels seen (default: the largest in the file)",
+    )
     ap.add_argument("--csv", type=Path, default=None, help="also write the table to this CSV file")
     a = ap.parse_args(argv)
     pred = a.results / "predictions.parquet"
     if not pred.is_file():
-        print(f"noise_limit: error: {pred} not found (--results: the study's results directory, "
-              "holding predictions.parquet)", file=sys.stderr)
+        print(
+            f"noise_limit: error: {pred} not found (--results: the study's results directory, "
+            "holding predictions.parquet)",
+            file=sys.stderr,
+        )
         return 2
     if not (0 < a.threshold <= 1 and math.isfinite(a.threshold)):
         print(f"noise_limit: error: --threshold must be in (0, 1], got {a.threshold}", file=sys.stderr)

@@ -30,23 +30,34 @@ def noise_limits(predictions: Path, threshold: float = 0.5, n_levels: int | None
     """Long table: method, model, n_levels, noise, n_curves, recall, noise_limit (str)."""
     lf = pl.scan_parquet(predictions)
     nl = n_levels if n_levels is not None else lf.select(pl.col("n_levels").max()).collect().item()
-    rec = (lf.filter(pl.col("n_levels") == nl)
-             .group_by("method", pl.col("true").alias("model"), "noise")
-             .agg(pl.len().alias("n_curves"),
-                  (pl.col("pred") == pl.col("true")).cast(pl.Float64).mean().alias("recall"))
-             .collect())
+    rec = (
+        lf.filter(pl.col("n_levels") == nl)
+        .group_by("method", pl.col("true").alias("model"), "noise")
+        .agg(
+            pl.len().alias("n_curves"),
+            (pl.col("pred") == pl.col("true")).cast(pl.Float64).mean().alias("recall"),
+        )
+        .collect()
+    )
     if rec.is_empty():
         raise ValueError(f"{predictions}: no predictions with n_levels = {nl}")
-    lim = (rec.filter(pl.col("recall") < threshold)
-              .group_by("method", "model").agg(pl.col("noise").min().alias("limit")))
-    return (rec.join(lim, on=["method", "model"], how="left")
-               .with_columns(pl.lit(int(nl)).alias("n_levels"),
-                             pl.when(pl.col("limit").is_null()).then(pl.lit("never"))
-                               .otherwise(pl.col("limit").map_elements(lambda x: f"{x:g}",
-                                                                       return_dtype=pl.String))
-                               .alias("noise_limit"))
-               .select("method", "model", "n_levels", "noise", "n_curves", "recall", "noise_limit")
-               .sort("method", "model", "noise"))
+    lim = (
+        rec.filter(pl.col("recall") < threshold)
+        .group_by("method", "model")
+        .agg(pl.col("noise").min().alias("limit"))
+    )
+    return (
+        rec.join(lim, on=["method", "model"], how="left")
+        .with_columns(
+            pl.lit(int(nl)).alias("n_levels"),
+            pl.when(pl.col("limit").is_null())
+            .then(pl.lit("never"))
+            .otherwise(pl.col("limit").map_elements(lambda x: f"{x:g}", return_dtype=pl.String))
+            .alias("noise_limit"),
+        )
+        .select("method", "model", "n_levels", "noise", "n_curves", "recall", "noise_limit")
+        .sort("method", "model", "noise")
+    )
 
 
 def main(argv=None) -> int:
@@ -58,26 +69,41 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     pred = a.results / "predictions.parquet"
     if not pred.is_file():
-        print(f"noise_limit: error: {pred} not found (--results: the study's results directory)",
-              file=sys.stderr)
+        print(
+            f"noise_limit: error: {pred} not found (--results: the study's results directory)",
+            file=sys.stderr,
+        )
         return 2
     try:
         long = noise_limits(pred, a.threshold, a.n_levels)
     except ValueError as e:
         print(f"noise_limit: error: {e}", file=sys.stderr)
         return 2
-    wide = long.with_columns(pl.format("recall@{}", pl.col("noise").map_elements(
-        lambda x: f"{x:g}", return_dtype=pl.String)).alias("col")).pivot(
-        on="col", index=["method", "model", "noise_limit"], values="recall")
+    wide = long.with_columns(
+        pl.format(
+            "recall@{}", pl.col("noise").map_elements(lambda x: f"{x:g}", return_dtype=pl.String)
+        ).alias("col")
+    ).pivot(on="col", index=["method", "model", "noise_limit"], values="recall")
     first = long.sort("noise").group_by("method", "model").agg(pl.col("n_curves").first())
     wide = wide.join(first, on=["method", "model"]).sort("method", "model")
-    cols = ["method", "model", "n_curves"] + [c for c in wide.columns if c.startswith("recall@")] \
+    cols = (
+        ["method", "model", "n_curves"]
+        + [c for c in wide.columns if c.startswith("recall@")]
         + ["noise_limit"]
-    with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=3, tbl_hide_dataframe_shape=True,
-                   fmt_str_lengths=80, tbl_width_chars=250,
-                   tbl_hide_column_data_types=True):
-        print(f"noise limit: lowest noise level with recall < {a.threshold:g} "
-              f"(n_levels = {long['n_levels'][0]})")
+    )
+    with pl.Config(
+        tbl_rows=-1,
+        tbl_cols=-1,
+        float_precision=3,
+        tbl_hide_dataframe_shape=True,
+        fmt_str_lengths=80,
+        tbl_width_chars=250,
+        tbl_hide_column_data_types=True,
+    ):
+        print(
+            f"noise limit: lowest noise level with recall < {a.threshold:g} "
+            f"(n_levels = {long['n_levels'][0]})"
+        )
         print(wide.select(cols))
     if a.csv is not None:
         long.write_csv(a.csv)

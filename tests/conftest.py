@@ -51,8 +51,7 @@ def copy_workflow(dst: Path, src: Path | None = None) -> Path:
 
 def run_snakemake(cwd: Path, *args: str, timeout: float = 1800) -> subprocess.CompletedProcess:
     """``snakemake ARGS`` in ``cwd`` (output captured)."""
-    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
 def failed_logs(d: Path) -> str:
@@ -60,8 +59,11 @@ def failed_logs(d: Path) -> str:
     logs = d / "results" / "logs"
     if not logs.is_dir():
         return ""
-    return "\n".join(f"--- {p}\n{p.read_text()[-2000:]}" for p in sorted(logs.rglob("*.log"))
-                     if "Traceback" in p.read_text())
+    return "\n".join(
+        f"--- {p}\n{p.read_text()[-2000:]}"
+        for p in sorted(logs.rglob("*.log"))
+        if "Traceback" in p.read_text()
+    )
 
 
 def merged_config(d: Path) -> dict:
@@ -90,7 +92,7 @@ def code_snapshot(tmp_path_factory):
     """Copies of ``src/obsstudy`` (put first on ``PYTHONPATH``) and of the workflow files
     (the source of ``copy_workflow``) for the rest of the session."""
     snap = tmp_path_factory.mktemp("snapshot")
-    shutil.copytree(ROOT / "src" / "obsstudy", snap / "obsstudy")   # copy2: mtimes kept
+    shutil.copytree(ROOT / "src" / "obsstudy", snap / "obsstudy")  # copy2: mtimes kept
     copy_workflow(snap / "workflow_root", ROOT)
     old = os.environ.get("PYTHONPATH")
     os.environ["PYTHONPATH"] = os.pathsep.join([str(snap)] + ([old] if old else []))

@@ -1,4 +1,4 @@
-"""Classifier: grouped CV, determinism, persistence (obsstudy.classify)."""
+"""Classifier: grouped CV, determinism, persistence (obsstudy.learn.classify)."""
 
 import json
 
@@ -6,21 +6,31 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from obsstudy import classify as C
-from obsstudy import features as F
+from obsstudy.learn import classify as C
+from obsstudy.learn import features as F
 
-IDS = ["linear", "cubic_hardening", "cubic_softening", "quadratic_damping",
-       "coulomb_friction", "clearance", "cubic_hardening+quadratic_damping"]
-CFG = {"candidates": ["hgb", "logreg", "extra_trees"], "folds": 3,
-       "hgb": {"max_iter": 15}, "logreg": {"max_iter": 100},
-       "extra_trees": {"n_estimators": 20}}
+IDS = [
+    "linear",
+    "cubic_hardening",
+    "cubic_softening",
+    "quadratic_damping",
+    "coulomb_friction",
+    "clearance",
+    "cubic_hardening+quadratic_damping",
+]
+CFG = {
+    "candidates": ["hgb", "logreg", "extra_trees"],
+    "folds": 3,
+    "hgb": {"max_iter": 15},
+    "logreg": {"max_iter": 100},
+    "extra_trees": {"n_estimators": 20},
+}
 
 
 @pytest.fixture(scope="module")
 def feats():
     lin = F.synthetic_linearity(IDS, n_params=5, levels=8, seed=1)
-    return F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4, 8], "replicates": 2},
-                            seed=2)
+    return F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4, 8], "replicates": 2}, seed=2)
 
 
 @pytest.fixture(scope="module")
@@ -32,15 +42,14 @@ def test_predictions_schema(fitted, feats):
     pred, bundle = fitted
     usable = F.usable(feats)
     assert len(pred) == len(usable)
-    for c in F.KEY_COLUMNS + ("true", "pred", "pred_stiffness", "pred_damping", "fold",
-                              "classifier"):
+    for c in F.KEY_COLUMNS + ("true", "pred", "pred_stiffness", "pred_damping", "fold", "classifier"):
         assert c in pred, c
     pcols = [c for c in pred if c.startswith(C.PROBA_PREFIX)]
-    assert [c[len(C.PROBA_PREFIX):] for c in pcols] == C.label_order(IDS)
+    assert [c[len(C.PROBA_PREFIX) :] for c in pcols] == C.label_order(IDS)
     np.testing.assert_allclose(pred[pcols].sum(axis=1), 1.0, atol=1e-5)
     assert (pred["true"] == pred["model"]).all()
     # predicted label is the most probable class; families derived from it
-    arg = np.asarray([c[len(C.PROBA_PREFIX):] for c in pcols])[pred[pcols].to_numpy().argmax(1)]
+    arg = np.asarray([c[len(C.PROBA_PREFIX) :] for c in pcols])[pred[pcols].to_numpy().argmax(1)]
     assert (arg == pred["pred"]).all()
     fam = pred["pred"].map(C.families)
     assert (fam.str[0] == pred["pred_stiffness"]).all()
@@ -51,7 +60,7 @@ def test_predictions_schema(fitted, feats):
         assert set(sc) == set(CFG["candidates"])
         assert mm.chosen == max(sc, key=lambda k: sc[k]["balanced_accuracy"])
         assert (pred.loc[pred.method == mm.method, "classifier"] == mm.chosen).all()
-        assert sc[mm.chosen]["balanced_accuracy"] > 0.5   # well above chance (1/7)
+        assert sc[mm.chosen]["balanced_accuracy"] > 0.5  # well above chance (1/7)
 
 
 def test_no_param_set_in_two_folds(fitted):
@@ -83,8 +92,9 @@ def test_deterministic_for_a_seed(feats, fitted):
     for m in bundle.methods:
         a = bundle.methods[m].cv_scores["candidates"]
         b = b2.methods[m].cv_scores["candidates"]
-        assert {k: v["balanced_accuracy"] for k, v in a.items()} == \
-               {k: v["balanced_accuracy"] for k, v in b.items()}
+        assert {k: v["balanced_accuracy"] for k, v in a.items()} == {
+            k: v["balanced_accuracy"] for k, v in b.items()
+        }
 
 
 def test_save_load_roundtrip(tmp_path, fitted, feats):
@@ -113,10 +123,22 @@ def test_save_load_roundtrip(tmp_path, fitted, feats):
 
 
 def test_label_order_and_families():
-    labs = ["valanis", "cubic_hardening+coulomb_friction", "linear", "clearance",
-            "clearance+valanis", "quadratic_damping"]
-    assert C.label_order(labs) == ["linear", "clearance", "quadratic_damping", "valanis",
-                                   "clearance+valanis", "cubic_hardening+coulomb_friction"]
+    labs = [
+        "valanis",
+        "cubic_hardening+coulomb_friction",
+        "linear",
+        "clearance",
+        "clearance+valanis",
+        "quadratic_damping",
+    ]
+    assert C.label_order(labs) == [
+        "linear",
+        "clearance",
+        "quadratic_damping",
+        "valanis",
+        "clearance+valanis",
+        "cubic_hardening+coulomb_friction",
+    ]
     assert C.families("linear") == ("linear", "viscous")
     assert C.families("clearance") == ("clearance", "viscous")
     assert C.families("valanis") == ("linear", "valanis")

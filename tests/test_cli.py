@@ -12,8 +12,9 @@ from obsstudy.cli import main
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "obsstudy.cli", *args],
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "obsstudy.cli", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 def test_models_lists_every_id_with_units(capsys):
@@ -28,15 +29,32 @@ def test_models_lists_every_id_with_units(capsys):
 
 def test_docs_models_md_is_generated_from_the_catalogue():
     from pathlib import Path
+
     from obsstudy.cli import catalogue_markdown
+
     doc = Path(__file__).resolve().parents[1] / "docs" / "models.md"
     assert doc.read_text() == catalogue_markdown(), "regenerate: obsstudy models --markdown > docs/models.md"
 
 
 def test_simulate_hb_writes_documented_parquet(tmp_path, capsys):
     out = tmp_path / "hb.parquet"
-    rc = main(["simulate", "--model", "cubic_hardening", "--param", "knl=5e6", "--method", "hb",
-               "--force", "0.5", "1", "2", "--out", str(out)])
+    rc = main(
+        [
+            "simulate",
+            "--model",
+            "cubic_hardening",
+            "--param",
+            "knl=5e6",
+            "--method",
+            "hb",
+            "--force",
+            "0.5",
+            "1",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     df = pd.read_parquet(out)
     assert list(df.columns) == list(io.COLUMNS)
@@ -52,8 +70,23 @@ def test_simulate_hb_writes_documented_parquet(tmp_path, capsys):
 
 def test_simulate_time_both_sweeps(tmp_path):
     out = tmp_path / "t.parquet"
-    r = run("simulate", "--model", "linear", "--method", "time", "--force", "0.1", "0.2",
-            "--band", "9.5", "10.6", "--duration", "120", "--out", str(out))
+    r = run(
+        "simulate",
+        "--model",
+        "linear",
+        "--method",
+        "time",
+        "--force",
+        "0.1",
+        "0.2",
+        "--band",
+        "9.5",
+        "10.6",
+        "--duration",
+        "120",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     df = pd.read_parquet(out)
     assert sorted(df["sweep"]) == ["down", "down", "up", "up"]
@@ -65,19 +98,22 @@ def test_simulate_time_both_sweeps(tmp_path):
     assert up["u_amp"].iloc[1] / up["u_amp"].iloc[0] == pytest.approx(2.0, rel=1e-6)
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--model", "cubic"], "unknown model id 'cubic'"),
-    (["--model", "linear", "--param", "kk=3"], "unknown parameter 'kk'; allowed: m, c, k"),
-    (["--model", "linear", "--param", "k=abc"], "--param k: value must be a number"),
-    (["--model", "linear", "--param", "k"], "--param expects NAME=VALUE"),
-    (["--model", "linear", "--param", "m=-1"], "'m' = -1.0 [kg] is outside the allowed range"),
-    (["--model", "valanis", "--param", "kappa=1.5"], "'kappa'"),
-    (["--model", "linear", "--force", "-1"], "argument --force: must be finite and > 0"),
-    (["--model", "linear", "--method", "rk4"], "argument --method: invalid choice"),
-    (["--model", "linear", "--method", "time", "--band", "12", "9"], "F_LO must be below F_HI"),
-    (["--model", "linear", "--method", "hb", "--duration", "10"], "apply to --method time only"),
-    (["--model", "linear", "--out", "x.csv"], "--out must name a .parquet file"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--model", "cubic"], "unknown model id 'cubic'"),
+        (["--model", "linear", "--param", "kk=3"], "unknown parameter 'kk'; allowed: m, c, k"),
+        (["--model", "linear", "--param", "k=abc"], "--param k: value must be a number"),
+        (["--model", "linear", "--param", "k"], "--param expects NAME=VALUE"),
+        (["--model", "linear", "--param", "m=-1"], "'m' = -1.0 [kg] is outside the allowed range"),
+        (["--model", "valanis", "--param", "kappa=1.5"], "'kappa'"),
+        (["--model", "linear", "--force", "-1"], "argument --force: must be finite and > 0"),
+        (["--model", "linear", "--method", "rk4"], "argument --method: invalid choice"),
+        (["--model", "linear", "--method", "time", "--band", "12", "9"], "F_LO must be below F_HI"),
+        (["--model", "linear", "--method", "hb", "--duration", "10"], "apply to --method time only"),
+        (["--model", "linear", "--out", "x.csv"], "--out must name a .parquet file"),
+    ],
+)
 def test_bad_input_one_line_error_exit_2(tmp_path, args, needle):
     base = {"--method": "hb", "--force": "1", "--out": str(tmp_path / "o.parquet")}
     argv = ["simulate"] + args

@@ -1,4 +1,4 @@
-"""Study configuration: schema, obsstudy.grid.validate_study and the grid.
+"""Study configuration: schema, obsstudy.study.grid.validate_study and the grid.
 
 A bad configuration must fail at once (at Snakefile parse time, before any
 job runs) with a message that names the key, the bad value and what is
@@ -20,8 +20,9 @@ import pytest
 import yaml
 from snakemake.utils import update_config, validate
 
-from obsstudy import grid, models
 from obsstudy.errors import InputError
+from obsstudy.physics import models
+from obsstudy.study import grid
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = ROOT / "workflow" / "schemas" / "config.schema.yaml"
@@ -50,6 +51,7 @@ def check(config: dict) -> dict:
 # --------------------------------------------------------------------------
 # valid configurations
 # --------------------------------------------------------------------------
+
 
 def test_default_config_is_valid_and_complete():
     c = check(load())
@@ -82,7 +84,7 @@ def test_schema_sweep_keys_are_the_sweep_settings():
     """The schema lists exactly the SweepSettings fields (the job sets threads)."""
     import dataclasses
 
-    from obsstudy.sweep import SweepSettings
+    from obsstudy.physics.sweep import SweepSettings
 
     schema = yaml.safe_load(SCHEMA.read_text())
     keys = set(schema["properties"]["sweep"]["properties"])
@@ -99,6 +101,7 @@ def test_default_study_job_count_is_a_few_hundred():
 # bad configurations fail with a message naming the key
 # --------------------------------------------------------------------------
 
+
 def _set(path: str, value):
     """An override dict setting the dotted ``path`` to ``value``."""
     keys = path.split(".")
@@ -110,63 +113,117 @@ def _set(path: str, value):
 
 BAD = [
     # (id, override, substrings the message must contain)
-    ("unknown model id", {"models": ["linear", "cubic_hardenin"]},
-     ["models[1]", "'cubic_hardenin'", "did you mean 'cubic_hardening'", "allowed: linear"]),
-    ("unknown combination", {"models": ["cubic_hardening+linear"]},
-     ["models[0]", "'cubic_hardening+linear'", "STIFFNESS+DAMPING"]),
-    ("unknown model id in grid", _set("grid.models.cubic_hardnening", {"knl": [1.0]}),
-     ["grid.models.cubic_hardnening", "unknown model id"]),
-    ("unknown parameter", _set("grid.models.cubic_hardening.kk", [1.0]),
-     ["grid.models.cubic_hardening", "unknown parameter 'kk'", "allowed: m, c, k, knl"]),
-    ("unknown default parameter", _set("grid.default.cc", [1.0]),
-     ["grid.default", "unknown parameter 'cc'", "allowed:"]),
-    ("unknown combination-default parameter", _set("grid.combination_default.knll", [1.0]),
-     ["grid.combination_default", "unknown parameter 'knll'", "did you mean 'knl'", "allowed:"]),
-    ("negative force", _set("forces.designs.low", [-0.1, 1.0]),
-     ["['forces']['designs']['low'][0]", "-0.1"]),
-    ("zero force in a model override", _set("forces.models.clearance.low", [0.0, 1.0]),
-     ["['forces']['models']['clearance']['low'][0]"]),
-    ("force range reversed", _set("forces.designs.high", [5.0, 1.0]),
-     ["forces.designs.high", "0 < lo < hi"]),
-    ("unknown design in override", _set("forces.models.clearance.mid", [0.5, 1.0]),
-     ["forces.models.clearance", "unknown force design 'mid'", "allowed: low, high"]),
-    ("empty grid list", _set("grid.models.cubic_hardening.knl", []),
-     ["['grid']['models']['cubic_hardening']['knl']"]),
-    ("empty model grid", _set("grid.models.cubic_hardening+valanis", {}),
-     ["['grid']['models']['cubic_hardening+valanis']"]),
+    (
+        "unknown model id",
+        {"models": ["linear", "cubic_hardenin"]},
+        ["models[1]", "'cubic_hardenin'", "did you mean 'cubic_hardening'", "allowed: linear"],
+    ),
+    (
+        "unknown combination",
+        {"models": ["cubic_hardening+linear"]},
+        ["models[0]", "'cubic_hardening+linear'", "STIFFNESS+DAMPING"],
+    ),
+    (
+        "unknown model id in grid",
+        _set("grid.models.cubic_hardnening", {"knl": [1.0]}),
+        ["grid.models.cubic_hardnening", "unknown model id"],
+    ),
+    (
+        "unknown parameter",
+        _set("grid.models.cubic_hardening.kk", [1.0]),
+        ["grid.models.cubic_hardening", "unknown parameter 'kk'", "allowed: m, c, k, knl"],
+    ),
+    (
+        "unknown default parameter",
+        _set("grid.default.cc", [1.0]),
+        ["grid.default", "unknown parameter 'cc'", "allowed:"],
+    ),
+    (
+        "unknown combination-default parameter",
+        _set("grid.combination_default.knll", [1.0]),
+        ["grid.combination_default", "unknown parameter 'knll'", "did you mean 'knl'", "allowed:"],
+    ),
+    ("negative force", _set("forces.designs.low", [-0.1, 1.0]), ["['forces']['designs']['low'][0]", "-0.1"]),
+    (
+        "zero force in a model override",
+        _set("forces.models.clearance.low", [0.0, 1.0]),
+        ["['forces']['models']['clearance']['low'][0]"],
+    ),
+    ("force range reversed", _set("forces.designs.high", [5.0, 1.0]), ["forces.designs.high", "0 < lo < hi"]),
+    (
+        "unknown design in override",
+        _set("forces.models.clearance.mid", [0.5, 1.0]),
+        ["forces.models.clearance", "unknown force design 'mid'", "allowed: low, high"],
+    ),
+    (
+        "empty grid list",
+        _set("grid.models.cubic_hardening.knl", []),
+        ["['grid']['models']['cubic_hardening']['knl']"],
+    ),
+    (
+        "empty model grid",
+        _set("grid.models.cubic_hardening+valanis", {}),
+        ["['grid']['models']['cubic_hardening+valanis']"],
+    ),
     ("empty model list", {"models": []}, ["['models']"]),
-    ("negative scale factor", _set("grid.models.cubic_hardening.knl", [-1.0, 1.0]),
-     ["['grid']['models']['cubic_hardening']['knl']"]),
-    ("wrong type: levels", _set("forces.levels", "ten"),
-     ["'ten' is not of type 'integer'", "['forces']['levels']"]),
-    ("wrong type: grid list", _set("grid.models.cubic_hardening.knl", "0.5, 1"),
-     ["['grid']['models']['cubic_hardening']['knl']"]),
+    (
+        "negative scale factor",
+        _set("grid.models.cubic_hardening.knl", [-1.0, 1.0]),
+        ["['grid']['models']['cubic_hardening']['knl']"],
+    ),
+    (
+        "wrong type: levels",
+        _set("forces.levels", "ten"),
+        ["'ten' is not of type 'integer'", "['forces']['levels']"],
+    ),
+    (
+        "wrong type: grid list",
+        _set("grid.models.cubic_hardening.knl", "0.5, 1"),
+        ["['grid']['models']['cubic_hardening']['knl']"],
+    ),
     ("wrong type: methods", {"methods": "hb"}, ["['methods']"]),
     ("wrong type: chunk size", {"chunk_size": 2.5}, ["['chunk_size']"]),
     ("unknown method", {"methods": ["hb", "fem"]}, ["['methods'][1]", "'fem'"]),
     ("unknown top-level key", {"modles": "all"}, ["Additional properties", "'modles'"]),
     ("unknown sweep setting", _set("sweep.lagg", 0.1), ["Additional properties", "'lagg'"]),
     ("bad sweep setting", _set("sweep.points_per_cycle", 4), ["['sweep']['points_per_cycle']"]),
-    ("grid point out of range", _set("grid.models.arctan_neg.alpha", [1.0, 200.0]),
-     ["grid.models.arctan_neg.alpha", "k + alpha beta > 0"]),
-    ("cross-parameter check", _set("grid.models.preloaded_piecewise_linear.b", [1.0, 3.0]),
-     ["grid.models.preloaded_piecewise_linear.b", "needs b < g"]),
-    ("scale of a zero default", _set("grid.models.saturation.k2", [1.0, 2.0]),
-     ["grid.models.saturation.k2", "default is 0", "values"]),
-    ("absolute value out of range", _set("grid.models.saturation.k2", {"values": [-1.0]}),
-     ["grid.models.saturation.k2", "'k2' = -1.0", "outside the allowed range"]),
-    ("n_levels above levels", _set("features.n_levels", [4, 12]),
-     ["features.n_levels", "12", "forces.levels = 10"]),
+    (
+        "grid point out of range",
+        _set("grid.models.arctan_neg.alpha", [1.0, 200.0]),
+        ["grid.models.arctan_neg.alpha", "k + alpha beta > 0"],
+    ),
+    (
+        "cross-parameter check",
+        _set("grid.models.preloaded_piecewise_linear.b", [1.0, 3.0]),
+        ["grid.models.preloaded_piecewise_linear.b", "needs b < g"],
+    ),
+    (
+        "scale of a zero default",
+        _set("grid.models.saturation.k2", [1.0, 2.0]),
+        ["grid.models.saturation.k2", "default is 0", "values"],
+    ),
+    (
+        "absolute value out of range",
+        _set("grid.models.saturation.k2", {"values": [-1.0]}),
+        ["grid.models.saturation.k2", "'k2' = -1.0", "outside the allowed range"],
+    ),
+    (
+        "n_levels above levels",
+        _set("features.n_levels", [4, 12]),
+        ["features.n_levels", "12", "forces.levels = 10"],
+    ),
     ("negative noise", _set("features.noise", [0.0, -0.01]), ["['features']['noise'][1]"]),
-    ("bad classifier candidate", _set("classifier.candidates", ["svm"]),
-     ["['classifier']['candidates'][0]", "'svm'"]),
+    (
+        "bad classifier candidate",
+        _set("classifier.candidates", ["svm"]),
+        ["['classifier']['candidates'][0]", "'svm'"],
+    ),
     ("bad verdict threshold", _set("verdict.recall_lower", 1.5), ["['verdict']['recall_lower']"]),
     ("bad inheritance mode", _set("grid.combinations", "all"), ["['grid']['combinations']"]),
 ]
 
 
-@pytest.mark.parametrize("override,expected", [(o, e) for _, o, e in BAD],
-                         ids=[b[0] for b in BAD])
+@pytest.mark.parametrize("override,expected", [(o, e) for _, o, e in BAD], ids=[b[0] for b in BAD])
 def test_bad_config_fails_naming_the_key(override, expected):
     c = load(override)
     with pytest.raises(Exception) as info:
@@ -181,6 +238,7 @@ def test_bad_config_fails_naming_the_key(override, expected):
 # through snakemake: fails at parse time, before any job
 # --------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def workflow_copy(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("wf_config")
@@ -192,27 +250,44 @@ def workflow_copy(tmp_path_factory) -> Path:
 
 
 SNAKEMAKE_BAD = [
-    ("unknown parameter", "grid:\n  models:\n    cubic_hardening: {kk: [1.0]}\n",
-     ["grid.models.cubic_hardening", "unknown parameter 'kk'", "allowed: m, c, k, knl"]),
-    ("unknown model id", "models: [linear, cubic_hardenin]\n",
-     ["models[1]", "unknown model id 'cubic_hardenin'"]),
-    ("negative force", "forces:\n  designs:\n    low: [-0.1, 1.0]\n",
-     ["Error validating config file", "['forces']['designs']['low'][0]", "-0.1"]),
-    ("empty grid", "grid:\n  models:\n    cubic_hardening: {knl: []}\n",
-     ["Error validating config file", "['grid']['models']['cubic_hardening']['knl']"]),
-    ("wrong type", "forces:\n  levels: ten\n",
-     ["'ten' is not of type 'integer'", "['forces']['levels']"]),
+    (
+        "unknown parameter",
+        "grid:\n  models:\n    cubic_hardening: {kk: [1.0]}\n",
+        ["grid.models.cubic_hardening", "unknown parameter 'kk'", "allowed: m, c, k, knl"],
+    ),
+    (
+        "unknown model id",
+        "models: [linear, cubic_hardenin]\n",
+        ["models[1]", "unknown model id 'cubic_hardenin'"],
+    ),
+    (
+        "negative force",
+        "forces:\n  designs:\n    low: [-0.1, 1.0]\n",
+        ["Error validating config file", "['forces']['designs']['low'][0]", "-0.1"],
+    ),
+    (
+        "empty grid",
+        "grid:\n  models:\n    cubic_hardening: {knl: []}\n",
+        ["Error validating config file", "['grid']['models']['cubic_hardening']['knl']"],
+    ),
+    ("wrong type", "forces:\n  levels: ten\n", ["'ten' is not of type 'integer'", "['forces']['levels']"]),
 ]
 
 
-@pytest.mark.parametrize("text,expected", [(t, e) for _, t, e in SNAKEMAKE_BAD],
-                         ids=[b[0] for b in SNAKEMAKE_BAD])
+@pytest.mark.parametrize(
+    "text,expected", [(t, e) for _, t, e in SNAKEMAKE_BAD], ids=[b[0] for b in SNAKEMAKE_BAD]
+)
 def test_snakemake_rejects_bad_config_before_any_job(workflow_copy, text, expected):
     bad = workflow_copy / "bad.yaml"
     bad.write_text(text)
     t0 = time.perf_counter()
-    r = subprocess.run([str(SNAKEMAKE), "-n", "--configfile", "bad.yaml", "--cores", "1"],
-                       cwd=workflow_copy, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [str(SNAKEMAKE), "-n", "--configfile", "bad.yaml", "--cores", "1"],
+        cwd=workflow_copy,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     out = r.stdout + r.stderr
     assert r.returncode != 0, out
     for s in expected:
@@ -223,8 +298,13 @@ def test_snakemake_rejects_bad_config_before_any_job(workflow_copy, text, expect
 
 
 def test_snakemake_dry_run_of_default_study(workflow_copy):
-    r = subprocess.run([str(SNAKEMAKE), "-n", "--quiet", "rules", "--cores", "2"],
-                       cwd=workflow_copy, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [str(SNAKEMAKE), "-n", "--quiet", "rules", "--cores", "2"],
+        cwd=workflow_copy,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-3000:]
     counts = {}
@@ -240,14 +320,16 @@ def test_snakemake_dry_run_of_default_study(workflow_copy):
 # the grid: deterministic, stable ids, chunks, designs
 # --------------------------------------------------------------------------
 
+
 def test_grid_points_are_the_cartesian_product_in_order():
     c = check(load())
     pts = grid.grid_points(c, "cubic_hardening")
     assert [p.index for p in pts] == list(range(15))
     d = models.defaults("cubic_hardening")
     knl = (0.5, 0.7, 1.0, 1.4, 2.0)
-    assert [(p.coords["c"], p.coords["knl"]) for p in pts] == \
-        [(cc, kk) for cc in (0.5, 1.0, 2.0) for kk in knl]   # first parameter slowest
+    assert [(p.coords["c"], p.coords["knl"]) for p in pts] == [
+        (cc, kk) for cc in (0.5, 1.0, 2.0) for kk in knl
+    ]  # first parameter slowest
     assert pts[14].params == {"c": 2.0 * d["c"], "knl": 2.0 * d["knl"]}
     assert pts[7].param_id == models.get_model("cubic_hardening").param_id  # defaults
     assert len({p.param_id for p in pts}) == 15
@@ -271,7 +353,8 @@ def test_combination_inherits_the_grids_of_its_parts():
     assert spec == {"c": ("scale", (1.0,)), "knl": ("scale", (0.5, 0.7, 1.0, 1.4, 2.0))}
     c2 = check(load({"grid": {"combinations": "both"}}))
     assert grid.grid_spec(c2, "cubic_hardening+elasto_slip") == dict(
-        spec, Nf=("scale", (0.5, 0.7, 1.0, 1.4, 2.0)))
+        spec, Nf=("scale", (0.5, 0.7, 1.0, 1.4, 2.0))
+    )
     # grid.combination_default applies to combinations only, over grid.default
     assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (0.5, 1.0, 2.0))
     c5 = check(load({"grid": {"combination_default": {"c": [3.0]}}}))
@@ -297,8 +380,10 @@ def test_designs_precedence():
     assert grid.designs(c, "coulomb_friction")["low"] == (0.4, 5.0)
     # a combination takes its stiffness part's override before its damping part's
     assert grid.designs(c, "cubic_softening+elasto_slip") == grid.designs(c, "cubic_softening")
-    assert grid.designs(c, "cubic_softening+coulomb_friction") == {"low": (0.55, 0.8),
-                                                                   "high": (0.6, 0.95)}  # own
+    assert grid.designs(c, "cubic_softening+coulomb_friction") == {
+        "low": (0.55, 0.8),
+        "high": (0.6, 0.95),
+    }  # own
     assert grid.designs(c, "cubic_hardening+coulomb_friction") == grid.designs(c, "coulomb_friction")
 
 
@@ -337,7 +422,7 @@ def test_batch_forces_are_multiples_of_p_ref():
 
 def test_cubic_softening_forces_stay_below_the_fold():
     """Every softening grid point's top force is below its maximum HB phase-resonance force."""
-    from obsstudy import hb
+    from obsstudy.physics import hb
 
     c = check(load())
     for mid in ("cubic_softening", "cubic_softening+quadratic_damping"):
@@ -366,5 +451,7 @@ def test_model_config_reproduces_the_batches():
 
 
 def test_linearity_path_is_hive_partitioned():
-    assert grid.linearity_path("cubic_hardening+quadratic_damping", "time", 3) == \
-        "results/linearity/model=cubic_hardening+quadratic_damping/time-chunk003.parquet"
+    assert (
+        grid.linearity_path("cubic_hardening+quadratic_damping", "time", 3)
+        == "results/linearity/model=cubic_hardening+quadratic_damping/time-chunk003.parquet"
+    )

@@ -38,7 +38,7 @@ def _table(section: str) -> dict[str, list[str]]:
             continue
         cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
         for name in re.findall(r"`([^`]+)`", cells[0]):
-            out.setdefault(name, cells[1:])   # the first table (the columns) wins
+            out.setdefault(name, cells[1:])  # the first table (the columns) wins
     return out
 
 
@@ -53,8 +53,9 @@ def _type(t) -> str:
 
 def _undocumented(names, section: str) -> list[str]:
     named = _named(section)
-    return sorted(n for n in names
-                  if n not in named and not (n.startswith("proba__") and "proba__ID" in named))
+    return sorted(
+        n for n in names if n not in named and not (n.startswith("proba__") and "proba__ID" in named)
+    )
 
 
 def test_linearity_columns_types_units(quick_results):
@@ -66,7 +67,7 @@ def test_linearity_columns_types_units(quick_results):
     assert _undocumented(dset.schema.names, sec) == []
     for field in dset.schema:
         cells = rows[field.name]
-        if field.name == "model":       # the partition: dictionary/str depending on the reader
+        if field.name == "model":  # the partition: dictionary/str depending on the reader
             assert cells[0] == "string"
             continue
         assert cells[0] == _type(field.type), (field.name, cells[0], field.type)
@@ -74,22 +75,24 @@ def test_linearity_columns_types_units(quick_results):
         assert cells[1] == unit, (field.name, cells[1], unit)
     # the status table names every flag the files hold
     import pandas as pd
+
     statuses = set(pd.read_parquet(quick_results / "linearity", columns=["status"])["status"])
     assert statuses <= set(rows), statuses - set(rows)
     for f in sorted((quick_results / "linearity").rglob("*.parquet")):
-        md = (pq.read_schema(f).metadata or {})
+        md = pq.read_schema(f).metadata or {}
         assert _undocumented([k.decode() for k in md], sec) == [], f
 
 
-@pytest.mark.parametrize("name, title", [("features", "results/features.parquet"),
-                                         ("predictions", "results/predictions.parquet")])
+@pytest.mark.parametrize(
+    "name, title", [("features", "results/features.parquet"), ("predictions", "results/predictions.parquet")]
+)
 def test_table_columns_and_metadata(quick_results, name, title):
     sec = _section(title)
     schema = pq.read_schema(quick_results / f"{name}.parquet")
     assert _undocumented(schema.names, sec) == []
     assert _undocumented([k.decode() for k in schema.metadata], sec) == []
     rows = _table(sec)
-    for field in schema:            # a documented type must be the stored one
+    for field in schema:  # a documented type must be the stored one
         cells = rows.get(field.name)
         if cells and cells[0]:
             assert cells[0] == _type(field.type), (field.name, cells[0], field.type)
@@ -97,6 +100,7 @@ def test_table_columns_and_metadata(quick_results, name, title):
 
 def test_features_documents_p_span_and_reasons(quick_results):
     import pandas as pd
+
     sec = _section("results/features.parquet")
     f = pd.read_parquet(quick_results / "features.parquet")
     assert "p_span" in _named(sec)
@@ -107,6 +111,7 @@ def test_features_documents_p_span_and_reasons(quick_results):
 def test_csv_columns(quick_results):
     sec = _section("results/observability.csv")
     import pandas as pd
+
     for path in ["observability.csv", "observability_vs_noise.csv", "observability_vs_levels.csv"]:
         cols = pd.read_csv(quick_results / path, nrows=1).columns
         assert _undocumented(cols, sec) == [], path
@@ -126,7 +131,7 @@ def test_model_json_keys(quick_results):
     assert _undocumented(meta["versions"], sec) == []
     assert _undocumented(meta["cfg"], sec) == []
     named = _named(sec)
-    for m, mm in meta["methods"].items():
+    for mm in meta["methods"].values():
         assert (quick_results / "model" / mm["file"]).is_file()
         assert sorted(k for k in mm if f"methods.M.{k}" not in named) == []
         assert _undocumented(mm["cv_scores"], sec) == []

@@ -1,4 +1,4 @@
-"""Tests of the swept-sine engine (src/obsstudy/engine.py).
+"""Tests of the swept-sine engine (src/obsstudy/physics/engine.py).
 
 References are independent of the engine: scipy's DOP853 on the smooth ODE,
 event-driven solve_ivp integrations of the exact stick/slip dynamics for the
@@ -19,14 +19,14 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from obsstudy import elements as el
-from obsstudy import engine as E
-from obsstudy.models import get_model
-
+from obsstudy.physics import elements as el
+from obsstudy.physics import engine as E
+from obsstudy.physics.models import get_model
 
 # --------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------
+
 
 def sweep_f(f0, f1, T):
     return lambda t: f0 + (f1 - f0) * np.asarray(t) / T
@@ -39,8 +39,7 @@ def excitation(p_amp, f0, f1, T):
 
 
 def run_one(model, p_amp, f0, f1, T, dt, t_settle, **kw):
-    r = E.run_sweeps(model.kinds, model.pars[None], model.m, p_amp, f0, f1, T, dt,
-                     t_settle, **kw)
+    r = E.run_sweeps(model.kinds, model.pars[None], model.m, p_amp, f0, f1, T, dt, t_settle, **kw)
     return r
 
 
@@ -55,8 +54,15 @@ def smooth_reference(force, m, p_amp, f0, f1, T, t_settle, w_scale):
     def rhs(t, y):
         return [y[1], (p(t) - force(y[0], y[1])) / m]
 
-    sol = solve_ivp(rhs, (0.0, T), [0.0, 0.0], method="DOP853", rtol=1e-10,
-                    atol=[1e-13, 1e-13 * w_scale], dense_output=True)
+    sol = solve_ivp(
+        rhs,
+        (0.0, T),
+        [0.0, 0.0],
+        method="DOP853",
+        rtol=1e-10,
+        atol=[1e-13, 1e-13 * w_scale],
+        dense_output=True,
+    )
     assert sol.success
     t = dense_grid(T, max(f0, f1), 60)
     y = sol.sol(t)
@@ -90,15 +96,18 @@ def _collect_phase(samples, grid, t, sol):
 def _slip_phase(p, m, c, k, f_slip, direction, t, T, u, v):
     """One slip phase of m u'' + c u' + k u + f_slip = p(t) from (t, u, v),
     DOP853 up to the velocity zero crossing in ``direction`` (terminal event)."""
+
     def rhs(tt, y):
         return [y[1], (p(tt) - c * y[1] - k * y[0] - f_slip) / m]
 
     def ev(tt, y):
         return y[1]
+
     ev.terminal = True
     ev.direction = direction
-    return solve_ivp(rhs, (t, T), [u, v], method="DOP853", rtol=1e-11,
-                     atol=[1e-14, 1e-12], dense_output=True, events=ev)
+    return solve_ivp(
+        rhs, (t, T), [u, v], method="DOP853", rtol=1e-11, atol=[1e-14, 1e-12], dense_output=True, events=ev
+    )
 
 
 def coulomb_reference(m, c, k, fc, p_amp, f0, f1, T, per_cycle=80):
@@ -165,6 +174,7 @@ def jenkins_reference(m, c, k0, k1, fs, p_amp, f0, f1, T, per_cycle=80):
     while t < T and guard < 100000:
         guard += 1
         if stuck:
+
             def rhs(tt, y):
                 return [y[1], (p(tt) - c * y[1] - k0 * y[0] - y[2]) / m, k1 * y[1]]
 
@@ -173,11 +183,20 @@ def jenkins_reference(m, c, k0, k1, fs, p_amp, f0, f1, T, per_cycle=80):
 
             def dn(tt, y):
                 return y[2] + fs
+
             up.terminal = dn.terminal = True
             up.direction = 1
             dn.direction = -1
-            sol = solve_ivp(rhs, (t, T), [u, v, r], method="DOP853", rtol=1e-11,
-                            atol=[1e-14, 1e-12, 1e-11], dense_output=True, events=(up, dn))
+            sol = solve_ivp(
+                rhs,
+                (t, T),
+                [u, v, r],
+                method="DOP853",
+                rtol=1e-11,
+                atol=[1e-14, 1e-12, 1e-11],
+                dense_output=True,
+                events=(up, dn),
+            )
         else:
             sol = _slip_phase(p, m, c, k0, s * fs, -s, t, T, u, v)
         t_end = _collect_phase(samples, grid, t, sol)
@@ -204,9 +223,9 @@ def rel(a, b):
 # building blocks
 # --------------------------------------------------------------------------
 
+
 def test_sin2pi_matches_libm():
-    c = np.concatenate([np.linspace(-3.0, 3.0, 20001),
-                        np.random.default_rng(0).uniform(0, 8000, 20000)])
+    c = np.concatenate([np.linspace(-3.0, 3.0, 20001), np.random.default_rng(0).uniform(0, 8000, 20000)])
     got = np.array([E.sin2pi(x) for x in c[::7]])
     want = np.sin(2 * np.pi * (c[::7] - np.round(c[::7])))
     assert np.max(np.abs(got - want)) < 1e-15
@@ -215,10 +234,11 @@ def test_sin2pi_matches_libm():
 def test_hermite_extremum_exact_for_cubic():
     # u(t) = -(t - 0.3)^2 (t + 2) has a maximum at t = 0.3 with u = 0
     def u(t):
-        return -(t - 0.3) ** 2 * (t + 2.0)
+        return -((t - 0.3) ** 2) * (t + 2.0)
 
     def v(t):
         return -2.0 * (t - 0.3) * (t + 2.0) - (t - 0.3) ** 2
+
     s, up = E.hermite_extremum(1.0, u(0.0), v(0.0), u(1.0), v(1.0))
     assert abs(s - 0.3) < 1e-12 and abs(up) < 1e-14
 
@@ -227,19 +247,19 @@ def test_extract_series_sine_and_envelope():
     f = 5.0
     t = np.arange(0, 20.0, 1.0 / (40 * f))
     tc, width = 11.3, 3.0
-    env = 0.01 * np.exp(-((t - tc) / width) ** 2)
-    denv = env * (-2 * (t - tc) / width ** 2)
+    env = 0.01 * np.exp(-(((t - tc) / width) ** 2))
+    denv = env * (-2 * (t - tc) / width**2)
     w = 2 * np.pi * f
     u = env * np.sin(w * t) + 1e-4
     v = denv * np.sin(w * t) + env * w * np.cos(w * t)
     res = E.extract_series(t, u, v, lambda tt: 100.0 + tt, t_settle=1.0)
     # true extremes from a 100x finer sampling of the same signal
     tf = np.arange(1.0, 20.0, 1.0 / (4000 * f))
-    uf = 0.01 * np.exp(-((tf - tc) / width) ** 2) * np.sin(w * tf) + 1e-4
+    uf = 0.01 * np.exp(-(((tf - tc) / width) ** 2)) * np.sin(w * tf) + 1e-4
     assert res["u_max"] == pytest.approx(uf.max(), rel=1e-7)
     assert res["u_min"] == pytest.approx(uf.min(), rel=1e-7)
     assert res["u_mean"] == pytest.approx(1e-4, rel=2e-2)
-    assert abs(res["t_res"] - tc) < 0.02          # << a period (0.2 s)
+    assert abs(res["t_res"] - tc) < 0.02  # << a period (0.2 s)
     assert res["f_res"] == pytest.approx(100.0 + res["t_res"], rel=1e-12)
     # pure sine, no drift: amplitude to ~(w h)^4 / 384
     u2 = 0.02 * np.sin(w * t)
@@ -267,7 +287,7 @@ SMOOTH_CASES = [
     # model, p_amp [N], f_start, f_end [Hz], duration [s]
     ("linear", 0.5, 9.7, 10.4, 80.0),
     ("cubic_hardening", 0.3, 9.8, 10.8, 100.0),
-    ("cubic_softening", 0.25, 10.4, 9.4, 100.0),   # down sweep
+    ("cubic_softening", 0.25, 10.4, 9.4, 100.0),  # down sweep
     ("arctan_pos", 0.5, 9.7, 10.5, 80.0),
 ]
 
@@ -278,7 +298,7 @@ def _force_of(model):
     if model.id == "linear":
         return lambda u, v: P["k"] * u + c * v
     if model.id.startswith("cubic"):
-        return lambda u, v: P["k"] * u + P["knl"] * u ** 3 + c * v
+        return lambda u, v: P["k"] * u + P["knl"] * u**3 + c * v
     if model.id.startswith("arctan"):
         return lambda u, v: P["k"] * u + P["alpha"] * math.atan(P["beta"] * u) + c * v
     raise KeyError(model.id)
@@ -312,22 +332,22 @@ def test_linear_slow_sweep_tends_to_steady_state():
     wn = math.sqrt(k / m)
     fn = wn / (2 * math.pi)
     zeta = c / (2 * m * wn)
-    f_peak = fn * math.sqrt(1 - 2 * zeta ** 2)
+    f_peak = fn * math.sqrt(1 - 2 * zeta**2)
     p = 0.5
     f0 = np.array([fn - 0.2, fn + 0.2])
     f1 = np.array([fn + 0.2, fn - 0.2])
-    r = E.run_sweeps(M.kinds, M.pars[None].repeat(2, 0), m, p, f0, f1, 800.0,
-                     1 / (40 * (fn + 0.2)), 10.0)
+    r = E.run_sweeps(M.kinds, M.pars[None].repeat(2, 0), m, p, f0, f1, 800.0, 1 / (40 * (fn + 0.2)), 10.0)
     A = p / (c * wn)
     assert np.all(np.abs(r.u_amp / A - 1) < 2e-3)
     assert np.all(np.abs(r.f_res / f_peak - 1) < 5e-4)
-    assert r.f_res[0] > f_peak > r.f_res[1]             # delay: later in either direction
+    assert r.f_res[0] > f_peak > r.f_res[1]  # delay: later in either direction
     assert abs(0.5 * (r.f_res[0] + r.f_res[1]) / f_peak - 1) < 2e-5
 
 
 # --------------------------------------------------------------------------
 # hysteretic elements
 # --------------------------------------------------------------------------
+
 
 def test_jenkins_vs_event_reference():
     M = get_model("elasto_slip")  # m=1, c=1, k0=100, k1=80, Fs=12
@@ -338,7 +358,7 @@ def test_jenkins_vs_event_reference():
     res = run_one(M, p_amp, f0, f1, T, dt, 5.0)
     t, u, v = jenkins_reference(M.m, P["c"], P["k0"], P["k1"], fs, p_amp, f0, f1, T)
     ref = E.extract_series(t, u, v, sweep_f(f0, f1, T), 5.0)
-    assert ref["u_amp"] > 1.2 * fs / P["k1"]             # slips every cycle
+    assert ref["u_amp"] > 1.2 * fs / P["k1"]  # slips every cycle
     # spec 0.5 %; observed 8e-5 (u_amp) and 1.7e-4 (f_res) at 40 steps per period
     assert rel(res.u_amp[0], ref["u_amp"]) < 5e-4
     assert rel(res.f_res[0], ref["f_res"]) < 5e-4
@@ -362,14 +382,17 @@ def test_valanis_runs_and_converges():
 # Coulomb friction
 # --------------------------------------------------------------------------
 
-COULOMB = get_model("coulomb_friction")   # m=1.5, c=0.8, k=6e3, Fc=0.85
+COULOMB = get_model("coulomb_friction")  # m=1.5, c=0.8, k=6e3, Fc=0.85
 
 
-@pytest.mark.parametrize("p_amp,f0,f1,T", [
-    (5.0, 9.6, 10.6, 40.0),    # p >> 4 Fc / pi: slips all the time (after the start)
-    (1.2, 8.0, 9.0, 10.0),     # below resonance: sticks twice per cycle
-    (2.0, 9.5, 10.7, 30.0),    # breakaway from rest, then mostly slip
-])
+@pytest.mark.parametrize(
+    "p_amp,f0,f1,T",
+    [
+        (5.0, 9.6, 10.6, 40.0),  # p >> 4 Fc / pi: slips all the time (after the start)
+        (1.2, 8.0, 9.0, 10.0),  # below resonance: sticks twice per cycle
+        (2.0, 9.5, 10.7, 30.0),  # breakaway from rest, then mostly slip
+    ],
+)
 def test_coulomb_vs_event_reference(p_amp, f0, f1, T):
     P = COULOMB.params
     dt = 1.0 / (40.0 * max(f0, f1))
@@ -396,29 +419,32 @@ def test_coulomb_step_convergence_high_force():
     # (~7e-5 here, as for the smooth models), not by the stick/slip logic
     assert rel(a.u_amp[0], b.u_amp[0]) < 2e-4
     assert rel(a.f_res[0], b.f_res[0]) < 2e-5
-    assert a.u_amp[0] > 0.05                              # far above the stick range
+    assert a.u_amp[0] > 0.05  # far above the stick range
 
 
 def test_coulomb_stick_when_force_below_friction():
-    r = E.run_sweeps(COULOMB.kinds, COULOMB.pars[None].repeat(2, 0), COULOMB.m,
-                     [0.8, 0.849], 9.0, 11.0, 20.0, 1 / 440, 0.0)
+    r = E.run_sweeps(
+        COULOMB.kinds, COULOMB.pars[None].repeat(2, 0), COULOMB.m, [0.8, 0.849], 9.0, 11.0, 20.0, 1 / 440, 0.0
+    )
     assert np.all(r.status == 0)
     assert np.all(np.abs(r.u_amp) <= 1e-12)
     assert np.all(r.u_max == 0.0) and np.all(r.u_min == 0.0)
-    assert np.all(np.isnan(r.f_res))          # no motion: no resonance frequency
+    assert np.all(np.isnan(r.f_res))  # no motion: no resonance frequency
 
 
 def test_coulomb_free_decay_ends_stuck():
     """Released with a velocity and no force, the Coulomb oscillator decays by
     about 2 Fc/k per half cycle and then sticks for good at |u| <= Fc/k."""
     k, fc = COULOMB.params["k"], COULOMB.params["Fc"]
-    early = E.run_sweeps(COULOMB.kinds, COULOMB.pars[None], COULOMB.m, 0.0, 9.0, 11.0,
-                         5.0, 1 / 440, 0.0, v_init=0.05)
-    late = E.run_sweeps(COULOMB.kinds, COULOMB.pars[None], COULOMB.m, 0.0, 9.0, 11.0,
-                        5.0, 1 / 440, 3.0, v_init=0.05)
+    early = E.run_sweeps(
+        COULOMB.kinds, COULOMB.pars[None], COULOMB.m, 0.0, 9.0, 11.0, 5.0, 1 / 440, 0.0, v_init=0.05
+    )
+    late = E.run_sweeps(
+        COULOMB.kinds, COULOMB.pars[None], COULOMB.m, 0.0, 9.0, 11.0, 5.0, 1 / 440, 3.0, v_init=0.05
+    )
     a0 = 0.05 / math.sqrt(k / COULOMB.m)
     assert a0 - 2 * fc / k < early.u_max[0] < a0
-    assert late.u_max[0] == late.u_min[0]                 # at rest
+    assert late.u_max[0] == late.u_min[0]  # at rest
     assert abs(late.u_max[0]) <= fc / k
     assert np.isnan(late.f_res[0])
 
@@ -427,8 +453,7 @@ def test_coulomb_with_state_element_scalar_path():
     """COULOMB together with a state element (not in the catalogue) runs the
     scalar automaton; it converges with the step and is batch invariant."""
     kinds = np.array([el.SPRING, el.JENKINS, el.COULOMB, el.VISCOUS])
-    pars = np.array([[6e3, 0, 0, 0], [3e3, 2.0, 0, 0], [0.5, 0, 0, 0], [0.8, 0, 0, 0]],
-                    float)
+    pars = np.array([[6e3, 0, 0, 0], [3e3, 2.0, 0, 0], [0.5, 0, 0, 0], [0.8, 0, 0, 0]], float)
     P = np.repeat(pars[None], 3, 0)
     kw = dict(kinds=kinds, m=1.5, f_start=9.0, f_end=14.0, duration=20.0, t_settle=2.0)
     a = E.run_sweeps(pars=P, p_amp=[0.3, 3.0, 8.0], dt=1 / 560, **kw)
@@ -443,11 +468,20 @@ def test_coulomb_with_state_element_scalar_path():
 # divergence, batching, threads
 # --------------------------------------------------------------------------
 
+
 def _batch(model, p, f0, f1, T, dt):
     n = len(p)
-    return dict(kinds=model.kinds, pars=np.repeat(model.pars[None], n, 0), m=model.m,
-                p_amp=np.asarray(p, float), f_start=f0, f_end=f1, duration=T, dt=dt,
-                t_settle=1.0)
+    return dict(
+        kinds=model.kinds,
+        pars=np.repeat(model.pars[None], n, 0),
+        m=model.m,
+        p_amp=np.asarray(p, float),
+        f_start=f0,
+        f_end=f1,
+        duration=T,
+        dt=dt,
+        t_settle=1.0,
+    )
 
 
 def test_divergence_flagged_and_isolated():
@@ -456,29 +490,29 @@ def test_divergence_flagged_and_isolated():
     for u_limit, code in ((1.0, E.STATUS_DIVERGED), (None, E.STATUS_NON_FINITE)):
         r = E.run_sweeps(**kw, u_limit=u_limit)
         assert list(r.status) == [0, code, 0]
-        assert np.isnan([r.u_amp[1], r.u_max[1], r.u_min[1], r.f_res[1], r.t_res[1],
-                         r.u_mean[1]]).all()
+        assert np.isnan([r.u_amp[1], r.u_max[1], r.u_min[1], r.f_res[1], r.t_res[1], r.u_mean[1]]).all()
         assert r.n_steps[1] < r.n_steps[0] == 4400
         for j in (0, 2):
-            alone = E.run_sweeps(**{**kw, "pars": kw["pars"][j:j + 1],
-                                    "p_amp": kw["p_amp"][j:j + 1]}, u_limit=u_limit)
+            alone = E.run_sweeps(
+                **{**kw, "pars": kw["pars"][j : j + 1], "p_amp": kw["p_amp"][j : j + 1]}, u_limit=u_limit
+            )
             for f in ("u_max", "u_min", "u_amp", "f_res", "t_res"):
                 assert getattr(r, f)[j] == getattr(alone, f)[0]
 
 
-@pytest.mark.parametrize("mid", ["cubic_hardening", "coulomb_friction",
-                                 "piecewise_linear+elasto_slip"])
+@pytest.mark.parametrize("mid", ["cubic_hardening", "coulomb_friction", "piecewise_linear+elasto_slip"])
 def test_batch_invariance_and_threads(mid):
     M = get_model(mid)
     rng = np.random.default_rng(1)
-    n = 37                                     # more than one lane group, ragged
+    n = 37  # more than one lane group, ragged
     pars = np.repeat(M.pars[None], n, 0)
     pars[:, 0, 0] *= rng.uniform(0.9, 1.1, n)  # host stiffness varies per system
     p = rng.uniform(0.05, 2.0, n)
     dt = np.where(np.arange(n) % 3 == 0, 1 / 500, 1 / 450)
-    T = rng.uniform(5.0, 7.0, n)               # step counts differ within a lane group
-    kw = dict(kinds=M.kinds, pars=pars, m=M.m, p_amp=p, f_start=9.0, f_end=11.0,
-              duration=T, dt=dt, t_settle=1.0)
+    T = rng.uniform(5.0, 7.0, n)  # step counts differ within a lane group
+    kw = dict(
+        kinds=M.kinds, pars=pars, m=M.m, p_amp=p, f_start=9.0, f_end=11.0, duration=T, dt=dt, t_settle=1.0
+    )
     r1 = E.run_sweeps(**kw, threads=1)
     r2 = E.run_sweeps(**kw, threads=2)
     fields = ("u_max", "u_min", "u_amp", "u_mean", "f_res", "t_res", "status", "n_steps")
@@ -486,24 +520,30 @@ def test_batch_invariance_and_threads(mid):
         np.testing.assert_array_equal(getattr(r1, f), getattr(r2, f))
     assert np.all(r1.n_steps == np.ceil(T / dt - 1e-9))
     for j in (0, 5, 36):
-        alone = E.run_sweeps(**{**kw, "pars": pars[j:j + 1], "p_amp": p[j:j + 1],
-                                "dt": dt[j:j + 1], "duration": T[j:j + 1]})
+        alone = E.run_sweeps(
+            **{
+                **kw,
+                "pars": pars[j : j + 1],
+                "p_amp": p[j : j + 1],
+                "dt": dt[j : j + 1],
+                "duration": T[j : j + 1],
+            }
+        )
         for f in fields:
             assert getattr(alone, f)[0] == getattr(r1, f)[j] or (
-                np.isnan(getattr(alone, f)[0]) and np.isnan(getattr(r1, f)[j]))
+                np.isnan(getattr(alone, f)[0]) and np.isnan(getattr(r1, f)[j])
+            )
     # reversing the batch order changes nothing
-    rev = E.run_sweeps(**{**kw, "pars": pars[::-1], "p_amp": p[::-1], "dt": dt[::-1],
-                          "duration": T[::-1]})
+    rev = E.run_sweeps(**{**kw, "pars": pars[::-1], "p_amp": p[::-1], "dt": dt[::-1], "duration": T[::-1]})
     np.testing.assert_array_equal(rev.u_amp[::-1], r1.u_amp)
 
 
 def test_initial_conditions_free_decay():
     M = get_model("linear")
-    r = E.run_sweeps(M.kinds, M.pars[None], M.m, 0.0, 9.0, 11.0, 3.0, 1 / 440, 0.0,
-                     u_init=0.01)
-    assert r.u_max[0] == pytest.approx(0.01, rel=1e-12)   # the first sample
+    r = E.run_sweeps(M.kinds, M.pars[None], M.m, 0.0, 9.0, 11.0, 3.0, 1 / 440, 0.0, u_init=0.01)
+    assert r.u_max[0] == pytest.approx(0.01, rel=1e-12)  # the first sample
     assert r.t_res[0] == 0.0
-    assert -0.01 < r.u_min[0] < -0.009                    # half a period of decay
+    assert -0.01 < r.u_min[0] < -0.009  # half a period of decay
 
 
 def test_step_is_duration_over_ceil():
@@ -518,10 +558,20 @@ def test_step_is_duration_over_ceil():
 # validation
 # --------------------------------------------------------------------------
 
+
 def test_validation_messages():
     M = get_model("cubic_hardening")
-    good = dict(kinds=M.kinds, pars=M.pars[None], m=M.m, p_amp=0.1, f_start=9.0,
-                f_end=11.0, duration=1.0, dt=1e-3, t_settle=0.0)
+    good = dict(
+        kinds=M.kinds,
+        pars=M.pars[None],
+        m=M.m,
+        p_amp=0.1,
+        f_start=9.0,
+        f_end=11.0,
+        duration=1.0,
+        dt=1e-3,
+        t_settle=0.0,
+    )
     E.run_sweeps(**good)
     bad = [
         (dict(pars=np.zeros((1, 2, 4))), "pars must have shape"),
@@ -556,20 +606,21 @@ def test_validation_messages():
 def test_cache_second_process_does_not_compile():
     """The kernels are cached on disk: a fresh process loads them instead of
     compiling."""
-    M = get_model("cubic_hardening")             # make sure the cache is written
+    M = get_model("cubic_hardening")  # make sure the cache is written
     E.run_sweeps(M.kinds, M.pars[None], M.m, 0.1, 9.0, 11.0, 0.5, 1e-3, 0.0)
     code = (
         "import time, numpy as np\n"
         "t0 = time.perf_counter()\n"
-        "from obsstudy import engine as E\n"
-        "from obsstudy.models import get_model\n"
+        "from obsstudy.physics import engine as E\n"
+        "from obsstudy.physics.models import get_model\n"
         "M = get_model('cubic_hardening')\n"
         "E.run_sweeps(M.kinds, M.pars[None], M.m, 0.1, 9.0, 11.0, 0.5, 1e-3, 0.0)\n"
         "s = E._kernel_serial.stats\n"
         "print(len(s.cache_hits), len(s.cache_misses), time.perf_counter() - t0)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, env={**os.environ})
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env={**os.environ}
+    )
     assert out.returncode == 0, out.stderr
     hits, misses, secs = out.stdout.split()
     assert int(hits) >= 1 and int(misses) == 0
@@ -586,13 +637,12 @@ def test_cache_guard_flushes_on_elements_change(monkeypatch):
     name = f"test-elements-hash-{os.getpid()}"
     path = os.path.join(disps[0]._cache._cache_path, name)
     try:
-        assert E._guard_cache(name) is True          # no stamp yet: flush
+        assert E._guard_cache(name) is True  # no stamp yet: flush
         assert len(flushed) == len(disps)
-        assert E._guard_cache(name) is False         # same hash: nothing to do
+        assert E._guard_cache(name) is False  # same hash: nothing to do
         with open(path, "w") as fh:
             fh.write("stale")
         assert E._guard_cache(name) is True
     finally:
         if os.path.exists(path):
             os.remove(path)
-

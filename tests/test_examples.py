@@ -25,8 +25,7 @@ def _expected(pred: pd.DataFrame, threshold: float, n_levels: int | None) -> pd.
     for (method, model), g in rec.groupby(["method", "true"], sort=True):
         g = g.sort_values("noise")
         below = g.loc[g["mean"] < threshold, "noise"]
-        row = {"method": method, "model": model, "n_levels": nl,
-               "n_curves": int(g["size"].iloc[0])}
+        row = {"method": method, "model": model, "n_levels": nl, "n_curves": int(g["size"].iloc[0])}
         row.update({f"recall_noise_{s:g}": m for s, m in zip(g["noise"], g["mean"])})
         row["noise_limit"] = "never" if below.empty else f"{below.min():g}"
         rows.append(row)
@@ -34,8 +33,12 @@ def _expected(pred: pd.DataFrame, threshold: float, n_levels: int | None) -> pd.
 
 
 def _run(results, *args):
-    return subprocess.run([sys.executable, str(SCRIPT), "--results", str(results), *args],
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), "--results", str(results), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 @pytest.mark.parametrize("threshold, n_levels", [(0.5, None), (0.9, None), (0.9, 4)])
@@ -51,16 +54,19 @@ def test_noise_limit_matches_pandas(quick_results, tmp_path, threshold, n_levels
     want = _expected(pred, threshold, n_levels)
     assert list(got.columns) == list(want.columns)
     assert len(got) == pred[["method", "true"]].drop_duplicates().shape[0] == len(want)
-    pd.testing.assert_frame_equal(got.drop(columns=[c for c in got if c.startswith("recall")]),
-                                  want.drop(columns=[c for c in want if c.startswith("recall")]),
-                                  check_dtype=False)
+    pd.testing.assert_frame_equal(
+        got.drop(columns=[c for c in got if c.startswith("recall")]),
+        want.drop(columns=[c for c in want if c.startswith("recall")]),
+        check_dtype=False,
+    )
     rc = [c for c in got if c.startswith("recall_noise_")]
     assert len(rc) == pred["noise"].nunique()
     np.testing.assert_allclose(got[rc].to_numpy(float), want[rc].to_numpy(float), rtol=0, atol=1e-12)
     # the printed table has the same limits
     lines = {tuple(ln.split()[:2]): ln.split()[-1] for ln in r.stdout.splitlines()[3:] if ln.strip()}
-    assert {k: v for k, v in lines.items() if k[0] in ("hb", "time")} == \
-        {(a, b): c for a, b, c in zip(want["method"], want["model"], want["noise_limit"])}
+    assert {k: v for k, v in lines.items() if k[0] in ("hb", "time")} == {
+        (a, b): c for a, b, c in zip(want["method"], want["model"], want["noise_limit"])
+    }
     if threshold == 0.9:
         # a strict threshold: some models are lost within the studied noise range
         assert (want["noise_limit"] != "never").any()
@@ -81,17 +87,30 @@ POLARS_SCRIPT = ROOT / "examples" / "noise_limit_polars.py"
 @pytest.mark.parametrize("threshold", [0.5, 0.9])
 def test_polars_example_agrees(quick_results, tmp_path, threshold):
     out = tmp_path / "long.csv"
-    r = subprocess.run([sys.executable, str(POLARS_SCRIPT), "--results", str(quick_results),
-                        "--threshold", str(threshold), "--csv", str(out)],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(POLARS_SCRIPT),
+            "--results",
+            str(quick_results),
+            "--threshold",
+            str(threshold),
+            "--csv",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     got = pd.read_csv(out, keep_default_na=False, dtype={"noise_limit": str})
     want = _expected(pd.read_parquet(quick_results / "predictions.parquet"), threshold, None)
     lim = got.drop_duplicates(["method", "model"])[["method", "model", "noise_limit"]]
-    pd.testing.assert_frame_equal(lim.reset_index(drop=True),
-                                  want[["method", "model", "noise_limit"]].reset_index(drop=True))
+    pd.testing.assert_frame_equal(
+        lim.reset_index(drop=True), want[["method", "model", "noise_limit"]].reset_index(drop=True)
+    )
     for _, w in want.iterrows():
         g = got[(got["method"] == w["method"]) & (got["model"] == w["model"])]
         for _, row in g.iterrows():
             assert row["recall"] == pytest.approx(w[f"recall_noise_{row['noise']:g}"], abs=1e-12)
-    assert "cubic_hardening+quadratic_damping" in r.stdout     # names printed in full
+    assert "cubic_hardening+quadratic_damping" in r.stdout  # names printed in full

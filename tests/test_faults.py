@@ -35,8 +35,10 @@ import pandas as pd
 import pytest
 
 from conftest import QUICK_ARGS, ROOT, copy_workflow, failed_logs, quick_run, run_snakemake
-from obsstudy import features as F
-from obsstudy import grid, io, observability, study
+from obsstudy import io
+from obsstudy.learn import features as F
+from obsstudy.learn import observability
+from obsstudy.study import grid, jobs
 
 PAPER = ROOT / "workflow" / "resources" / "paper_table2.csv"
 
@@ -48,12 +50,14 @@ LINEARITY_KEYS = ["model", "param_id", "design", "method", "sweep", "level", "br
 # (a) atomic writers
 # --------------------------------------------------------------------------
 
+
 def _disk_full(*_a, **_k):
     raise OSError(errno.ENOSPC, "No space left on device (injected)")
 
 
 def _partial_then_fail(write_target_arg: int | str):
     """A replacement writer that writes half a file to its target and fails (disk full)."""
+
     def bad(*args, **kwargs):
         target = kwargs[write_target_arg] if isinstance(write_target_arg, str) else args[write_target_arg]
         if hasattr(target, "write"):
@@ -62,6 +66,7 @@ def _partial_then_fail(write_target_arg: int | str):
         else:
             Path(target).write_bytes(b"PAR1 half a file")
         _disk_full()
+
     return bad
 
 
@@ -70,8 +75,14 @@ def _files(d: Path) -> dict[str, bytes]:
 
 
 def _small_df():
-    return pd.DataFrame({"model": ["linear"] * 3, "level": np.arange(3, dtype=np.int32),
-                         "p_amp": [1.0, 2.0, 3.0], "status": ["ok"] * 3})
+    return pd.DataFrame(
+        {
+            "model": ["linear"] * 3,
+            "level": np.arange(3, dtype=np.int32),
+            "p_amp": [1.0, 2.0, 3.0],
+            "status": ["ok"] * 3,
+        }
+    )
 
 
 def _writer_cases():
@@ -85,31 +96,62 @@ def _writer_cases():
         io.write_parquet(_small_df(), path, metadata={"k": "v"})
 
     def grid_json(path):
-        study._write_text(path, json.dumps({"a": 1}))
+        jobs._write_text(path, json.dumps({"a": 1}))
 
     def obs_table(path):
         t = pd.DataFrame({"method": ["hb"], "model": ["linear"], "n_curves": [3]})
         observability.write_table(t, path)
 
     def figure(path):
-        cm = pd.DataFrame([[1.0, 0.0], [0.5, 0.5]], index=["linear", "cubic_hardening"],
-                          columns=["linear", "cubic_hardening"])
+        cm = pd.DataFrame(
+            [[1.0, 0.0], [0.5, 0.5]],
+            index=["linear", "cubic_hardening"],
+            columns=["linear", "cubic_hardening"],
+        )
         plots.confusion_figure(cm, path, "t")
 
-    def csv_via_atomic_path(path):       # trend and confusion CSVs of the study
+    def csv_via_atomic_path(path):  # trend and confusion CSVs of the study
         with io.atomic_path(path) as tmp:
             _small_df().to_csv(tmp, index=False)
 
     return [
         ("write_parquet", [(pq, "write_table", _partial_then_fail(1))], parquet, ".parquet"),
-        ("study_json", [(Path, "write_text", lambda self, *a, **k: (
-            Path.write_bytes(self, b'{"a": '), _disk_full()))], grid_json, ".json"),
-        ("observability_csv", [(Path, "write_text", lambda self, *a, **k: (
-            Path.write_bytes(self, b"method,mo"), _disk_full()))], obs_table, ".csv"),
-        ("figure", [(matplotlib.figure.Figure, "savefig", lambda self, fname, **k: (
-            Path(fname).write_bytes(b"\x89PNG half"), _disk_full()))], figure, ".png"),
-        ("atomic_path_csv", [(pd.DataFrame, "to_csv", lambda self, p, **k: (
-            Path(p).write_bytes(b"model,le"), _disk_full()))], csv_via_atomic_path, ".csv"),
+        (
+            "study_json",
+            [(Path, "write_text", lambda self, *a, **k: (Path.write_bytes(self, b'{"a": '), _disk_full()))],
+            grid_json,
+            ".json",
+        ),
+        (
+            "observability_csv",
+            [
+                (
+                    Path,
+                    "write_text",
+                    lambda self, *a, **k: (Path.write_bytes(self, b"method,mo"), _disk_full()),
+                )
+            ],
+            obs_table,
+            ".csv",
+        ),
+        (
+            "figure",
+            [
+                (
+                    matplotlib.figure.Figure,
+                    "savefig",
+                    lambda self, fname, **k: (Path(fname).write_bytes(b"\x89PNG half"), _disk_full()),
+                )
+            ],
+            figure,
+            ".png",
+        ),
+        (
+            "atomic_path_csv",
+            [(pd.DataFrame, "to_csv", lambda self, p, **k: (Path(p).write_bytes(b"model,le"), _disk_full()))],
+            csv_via_atomic_path,
+            ".csv",
+        ),
     ]
 
 
@@ -120,7 +162,7 @@ def test_failing_writer_leaves_no_partial_file(tmp_path, monkeypatch, case, exis
     target = tmp_path / "out" / f"artifact{suffix}"
     target.parent.mkdir()
     if existing:
-        write(target)                          # a complete older version
+        write(target)  # a complete older version
     before = _files(tmp_path)
     for obj, attr, repl in patches:
         monkeypatch.setattr(obj, attr, repl)
@@ -136,7 +178,7 @@ def test_failing_writer_leaves_no_partial_file(tmp_path, monkeypatch, case, exis
 def test_failing_model_save_leaves_no_partial_file(tmp_path, monkeypatch):
     import joblib
 
-    from obsstudy import classify
+    from obsstudy.learn import classify
 
     lin = F.synthetic_linearity(["linear", "cubic_hardening"], n_params=4, levels=6, seed=1)
     feats = F.build_features(lin, {"noise": [0.0], "n_levels": [6]}, seed=1)
@@ -149,7 +191,7 @@ def test_failing_model_save_leaves_no_partial_file(tmp_path, monkeypatch):
         classify.save_model(bundle, d)
     monkeypatch.undo()
     assert _files(tmp_path) == before
-    classify.load_model(d)                 # the older bundle is intact
+    classify.load_model(d)  # the older bundle is intact
 
 
 KILLED_WRITER = textwrap.dedent("""
@@ -180,8 +222,9 @@ def test_writer_killed_mid_write(tmp_path):
     done = root / "model=linear" / "hb-chunk000.parquet"
     io.write_parquet(pd.DataFrame({"stiffness": ["linear"] * 5, "level": range(5)}), done)
     target = root / "model=linear" / "time-chunk000.parquet"
-    p = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(target)],
-                         stdout=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", KILLED_WRITER, str(target)], stdout=subprocess.PIPE, text=True
+    )
     assert p.stdout.readline().strip() == "writing"
     p.kill()
     p.wait(30)
@@ -199,7 +242,7 @@ def test_writer_killed_mid_write(tmp_path):
     with pytest.raises(Exception, match="extension"):
         pl.scan_parquet(root).collect()
     # the rerun of the job clears the temporary file, then polars reads the directory
-    assert study.clear_stale_temp(target) == orphans
+    assert jobs.clear_stale_temp(target) == orphans
     io.write_parquet(pd.DataFrame({"stiffness": ["linear"] * 3, "level": range(3)}), target)
     assert pl.scan_parquet(root).collect().height == 8
 
@@ -211,17 +254,18 @@ def test_simulation_job_removes_stale_temporary_file(tmp_path):
     out.parent.mkdir(parents=True)
     orphan = out.parent / f".{out.name}.k1ll3d.tmp"
     orphan.write_bytes(b"PAR1 half")
-    other = out.parent / ".time-chunk000.parquet.k1ll3d.tmp"    # another job's: kept
+    other = out.parent / ".time-chunk000.parquet.k1ll3d.tmp"  # another job's: kept
     other.write_bytes(b"PAR1")
-    study.run_simulation_job(cfg, "linear", "hb", 0, out, log_path=tmp_path / "sim.log")
+    jobs.run_simulation_job(cfg, "linear", "hb", 0, out, log_path=tmp_path / "sim.log")
     assert not orphan.exists() and other.exists()
     assert "removed 1 temporary file" in (tmp_path / "sim.log").read_text()
-    df = study.read_linearity([out])
+    df = jobs.read_linearity([out])
     assert len(df) > 0 and set(df["model"]) == {"linear"}
 
 
 def _quick_config() -> dict:
     from conftest import merged_config
+
     return merged_config(ROOT)
 
 
@@ -229,17 +273,22 @@ def _quick_config() -> dict:
 # (b), (c) killed and rerun; rerun from scratch
 # --------------------------------------------------------------------------
 
+
 def _read_outputs(results: Path) -> dict:
     """The values of a run's Parquet and table outputs, in a canonical row order."""
     files = sorted(p for p in (results / "linearity").rglob("*.parquet") if not p.name.startswith("."))
-    lin = study.read_linearity(files)
-    out = {"linearity files": [str(p.relative_to(results)) for p in files],
-           "linearity": lin.sort_values(LINEARITY_KEYS, kind="mergesort").reset_index(drop=True)}
+    lin = jobs.read_linearity(files)
+    out = {
+        "linearity files": [str(p.relative_to(results)) for p in files],
+        "linearity": lin.sort_values(LINEARITY_KEYS, kind="mergesort").reset_index(drop=True),
+    }
     for name in ("features", "predictions"):
         df = pd.read_parquet(results / f"{name}.parquet")
         out[name] = df.sort_values(list(F.KEY_COLUMNS), kind="mergesort").reset_index(drop=True)
-    tables = [results / n for n in ("observability.csv", "observability_vs_noise.csv",
-                                    "observability_vs_levels.csv")]
+    tables = [
+        results / n
+        for n in ("observability.csv", "observability_vs_noise.csv", "observability_vs_levels.csv")
+    ]
     tables += sorted((results / "confusion").glob("*.csv"))
     for path in tables:
         out[str(path.relative_to(results))] = path.read_text()
@@ -260,6 +309,7 @@ def _assert_same_values(ref: dict, other: dict) -> None:
 def _incomplete_markers(d: Path) -> list[str]:
     """Outputs Snakemake marked as incomplete (``.snakemake/incomplete/<base64 path>``)."""
     import base64
+
     inc = d / ".snakemake" / "incomplete"
     if not inc.is_dir():
         return []
@@ -296,9 +346,13 @@ def killed_run(tmp_path_factory, code_snapshot):
     d = copy_workflow(tmp_path_factory.mktemp("killed_study"))
     lin = d / "results" / "linearity"
     t0 = time.perf_counter()
-    p = subprocess.Popen([str(Path(sys.executable).with_name("snakemake")), *QUICK_ARGS],
-                         cwd=d, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
+    p = subprocess.Popen(
+        [str(Path(sys.executable).with_name("snakemake")), *QUICK_ARGS],
+        cwd=d,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     first = []
     try:
         while not first:
@@ -317,8 +371,11 @@ def killed_run(tmp_path_factory, code_snapshot):
     t_kill = time.perf_counter() - t0
     time.sleep(0.5)
     alive = _live_group_members(p.pid)
-    after = {str(q.relative_to(d)): q for q in (d / "results").rglob("*")
-             if q.is_file() and "logs" not in q.parts and q.name != ".snakemake_timestamp"}
+    after = {
+        str(q.relative_to(d)): q
+        for q in (d / "results").rglob("*")
+        if q.is_file() and "logs" not in q.parts and q.name != ".snakemake_timestamp"
+    }
     markers, locks = _incomplete_markers(d), _locks(d)
     plain = run_snakemake(d, *QUICK_ARGS, timeout=600)
     unlock = run_snakemake(d, "--unlock", *QUICK_ARGS, timeout=600) if locks else None
@@ -326,10 +383,22 @@ def killed_run(tmp_path_factory, code_snapshot):
     r = run_snakemake(d, *QUICK_ARGS, "--rerun-incomplete")
     if r.returncode != 0:
         pytest.fail(f"rerun after the kill failed:\n{r.stderr[-5000:]}\n{failed_logs(d)}")
-    print(f"\nkilled after {t_kill:.1f} s (first output {first[0].name}); incomplete: {markers}; "
-          f"locks: {locks}; resumed in {time.perf_counter() - t1:.1f} s")
-    return {"dir": d, "t_kill": t_kill, "first": first, "after": after, "markers": markers,
-            "locks": locks, "group_alive": alive, "plain": plain, "unlock": unlock, "rerun": r}
+    print(
+        f"\nkilled after {t_kill:.1f} s (first output {first[0].name}); incomplete: {markers}; "
+        f"locks: {locks}; resumed in {time.perf_counter() - t1:.1f} s"
+    )
+    return {
+        "dir": d,
+        "t_kill": t_kill,
+        "first": first,
+        "after": after,
+        "markers": markers,
+        "locks": locks,
+        "group_alive": alive,
+        "plain": plain,
+        "unlock": unlock,
+        "rerun": r,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -346,14 +415,16 @@ def test_kill_left_only_complete_artifacts(killed_run):
     after = killed_run["after"]
     assert [str(f.relative_to(killed_run["dir"])) for f in killed_run["first"]][0] in after
     # killed early: the classifier and the tables do not exist yet
-    assert not any(k.endswith(("features.parquet", "predictions.parquet", "observability.csv"))
-                   for k in after)
+    assert not any(
+        k.endswith(("features.parquet", "predictions.parquet", "observability.csv")) for k in after
+    )
     import pyarrow.parquet as pq
+
     for name, path in after.items():
         if path.name.startswith("."):
-            assert path.name.endswith(".tmp"), name      # a killed writer's temporary file
+            assert path.name.endswith(".tmp"), name  # a killed writer's temporary file
         elif path.suffix == ".parquet":
-            t = pq.read_table(path)                      # complete, readable, with metadata
+            t = pq.read_table(path)  # complete, readable, with metadata
             assert t.num_rows > 0 and "config_hash" in io.read_metadata(path)
         elif path.suffix == ".json":
             json.loads(path.read_text())
@@ -375,7 +446,7 @@ def test_plain_rerun_after_kill_refuses_until_unlock_and_rerun_incomplete(killed
         assert "--rerun-incomplete" in text
     elif locks:
         assert plain.returncode != 0 and "LockException" in text and "--unlock" in text
-    else:   # nothing left behind: the plain command resumes by itself
+    else:  # nothing left behind: the plain command resumes by itself
         assert plain.returncode == 0, text[-3000:]
     if locks:
         assert killed_run["unlock"].returncode == 0
@@ -417,7 +488,7 @@ def test_rerun_from_scratch_gives_identical_values(scratch_run, quick_study):
 # (d) diverging simulations
 # --------------------------------------------------------------------------
 
-FORCES = np.array([0.2, 0.35, 0.5, 1.0, 2.0])   # [N]: cubic_hardening's resonance rises 10 -> 13 Hz
+FORCES = np.array([0.2, 0.35, 0.5, 1.0, 2.0])  # [N]: cubic_hardening's resonance rises 10 -> 13 Hz
 
 
 @pytest.fixture(scope="module")
@@ -426,15 +497,16 @@ def diverging():
 
     Divergence is forced by ``u_limit_factor`` = 1e-3 (|u| beyond 0.001 of
     the expected amplitude counts as divergence)."""
-    from obsstudy.simulate import simulate_batch
-    from obsstudy.sweep import SweepSettings
+    from obsstudy.physics.simulate import simulate_batch
+    from obsstudy.physics.sweep import SweepSettings
 
     fast = dict(points_per_cycle=20, lag=0.3, lag_rel=0.002, max_cycles=20000)
     ok = SweepSettings(**fast)
     bad = SweepSettings(u_limit_factor=1e-3, **fast)
     good = simulate_batch("cubic_hardening", [{}], FORCES, "time", settings=ok)
-    from obsstudy.models import get_model
-    knl = 2 * get_model("cubic_hardening").params["knl"]     # a stiffer grid point
+    from obsstudy.physics.models import get_model
+
+    knl = 2 * get_model("cubic_hardening").params["knl"]  # a stiffer grid point
     div = simulate_batch("cubic_hardening", [{"knl": knl}], FORCES, "time", settings=bad)
     div_lin = simulate_batch("linear", [{}], FORCES, "time", settings=bad)
     return good, div, div_lin
@@ -452,7 +524,7 @@ def _perfect_predictions(feats):
 def test_diverging_simulation_is_a_flagged_row(diverging):
     good, div, div_lin = diverging
     for df in (div, div_lin):
-        assert len(df) == FORCES.size * 2                  # every level and sweep has its row
+        assert len(df) == FORCES.size * 2  # every level and sweep has its row
         assert (df["status"] == "diverged").all()
         # documented: a flagged system's results are NaN; the sweep design is recorded
         assert df[["u_amp", "u_mean", "f_res", "zeta_eq"]].isna().all().all()
@@ -468,20 +540,21 @@ def test_diverged_curves_are_excluded_and_counted(diverging):
     lin = pd.concat([good, div, div_lin], ignore_index=True)
     feats = F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4]}, seed=3)
     bad = feats["param_id"].isin(set(div["param_id"]) | set(div_lin["param_id"]))
-    assert bad.sum() == 8 and (~bad).sum() == 4          # 3 curves (up, down) x 2 noise levels
+    assert bad.sum() == 8 and (~bad).sum() == 4  # 3 curves (up, down) x 2 noise levels
     assert (feats.loc[bad, "exclude_reason"] == "too_few_valid_levels").all()
     assert (feats.loc[bad, "n_valid"] == 0).all()
     assert feats.loc[bad, list(F.FEATURES)].isna().all().all()
     assert (feats.loc[~bad, "exclude_reason"] == "").all() and (feats.loc[~bad, "n_valid"] == 4).all()
     assert np.isfinite(feats.loc[~bad, list(F.FEATURES)].to_numpy()).all()
-    t = observability.build_table(_perfect_predictions(feats), PAPER, {}, features_df=feats,
-                                  linearity_df=lin).set_index(["method", "model"])
+    t = observability.build_table(
+        _perfect_predictions(feats), PAPER, {}, features_df=feats, linearity_df=lin
+    ).set_index(["method", "model"])
     c = t.loc[("time", "cubic_hardening")]
     assert (c["n_curves"], c["n_excluded"], c["excluded_reasons"]) == (2, 2, "diverged: 2")
     assert (c["n_excluded_all"], c["excluded_reasons_all"]) == (4, "diverged: 4")
     assert (c["n_flagged_points"], c["flagged_points"]) == (10, "diverged: 10")
     assert c["recall"] == 1.0
-    lr = t.loc[("time", "linear")]                       # every curve diverged: still a row
+    lr = t.loc[("time", "linear")]  # every curve diverged: still a row
     assert (lr["n_curves"], lr["n_excluded"], lr["excluded_reasons"]) == (0, 2, "diverged: 2")
     assert lr["verdict"] == "not possible" and np.isnan(lr["recall"])
 
@@ -495,15 +568,27 @@ def test_study_goes_on_with_diverged_jobs(tmp_path, diverging):
         path = res / grid.linearity_path(mid, "time", 0)
         io.write_parquet(df.drop(columns="model"), path, metadata={"model": mid})
         paths.append(path)
-    study.run_features({"noise": [0.0, 0.02], "n_levels": [4]}, 3, paths, res / "features.parquet",
-                       log_path=res / "logs" / "features.log")
+    jobs.run_features(
+        {"noise": [0.0, 0.02], "n_levels": [4]},
+        3,
+        paths,
+        res / "features.parquet",
+        log_path=res / "logs" / "features.log",
+    )
     feats = pd.read_parquet(res / "features.parquet")
     assert (feats["exclude_reason"] != "").sum() == 8
     io.write_parquet(_perfect_predictions(feats), res / "predictions.parquet")
-    study.run_observability({}, res / "predictions.parquet", PAPER, res / "observability.csv",
-                            res / "observability.md", {"noise": res / "observability_vs_noise.csv"},
-                            features_path=res / "features.parquet", linearity_paths=paths,
-                            log_path=res / "logs" / "observability.log")
+    jobs.run_observability(
+        {},
+        res / "predictions.parquet",
+        PAPER,
+        res / "observability.csv",
+        res / "observability.md",
+        {"noise": res / "observability_vs_noise.csv"},
+        features_path=res / "features.parquet",
+        linearity_paths=paths,
+        log_path=res / "logs" / "observability.log",
+    )
     t = pd.read_csv(res / "observability.csv", keep_default_na=False).set_index("model")
     assert t.loc["cubic_hardening", "n_excluded_all"] == 4
     assert t.loc["linear", "excluded_reasons"] == "diverged: 2"

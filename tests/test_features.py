@@ -1,18 +1,25 @@
-"""Feature extraction from linearity plots (obsstudy.features)."""
+"""Feature extraction from linearity plots (obsstudy.learn.features)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from obsstudy import features as F
+from obsstudy.learn import features as F
 
 CFG = {"noise": [0.0], "n_levels": [3, 4, 7, 10], "replicates": 1}
 
 
 @pytest.fixture(scope="module")
 def synth():
-    ids = ["linear", "cubic_hardening", "cubic_softening", "coulomb_friction",
-           "quadratic_damping", "piecewise_linear", "clearance"]
+    ids = [
+        "linear",
+        "cubic_hardening",
+        "cubic_softening",
+        "coulomb_friction",
+        "quadratic_damping",
+        "piecewise_linear",
+        "clearance",
+    ]
     return F.synthetic_linearity(ids, n_params=3, levels=10, seed=3)
 
 
@@ -22,12 +29,26 @@ def _linear_table(k=6e3, m=1.5, c=0.8, levels=10, methods=("hb", "time")):
     p = np.geomspace(0.1, 10.0, levels)
     rows = []
     for method in methods:
-        for sweep in (("phase_resonance",) if method == "hb" else ("up", "down")):
+        for sweep in ("phase_resonance",) if method == "hb" else ("up", "down"):
             for lev, pa in enumerate(p):
-                rows.append(dict(model="linear", stiffness="linear", damping="viscous",
-                                 param_id="lin0", design="d", method=method, sweep=sweep,
-                                 branch=0, level=lev, p_amp=pa, u_amp=pa / (c * W),
-                                 f_res=W / (2 * np.pi), jump=False, status="ok"))
+                rows.append(
+                    dict(
+                        model="linear",
+                        stiffness="linear",
+                        damping="viscous",
+                        param_id="lin0",
+                        design="d",
+                        method=method,
+                        sweep=sweep,
+                        branch=0,
+                        level=lev,
+                        p_amp=pa,
+                        u_amp=pa / (c * W),
+                        f_res=W / (2 * np.pi),
+                        jump=False,
+                        status="ok",
+                    )
+                )
     return pd.DataFrame(rows)
 
 
@@ -51,8 +72,7 @@ def test_linear_system_has_reference_features():
     pts = F.curve_points(_linear_table())
     for _, c in pts.groupby(["method", "sweep"]):
         np.testing.assert_allclose(c["f_res"] / c["f_res"].max(), 1.0, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(c["u_amp"] / c["u_amp"].max(), c["p_amp"] / c["p_amp"].max(),
-                                   rtol=1e-14)
+        np.testing.assert_allclose(c["u_amp"] / c["u_amp"].max(), c["p_amp"] / c["p_amp"].max(), rtol=1e-14)
 
 
 def test_synthetic_linear_model_matches_reference(synth):
@@ -66,13 +86,13 @@ def test_synthetic_linear_model_matches_reference(synth):
 def test_invariant_to_force_and_amplitude_scale(synth, noise):
     cfg = {"noise": [noise], "n_levels": [4, 10], "replicates": 2}
     a = F.build_features(synth, cfg, seed=5)
-    scaled = synth.assign(p_amp=synth.p_amp * 37.5, u_amp=synth.u_amp * 2.5e-4,
-                          f_res=synth.f_res * 3.0)
+    scaled = synth.assign(p_amp=synth.p_amp * 37.5, u_amp=synth.u_amp * 2.5e-4, f_res=synth.f_res * 3.0)
     b = F.build_features(scaled, cfg, seed=5)
     pd.testing.assert_frame_equal(a[list(F.KEY_COLUMNS)], b[list(F.KEY_COLUMNS)])
     for name in F.FEATURES:
-        np.testing.assert_allclose(a[name].to_numpy(), b[name].to_numpy(), rtol=0, atol=1e-12,
-                                   equal_nan=True, err_msg=name)
+        np.testing.assert_allclose(
+            a[name].to_numpy(), b[name].to_numpy(), rtol=0, atol=1e-12, equal_nan=True, err_msg=name
+        )
 
 
 def test_row_order_does_not_matter(synth):
@@ -102,12 +122,12 @@ def test_output_schema_and_counts(synth):
 def test_physics_signs(synth):
     fe = F.usable(F.build_features(synth, {"noise": [0.0], "n_levels": [10]}, seed=0))
     hb = fe[fe.method == "hb"].groupby("model")[list(F.FEATURES)].mean()
-    assert hb.loc["cubic_hardening", "feat_f_net"] > 0.05       # frequency rises with u
-    assert hb.loc["cubic_softening", "feat_f_net"] < -0.01      # and falls
-    assert hb.loc["cubic_hardening", "feat_u_logslope"] < 1     # amplitude lags the force
+    assert hb.loc["cubic_hardening", "feat_f_net"] > 0.05  # frequency rises with u
+    assert hb.loc["cubic_softening", "feat_f_net"] < -0.01  # and falls
+    assert hb.loc["cubic_hardening", "feat_u_logslope"] < 1  # amplitude lags the force
     assert hb.loc["quadratic_damping", "feat_u_logslope"] < 1
-    assert hb.loc["coulomb_friction", "feat_u_logslope"] > 1    # friction: gains with force
-    for m in ("quadratic_damping", "coulomb_friction"):        # damping: f stays flat
+    assert hb.loc["coulomb_friction", "feat_u_logslope"] > 1  # friction: gains with force
+    for m in ("quadratic_damping", "coulomb_friction"):  # damping: f stays flat
         assert hb.loc[m, "feat_f_range"] < 1e-9
     tm = fe[(fe.method == "time") & (fe.model == "cubic_hardening")]
     assert (tm["feat_ud_jump"] >= 0).all() and (fe[fe.method == "hb"]["feat_ud_jump"] == 0).all()
@@ -165,6 +185,7 @@ def test_bad_config():
 
 def test_linearity_figure(tmp_path, synth):
     from obsstudy import plots
+
     out = plots.linearity_figure(synth, "cubic_hardening", tmp_path / "fig" / "c.png")
     assert out.exists() and out.stat().st_size > 10000
     assert not [p for p in out.parent.iterdir() if p.name.endswith(".tmp")]

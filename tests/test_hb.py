@@ -1,4 +1,4 @@
-"""Harmonic balance (src/obsstudy/hb.py) against the spec's closed forms.
+"""Harmonic balance (src/obsstudy/physics/hb.py) against the spec's closed forms.
 
 The reference formulas below are written out per model from the table in
 shared/spec/models.md section 3 (not via hb.closed_form), with the paper's
@@ -15,12 +15,12 @@ import pytest
 from scipy.integrate import IntegrationWarning, quad, solve_ivp
 from scipy.optimize import brentq
 
-from obsstudy import elements as el
-from obsstudy import hb
-from obsstudy import models as M
+from obsstudy.physics import elements as el
+from obsstudy.physics import hb
+from obsstudy.physics import models as M
 
-RTOL = 1e-10      # numerical DF vs closed forms (achieved: ~1e-13)
-W_TEST = 37.0     # [rad/s] frequency for ceq comparisons
+RTOL = 1e-10  # numerical DF vs closed forms (achieved: ~1e-13)
+W_TEST = 37.0  # [rad/s] frequency for ceq comparisons
 FACTORS = (0.5, 0.99, 1.01, 2.0, 10.0)
 
 
@@ -63,8 +63,7 @@ def spec_table(mid, P, A, W):
     if mid == "piecewise_linear":
         return P["k1"] + (P["k2"] - P["k1"]) * 2 * H(P["b"] / A), c
     if mid == "preloaded_piecewise_linear":
-        return (P["k1"] + (P["k2"] - P["k1"]) * H(P["b"] / A)
-                + (P["k3"] - P["k2"]) * H(P["g"] / A)), c
+        return (P["k1"] + (P["k2"] - P["k1"]) * H(P["b"] / A) + (P["k3"] - P["k2"]) * H(P["g"] / A)), c
     if mid == "bilinear":
         return (P["k1"] + P["k2"]) / 2 * one, c
     if mid == "bilinear_offset":
@@ -93,8 +92,11 @@ def spec_table(mid, P, A, W):
 def thresholds(mid, P):
     """Amplitude thresholds [m] of the single models (where the DF has a kink)."""
     table = {
-        "piecewise_linear": ("b",), "preloaded_piecewise_linear": ("b", "g"),
-        "bilinear_offset": ("b",), "clearance": ("b",), "offcenter_clearance": ("g", "b"),
+        "piecewise_linear": ("b",),
+        "preloaded_piecewise_linear": ("b", "g"),
+        "bilinear_offset": ("b",),
+        "clearance": ("b",),
+        "offcenter_clearance": ("g", "b"),
         "saturation": ("b",),
     }
     if mid in table:
@@ -105,7 +107,7 @@ def thresholds(mid, P):
         return [1 / P["beta"]]
     if mid == "elasto_slip":
         return [P["mu"] * P["Nf"] / P["k1"]]
-    return [0.01, 0.05]   # no threshold: linear, bilinear, quadratic, Coulomb
+    return [0.01, 0.05]  # no threshold: linear, bilinear, quadratic, Coulomb
 
 
 SPEC_MODELS = [mid for mid in M.SINGLE if mid != "valanis"]
@@ -118,6 +120,7 @@ def _amplitudes(ths):
 # --------------------------------------------------------------------------
 # describing function vs the spec table
 # --------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("mid", SPEC_MODELS)
 def test_numerical_df_matches_spec_table(mid):
@@ -184,9 +187,9 @@ def test_closed_form_not_available():
 def test_describing_function_shapes_and_defaults():
     m = M.get_model("cubic_softening")
     A = np.array([[1e-3, 1e-2], [3e-2, 1.0]])
-    k, c = hb.describing_function(m, A)            # W = None: ceq at W_r
+    k, c = hb.describing_function(m, A)  # W = None: ceq at W_r
     assert k.shape == c.shape == (2, 2)
-    assert np.isnan(c[1, 1]) and k[1, 1] < 0       # beyond the fold: keq < 0
+    assert np.isnan(c[1, 1]) and k[1, 1] < 0  # beyond the fold: keq < 0
     k2, c2 = hb.describing_function(m, A, W=np.sqrt(np.abs(k) / m.m))
     np.testing.assert_allclose(c[:, :1], c2[:, :1])
     k0, _ = hb.describing_function(m, [0.0, -1.0, np.nan], W=1.0)
@@ -208,16 +211,17 @@ def test_ceq_of_hysteresis_scales_as_one_over_w():
 # hysteretic elements
 # --------------------------------------------------------------------------
 
+
 def test_jenkins_loop_energy():
     """Loop area of the exact Jenkins element, closed loop <R du> = 4 Fs (A - Fs/k1)."""
     m = M.get_model("elasto_slip")
     k1, fs = m.params["k1"], m.params["mu"] * m.params["Nf"]
     for A in (0.16, 0.3, 1.0, 20.0):
         th, w, z = hb.loop(m, A)
-        energy = np.sum(w * z * A * np.cos(th))      # int R du, du = A cos th dth
+        energy = np.sum(w * z * A * np.cos(th))  # int R du, du = A cos th dth
         assert energy == pytest.approx(4 * fs * (A - fs / k1), rel=1e-12)
         assert np.max(np.abs(z)) == pytest.approx(fs, rel=1e-14)
-    th, w, z = hb.loop(m, 0.1)                         # stuck: no dissipation
+    th, w, z = hb.loop(m, 0.1)  # stuck: no dissipation
     assert abs(np.sum(w * z * np.cos(th))) < 1e-13 * fs
     np.testing.assert_allclose(z, k1 * 0.1 * np.sin(th), rtol=1e-12, atol=1e-13)
 
@@ -263,17 +267,32 @@ def test_valanis_first_loading_slope_and_slip_line():
         assert 0 < (c[0] - m.c) * W < x * E0
 
 
-@pytest.mark.parametrize("u0, f0, du", [
-    (0.0, 0.0, 1e-9), (0.0, 0.0, 1e-5), (0.0, 0.0, 1e-3), (1e-4, 20.0, -3e-4),
-    (1e-4, -20.0, 5e-5), (2e-4, 40.0, -1e-2), (0.0, 49.0, 1e-6)])
+@pytest.mark.parametrize(
+    "u0, f0, du",
+    [
+        (0.0, 0.0, 1e-9),
+        (0.0, 0.0, 1e-5),
+        (0.0, 0.0, 1e-3),
+        (1e-4, 20.0, -3e-4),
+        (1e-4, -20.0, 5e-5),
+        (2e-4, 40.0, -1e-2),
+        (0.0, 49.0, 1e-6),
+    ],
+)
 def test_valanis_exact_map_against_dop853_and_rk4(u0, f0, du):
     """elements.valanis_map (closed form + monotone root) vs eq. 30 integrated
     by DOP853 at rtol 1e-13 and by the engine's RK4 step, sub-stepped finely."""
     m = M.get_model("valanis")
     E0, Et, s0, kappa = _valanis_params(m)
     d = 1.0 if du > 0 else -1.0
-    sol = solve_ivp(lambda u, f: [el.valanis_slope(E0, Et, s0, kappa, u, f[0], d)],
-                    (u0, u0 + du), [f0], method="DOP853", rtol=1e-13, atol=1e-13 * s0)
+    sol = solve_ivp(
+        lambda u, f: [el.valanis_slope(E0, Et, s0, kappa, u, f[0], d)],
+        (u0, u0 + du),
+        [f0],
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-13 * s0,
+    )
     exact = el.valanis_map(E0, Et, s0, kappa, u0, f0, du)
     assert exact == pytest.approx(sol.y[0, -1], rel=1e-11, abs=1e-11 * s0)
     n = 20000
@@ -299,15 +318,16 @@ def valanis_reference(E0, Et, s0, kappa, A):
     ystar = s0 * (1 - Et / E0)
 
     def travel(Y):
-        with warnings.catch_warnings():   # log singularity of 1/psi at y* (top test)
+        with warnings.catch_warnings():  # log singularity of 1/psi at y* (top test)
             warnings.simplefilter("ignore", IntegrationWarning)
             return quad(lambda y: 1 / psi(y), -Y, Y, epsabs=0, epsrel=1e-13, limit=200)[0] - 2 * A
 
     top = ystar * (1 - 1e-12)
     # beyond ~9/lambda the reversal lies on the slip line to double precision
     Y = brentq(travel, 0.0, top, xtol=1e-15 * ystar) if travel(top) > 0 else ystar
-    sol = solve_ivp(lambda u, y: psi(y), (-A, A), [-Y], method="DOP853",
-                    rtol=1e-13, atol=1e-13 * s0, dense_output=True)
+    sol = solve_ivp(
+        lambda u, y: psi(y), (-A, A), [-Y], method="DOP853", rtol=1e-13, atol=1e-13 * s0, dense_output=True
+    )
     x, w = np.polynomial.legendre.leggauss(200)
     th = 0.5 * math.pi * x
     u = A * np.sin(th)
@@ -332,8 +352,7 @@ def test_valanis_df_against_independent_integration():
 
 def test_loop_convergence_criterion():
     """Two consecutive cycles from the returned state differ by < CYCLE_TOL * scale."""
-    for mid, A in (("valanis", 3e-6), ("valanis", 2e-4), ("elasto_slip", 0.4),
-                   ("bilinear+valanis", 1e-3)):
+    for mid, A in (("valanis", 3e-6), ("valanis", 2e-4), ("elasto_slip", 0.4), ("bilinear+valanis", 1e-3)):
         m = M.get_model(mid)
         st = hb._state_element(m)
         c1 = hb._steady_loop(m, st, A, 0.1 * A)
@@ -346,6 +365,7 @@ def test_loop_convergence_criterion():
 # bias
 # --------------------------------------------------------------------------
 
+
 def test_bias_bilinear_closed_form():
     """Mean of k1 u + (k2-k1) max(u, 0) over u = u0 + A sin th vanishes for u0 = -r A,
 
@@ -353,11 +373,18 @@ def test_bias_bilinear_closed_form():
     """
     m = M.get_model("bilinear")
     k1, k2 = m.params["k1"], m.params["k2"]
-    r = brentq(lambda r: -k1 * r + (k2 - k1) / (2 * math.pi)
-               * (2 * math.sqrt(1 - r * r) - r * (math.pi - 2 * math.asin(r))), -1, 1, xtol=1e-16)
+    r = brentq(
+        lambda r: (
+            -k1 * r
+            + (k2 - k1) / (2 * math.pi) * (2 * math.sqrt(1 - r * r) - r * (math.pi - 2 * math.asin(r)))
+        ),
+        -1,
+        1,
+        xtol=1e-16,
+    )
     A = np.array([1e-4, 0.05, 3.0])
     np.testing.assert_allclose(hb.bias(m, A), -r * A, rtol=1e-11)
-    assert r < 0   # the mean moves to the softer side (k2 < k1 for u > 0)
+    assert r < 0  # the mean moves to the softer side (k2 < k1 for u > 0)
     assert np.all(np.abs(hb.mean_force(m, A, -r * A)) < 1e-11 * k1 * A)
 
 
@@ -402,6 +429,7 @@ def test_bias_asymmetric_with_hysteresis():
 # phase resonance and roots
 # --------------------------------------------------------------------------
 
+
 def test_phase_resonance_linear():
     m = M.get_model("linear")
     k, c, mass = m.params["k"], m.c, m.m
@@ -441,12 +469,20 @@ def _assert_root(m, x, p, with_bias):
     assert np.isnan(hi) or np.isnan(lo) or lo * hi <= 0, (x, p, q)
 
 
-ROUND_TRIP = [("linear", False), ("piecewise_linear", False), ("bilinear", True),
-              ("offcenter_clearance", True), ("cubic_hardening", False),
-              ("arctan_pos", False), ("quadratic_damping", False),
-              ("saturation+coulomb_friction", False), ("elasto_slip", False),
-              ("bilinear_offset+elasto_slip", True), ("valanis", False),
-              ("cubic_softening+quadratic_damping", False)]
+ROUND_TRIP = [
+    ("linear", False),
+    ("piecewise_linear", False),
+    ("bilinear", True),
+    ("offcenter_clearance", True),
+    ("cubic_hardening", False),
+    ("arctan_pos", False),
+    ("quadratic_damping", False),
+    ("saturation+coulomb_friction", False),
+    ("elasto_slip", False),
+    ("bilinear_offset+elasto_slip", True),
+    ("valanis", False),
+    ("cubic_softening+quadratic_damping", False),
+]
 
 
 @pytest.mark.parametrize("mid,with_bias", ROUND_TRIP)
@@ -470,7 +506,7 @@ def test_amplitudes_at_force_inverts_phase_resonance(mid, with_bias):
 def test_cubic_softening_two_roots_on_valid_part():
     m = M.get_model("cubic_softening")
     k, knl = m.params["k"], m.params["knl"]
-    a_edge = math.sqrt(4 * k / (3 * abs(knl)))     # keq = 0
+    a_edge = math.sqrt(4 * k / (3 * abs(knl)))  # keq = 0
     bb = hb.backbone(m)
     pmax = np.nanmax(bb["p_amp"])
     assert bb["A"][np.nanargmax(bb["p_amp"])] < a_edge
@@ -479,7 +515,7 @@ def test_cubic_softening_two_roots_on_valid_part():
     assert len(roots) == 2 and roots[0] < roots[1] < a_edge
     np.testing.assert_allclose(hb.phase_resonance(m, roots)["p_amp"], 0.5 * pmax, rtol=1e-10)
     assert hb.amplitudes_at_force(m, 1.01 * pmax) == []
-    assert len(hb.amplitudes_at_force(m, 0.999999 * pmax)) == 2   # refined maximum
+    assert len(hb.amplitudes_at_force(m, 0.999999 * pmax)) == 2  # refined maximum
 
 
 def test_coulomb_below_threshold_has_no_root():

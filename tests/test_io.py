@@ -8,22 +8,34 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from obsstudy import __version__
-from obsstudy import io
+from obsstudy import __version__, io
 
 
 def _rows(n=3):
-    return pd.DataFrame({
-        "model": ["linear"] * n, "stiffness": ["linear"] * n, "damping": ["viscous"] * n,
-        "params": ['{"c": 0.8, "k": 6000.0, "m": 1.5}'] * n, "param_id": ["abc"] * n,
-        "method": ["hb"] * n, "sweep": ["phase_resonance"] * n,
-        "branch": np.zeros(n, dtype="int16"), "level": np.arange(n, dtype="int32"),
-        "p_amp": np.linspace(1, 2, n), "u_amp": np.linspace(0.01, 0.02, n),
-        "f_res": np.full(n, 10.0), "zeta_eq": np.full(n, 0.004), "u_mean": np.zeros(n),
-        "jump": np.zeros(n, dtype=bool), "status": ["ok"] * n,
-        "f_start": np.full(n, np.nan), "f_end": np.full(n, np.nan),
-        "duration": np.full(n, np.nan), "dt": np.full(n, np.nan),
-    })
+    return pd.DataFrame(
+        {
+            "model": ["linear"] * n,
+            "stiffness": ["linear"] * n,
+            "damping": ["viscous"] * n,
+            "params": ['{"c": 0.8, "k": 6000.0, "m": 1.5}'] * n,
+            "param_id": ["abc"] * n,
+            "method": ["hb"] * n,
+            "sweep": ["phase_resonance"] * n,
+            "branch": np.zeros(n, dtype="int16"),
+            "level": np.arange(n, dtype="int32"),
+            "p_amp": np.linspace(1, 2, n),
+            "u_amp": np.linspace(0.01, 0.02, n),
+            "f_res": np.full(n, 10.0),
+            "zeta_eq": np.full(n, 0.004),
+            "u_mean": np.zeros(n),
+            "jump": np.zeros(n, dtype=bool),
+            "status": ["ok"] * n,
+            "f_start": np.full(n, np.nan),
+            "f_end": np.full(n, np.nan),
+            "duration": np.full(n, np.nan),
+            "dt": np.full(n, np.nan),
+        }
+    )
 
 
 def test_schema_units_and_provenance(tmp_path):
@@ -52,7 +64,7 @@ def test_failed_write_leaves_old_file_and_no_temp(tmp_path):
     before = path.read_bytes()
     bad = _rows(2)
     bad["p_amp"] = ["not", "float"]  # cannot be cast to the declared float64 column
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match="float"):
         io.write_parquet(bad, path)
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == ["x.parquet"]

@@ -1,12 +1,10 @@
-"""Measured linearity plots: reading, validation, classification, CLI (obsstudy.measured),
+"""Measured linearity plots: reading, validation, classification, CLI (obsstudy.learn.measured),
 plus property-based tests of the CSV reader and of models.get_model."""
 
 import io
 import json
-import os
 import subprocess
 import sys
-from decimal import Decimal
 from fractions import Fraction
 from pathlib import Path
 
@@ -16,32 +14,37 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from obsstudy import classify as C
-from obsstudy import features as F
-from obsstudy import measured as Mz
-from obsstudy import models as M
 from obsstudy.cli import main
 from obsstudy.errors import InputError
+from obsstudy.learn import classify as C
+from obsstudy.learn import features as F
+from obsstudy.learn import measured as Mz
+from obsstudy.physics import models as M
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "measured_cubic_hardening.csv"
-IDS = ["linear", "cubic_hardening", "cubic_softening", "coulomb_friction", "quadratic_damping",
-       "cubic_hardening+quadratic_damping"]
+IDS = [
+    "linear",
+    "cubic_hardening",
+    "cubic_softening",
+    "coulomb_friction",
+    "quadratic_damping",
+    "cubic_hardening+quadratic_damping",
+]
 TRAIN_LEVELS = [4, 7, 10]
 CFG = {"candidates": ["extra_trees"], "folds": 3, "extra_trees": {"n_estimators": 30}}
-KEYS = {"ranking", "stiffness", "damping", "method", "n_levels", "warnings", "model_dir",
-        "classifier"}
+KEYS = {"ranking", "stiffness", "damping", "method", "n_levels", "warnings", "model_dir", "classifier"}
 
 
 # --------------------------------------------------------------------------
 # fixtures and helpers
 # --------------------------------------------------------------------------
 
+
 def train_bundle(methods=("hb", "time")) -> C.ClassifierBundle:
     """A small classifier from closed-form linearity tables (no simulation, ~1 s)."""
     lin = F.synthetic_linearity(IDS, n_params=5, levels=10, seed=1, methods=methods)
-    fe = F.build_features(lin, {"noise": [0.0, 0.01], "n_levels": TRAIN_LEVELS,
-                                "replicates": 1}, seed=2)
+    fe = F.build_features(lin, {"noise": [0.0, 0.01], "n_levels": TRAIN_LEVELS, "replicates": 1}, seed=2)
     return C.fit_evaluate(fe, CFG, seed=3)[1]
 
 
@@ -52,8 +55,7 @@ def model_dir(tmp_path_factory):
 
 def plot_of(model_id, method="time", levels=7, design="low") -> pd.DataFrame:
     """The default-parameter curve(s) of a synthetic table as a measured plot."""
-    lin = F.synthetic_linearity([model_id], n_params=1, levels=levels, seed=0,
-                                methods=(method,))
+    lin = F.synthetic_linearity([model_id], n_params=1, levels=levels, seed=0, methods=(method,))
     pts = F.curve_points(lin[lin["design"] == design])
     cols = ["p_amp", "u_amp", "f_res"] + (["sweep"] if method == "time" else [])
     return pts[cols].reset_index(drop=True)
@@ -69,13 +71,19 @@ def listing(d: Path) -> dict:
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "obsstudy.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=300, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "obsstudy.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
 
 
 # --------------------------------------------------------------------------
 # reading
 # --------------------------------------------------------------------------
+
 
 def test_read_example_file():
     df = Mz.read_measured(EXAMPLE)
@@ -102,54 +110,87 @@ BAD = {
     "zero_bytes": ("", "the file is empty (0 bytes)"),
     "blank_only": ("\n \n", "no header line"),
     "header_only": ("p_amp,u_amp,f_res\n", "no data rows after the header"),
-    "misspelt": ("p_amp,u_ampl,f_res\n1,1,1\n2,2,1\n3,3,1\n",
-                 "unknown column 'u_ampl' (did you mean 'u_amp'?); allowed columns: "
-                 "p_amp [N], u_amp [m], f_res [Hz], sweep (optional: up|down)"),
-    "upper_case": ("P_AMP,u_amp,f_res\n1,1,1\n2,2,1\n3,3,1\n",
-                   "unknown column 'P_AMP' (did you mean 'p_amp'?)"),
-    "extra_column": ("p_amp,u_amp,f_res,temperature\n1,1,1,20\n2,2,1,20\n3,3,1,20\n",
-                     "unknown column 'temperature'; allowed columns: p_amp [N]"),
-    "missing_column": ("p_amp,u_amp\n1,1\n2,2\n3,3\n",
-                       "missing column 'f_res' (resonance frequency [Hz]); allowed columns"),
-    "duplicate_column": ("p_amp,u_amp,u_amp,f_res\n1,1,1,1\n2,2,2,1\n3,3,3,1\n",
-                         "column 'u_amp' appears twice"),
-    "unnamed_column": ("p_amp,u_amp,f_res,\n1,1,1,\n2,2,1,\n3,3,1,\n",
-                       "column 4 of the header has no name"),
-    "not_a_number": ("p_amp,u_amp,f_res\n1,1,1\n2,abc,1\n3,3,1\n",
-                     "column 'u_amp', data row 2 (line 3): 'abc' is not a number; "
-                     "allowed: a finite number > 0 [m]"),
-    "nan": ("p_amp,u_amp,f_res\n1,1,1\n2,2,nan\n3,3,1\n",
-            "column 'f_res', data row 2 (line 3): 'nan' is not finite (NaN or infinite); "
-            "allowed: a finite number > 0 [Hz]"),
-    "inf": ("p_amp,u_amp,f_res\ninf,1,1\n2,2,1\n3,3,1\n",
-            "column 'p_amp', data row 1 (line 2): 'inf' is not finite"),
+    "misspelt": (
+        "p_amp,u_ampl,f_res\n1,1,1\n2,2,1\n3,3,1\n",
+        "unknown column 'u_ampl' (did you mean 'u_amp'?); allowed columns: "
+        "p_amp [N], u_amp [m], f_res [Hz], sweep (optional: up|down)",
+    ),
+    "upper_case": (
+        "P_AMP,u_amp,f_res\n1,1,1\n2,2,1\n3,3,1\n",
+        "unknown column 'P_AMP' (did you mean 'p_amp'?)",
+    ),
+    "extra_column": (
+        "p_amp,u_amp,f_res,temperature\n1,1,1,20\n2,2,1,20\n3,3,1,20\n",
+        "unknown column 'temperature'; allowed columns: p_amp [N]",
+    ),
+    "missing_column": (
+        "p_amp,u_amp\n1,1\n2,2\n3,3\n",
+        "missing column 'f_res' (resonance frequency [Hz]); allowed columns",
+    ),
+    "duplicate_column": (
+        "p_amp,u_amp,u_amp,f_res\n1,1,1,1\n2,2,2,1\n3,3,3,1\n",
+        "column 'u_amp' appears twice",
+    ),
+    "unnamed_column": ("p_amp,u_amp,f_res,\n1,1,1,\n2,2,1,\n3,3,1,\n", "column 4 of the header has no name"),
+    "not_a_number": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,abc,1\n3,3,1\n",
+        "column 'u_amp', data row 2 (line 3): 'abc' is not a number; allowed: a finite number > 0 [m]",
+    ),
+    "nan": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,2,nan\n3,3,1\n",
+        "column 'f_res', data row 2 (line 3): 'nan' is not finite (NaN or infinite); "
+        "allowed: a finite number > 0 [Hz]",
+    ),
+    "inf": (
+        "p_amp,u_amp,f_res\ninf,1,1\n2,2,1\n3,3,1\n",
+        "column 'p_amp', data row 1 (line 2): 'inf' is not finite",
+    ),
     "overflow": ("p_amp,u_amp,f_res\n1e999,1,1\n2,2,1\n3,3,1\n", "'1e999' is not finite"),
-    "negative_force": ("p_amp,u_amp,f_res\n-1,1,1\n2,2,1\n3,3,1\n",
-                       "column 'p_amp', data row 1 (line 2): -1 is not > 0; "
-                       "allowed: a finite number > 0 [N]"),
-    "zero_amplitude": ("p_amp,u_amp,f_res\n1,0,1\n2,2,1\n3,3,1\n",
-                       "column 'u_amp', data row 1 (line 2): 0 is not > 0"),
-    "zero_frequency": ("p_amp,u_amp,f_res\n1,1,1\n2,2,1\n3,3,0\n",
-                       "column 'f_res', data row 3 (line 4): 0 is not > 0"),
-    "empty_value": ("p_amp,u_amp,f_res\n1,1,1\n2,,1\n3,3,1\n",
-                    "column 'u_amp', data row 2 (line 3): empty value"),
-    "too_few_levels": ("p_amp,u_amp,f_res\n1,1,1\n2,2,1\n",
-                       "the plot has 2 force levels; at least 3 are needed"),
-    "too_few_per_sweep": ("p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,up\n3,3,1,up\n"
-                          "1,1,1,down\n2,2,1,down\n", "sweep 'down' has 2 force levels"),
-    "duplicate_force": ("p_amp,u_amp,f_res\n1,1,1\n2,2,1\n1,3,1\n",
-                        "column 'p_amp': data row 1 (line 2) and data row 3 (line 4) of the plot "
-                        "have the same force 1 N; allowed: one row per force level"),
-    "duplicate_force_in_sweep": ("p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,up\n3,3,1,up\n"
-                                 "1,1,1,down\n2,2,1,down\n2,3,1,down\n",
-                                 "of sweep 'down' have the same force 2 N"),
-    "unknown_sweep": ("p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,sideways\n3,3,1,up\n",
-                      "column 'sweep', data row 2 (line 3): 'sideways' is not a sweep direction; "
-                      "allowed: 'up', 'down'"),
-    "empty_sweep": ("p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,\n3,3,1,up\n",
-                    "column 'sweep', data row 2 (line 3): '' is not a sweep direction"),
-    "field_count": ("p_amp,u_amp,f_res\n1,1,1\n2,2,1,7\n3,3,1\n",
-                    "line 3 (data row 2) has 4 fields, the header has 3 ('p_amp,u_amp,f_res')"),
+    "negative_force": (
+        "p_amp,u_amp,f_res\n-1,1,1\n2,2,1\n3,3,1\n",
+        "column 'p_amp', data row 1 (line 2): -1 is not > 0; allowed: a finite number > 0 [N]",
+    ),
+    "zero_amplitude": (
+        "p_amp,u_amp,f_res\n1,0,1\n2,2,1\n3,3,1\n",
+        "column 'u_amp', data row 1 (line 2): 0 is not > 0",
+    ),
+    "zero_frequency": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,2,1\n3,3,0\n",
+        "column 'f_res', data row 3 (line 4): 0 is not > 0",
+    ),
+    "empty_value": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,,1\n3,3,1\n",
+        "column 'u_amp', data row 2 (line 3): empty value",
+    ),
+    "too_few_levels": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,2,1\n",
+        "the plot has 2 force levels; at least 3 are needed",
+    ),
+    "too_few_per_sweep": (
+        "p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,up\n3,3,1,up\n1,1,1,down\n2,2,1,down\n",
+        "sweep 'down' has 2 force levels",
+    ),
+    "duplicate_force": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,2,1\n1,3,1\n",
+        "column 'p_amp': data row 1 (line 2) and data row 3 (line 4) of the plot "
+        "have the same force 1 N; allowed: one row per force level",
+    ),
+    "duplicate_force_in_sweep": (
+        "p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,up\n3,3,1,up\n1,1,1,down\n2,2,1,down\n2,3,1,down\n",
+        "of sweep 'down' have the same force 2 N",
+    ),
+    "unknown_sweep": (
+        "p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,sideways\n3,3,1,up\n",
+        "column 'sweep', data row 2 (line 3): 'sideways' is not a sweep direction; allowed: 'up', 'down'",
+    ),
+    "empty_sweep": (
+        "p_amp,u_amp,f_res,sweep\n1,1,1,up\n2,2,1,\n3,3,1,up\n",
+        "column 'sweep', data row 2 (line 3): '' is not a sweep direction",
+    ),
+    "field_count": (
+        "p_amp,u_amp,f_res\n1,1,1\n2,2,1,7\n3,3,1\n",
+        "line 3 (data row 2) has 4 fields, the header has 3 ('p_amp,u_amp,f_res')",
+    ),
     "bad_quote": ('p_amp,u_amp,f_res\n1,1,1\n2,"2"x,1\n3,3,1\n', "line 3: not valid CSV"),
     "not_utf8": (b"p_amp,u_amp,f_res\n1,1,1\n\xff\xfe,2,1\n3,3,1\n", "not UTF-8 text"),
 }
@@ -205,8 +246,9 @@ def test_dataframe_input_is_validated(model_dir):
     df = plot_of("linear", "hb")
     bad = df.copy()
     bad.loc[1, "u_amp"] = np.nan
-    with pytest.raises(Mz.MeasuredInputError,
-                       match=r"<DataFrame>: column 'u_amp', data row 2: nan is not finite"):
+    with pytest.raises(
+        Mz.MeasuredInputError, match=r"<DataFrame>: column 'u_amp', data row 2: nan is not finite"
+    ):
         Mz.classify_measured(bad, model_dir)
     with pytest.raises(Mz.MeasuredInputError, match="unknown column 'level'"):
         Mz.classify_measured(df.assign(level=1), model_dir)
@@ -220,10 +262,16 @@ def test_dataframe_input_is_validated(model_dir):
 # features are the study's
 # --------------------------------------------------------------------------
 
-@pytest.mark.parametrize("model_id,method", [("cubic_hardening", "time"),
-                                             ("quadratic_damping", "time"),
-                                             ("cubic_softening", "hb"),
-                                             ("coulomb_friction", "hb")])
+
+@pytest.mark.parametrize(
+    "model_id,method",
+    [
+        ("cubic_hardening", "time"),
+        ("quadratic_damping", "time"),
+        ("cubic_softening", "hb"),
+        ("coulomb_friction", "hb"),
+    ],
+)
 def test_features_equal_build_features(model_id, method):
     lin = F.synthetic_linearity([model_id], n_params=1, levels=8, seed=0, methods=(method,))
     lin = lin[lin["design"] == "low"]
@@ -246,7 +294,7 @@ def test_build_features_p_span_is_not_a_feature():
     assert "p_span" in fe and "p_span" not in F.feature_columns(fe)
     lin_rows = F.usable(fe[(fe["model"] == "linear") & (fe["noise"] == 0)])
     span = lin_rows["design"].map({"low": np.log10(2.0 / 0.2), "high": np.log10(20.0 / 1.0)})
-    np.testing.assert_allclose(lin_rows["p_span"], span, rtol=1e-12)   # the designs' hi/lo
+    np.testing.assert_allclose(lin_rows["p_span"], span, rtol=1e-12)  # the designs' hi/lo
     assert fe.loc[fe["exclude_reason"] != "", "p_span"].isna().all()
     assert F.force_span([1.0, 10.0, np.nan, 100.0], [1, 1, 1, 1], [1, 1, 1, 1]).tolist() == [2.0]
     assert np.isnan(F.force_span([1.0, 10.0], [1, 1], [1, 1])[0])
@@ -269,6 +317,7 @@ def test_up_down_pairing_and_jump_flags():
 # --------------------------------------------------------------------------
 # classification
 # --------------------------------------------------------------------------
+
 
 def _check_result(res, model_dir, labels):
     assert set(res) == KEYS
@@ -343,22 +392,25 @@ def test_warning_too_few_levels(model_dir):
     res = Mz.classify_measured(plot_of("cubic_hardening", "hb", levels=3), model_dir)
     assert res["n_levels"] == 3
     w = [x for x in res["warnings"] if "force levels" in x]
-    assert w == ["The plot has 3 force levels, fewer than the classifier was trained on (at "
-                 "least 4; trained on 4, 7, 10 levels): the probabilities are less reliable."]
+    assert w == [
+        "The plot has 3 force levels, fewer than the classifier was trained on (at "
+        "least 4; trained on 4, 7, 10 levels): the probabilities are less reliable."
+    ]
     ok = Mz.classify_measured(plot_of("cubic_hardening", "hb", levels=7), model_dir)
     assert not [x for x in ok["warnings"] if "force levels" in x]
 
 
 def test_warning_far_out_of_range_plot(model_dir):
-    p = np.geomspace(1e-3, 1e3, 6)          # 6 decades; amplitude ~ p^3; frequency halves
-    plot = pd.DataFrame({"p_amp": p, "u_amp": p ** 3, "f_res": np.geomspace(20, 10, 6)})
+    p = np.geomspace(1e-3, 1e3, 6)  # 6 decades; amplitude ~ p^3; frequency halves
+    plot = pd.DataFrame({"p_amp": p, "u_amp": p**3, "f_res": np.geomspace(20, 10, 6)})
     res = Mz.classify_measured(plot, model_dir)
     text = " ".join(res["warnings"])
-    assert "The force span log10(p_max/p_min) of the plot (6.00 decades) is outside the " \
-           "training range" in text
+    assert (
+        "The force span log10(p_max/p_min) of the plot (6.00 decades) is outside the training range" in text
+    )
     assert "log-log slope of the amplitude against the force (feat_u_logslope = 3)" in text
     assert all(w.endswith(".") and "\n" not in w for w in res["warnings"])
-    assert len(res["ranking"]) == 5                       # still classified
+    assert len(res["ranking"]) == 5  # still classified
 
 
 def test_warning_unpaired_sweeps(model_dir):
@@ -366,13 +418,13 @@ def test_warning_unpaired_sweeps(model_dir):
     down = plot["sweep"] == "down"
     shifted = plot.assign(p_amp=np.where(down, plot["p_amp"] * 1.3, plot["p_amp"]))
     res = Mz.classify_measured(shifted, model_dir)
-    assert any(w.startswith("No force level of the up sweep pairs with one of the down sweep "
-                            "(forces within 10 %)") for w in res["warnings"])
-    half = plot.assign(p_amp=np.where(down & (plot.index % 2 == 0), plot["p_amp"] * 1.3,
-                                      plot["p_amp"]))
+    assert any(
+        w.startswith("No force level of the up sweep pairs with one of the down sweep (forces within 10 %)")
+        for w in res["warnings"]
+    )
+    half = plot.assign(p_amp=np.where(down & (plot.index % 2 == 0), plot["p_amp"] * 1.3, plot["p_amp"]))
     res = Mz.classify_measured(half, model_dir)
-    assert any(w.startswith("Only 3 force levels of the up and down sweeps pair up")
-               for w in res["warnings"])
+    assert any(w.startswith("Only 3 force levels of the up and down sweeps pair up") for w in res["warnings"])
     assert not [w for w in Mz.classify_measured(plot, model_dir)["warnings"] if "pair" in w]
 
 
@@ -403,6 +455,7 @@ def test_example_file_is_classified(model_dir):
 # --------------------------------------------------------------------------
 # command line
 # --------------------------------------------------------------------------
+
 
 def test_cli_json_is_one_object(tmp_path, model_dir):
     r = run("classify", EXAMPLE, "--model-dir", model_dir, "--json", "--top", "2", cwd=tmp_path)
@@ -441,18 +494,23 @@ def _copy_bundle(src: Path, dst: Path) -> Path:
     return dst
 
 
-@pytest.mark.parametrize("case,msg", [
-    ("missing", "does not exist; train one with the study (snakemake -j2 results/model) or pass "
-                "--model-dir DIR"),
-    ("no_model_json", "has no model.json"),
-    ("not_a_dir", "is not a directory"),
-    ("format", "was saved with bundle format 1 (this obsstudy reads 2)"),
-    ("sklearn", "was saved with scikit-learn 0.1.0"),
-    ("feature_version", "feature definitions version 0"),
-    ("corrupt", "model.json is not valid JSON"),
-    ("not_object", "model.json does not describe a classifier"),
-    ("no_joblib", "is incomplete"),
-])
+@pytest.mark.parametrize(
+    "case,msg",
+    [
+        (
+            "missing",
+            "does not exist; train one with the study (snakemake -j2 results/model) or pass --model-dir DIR",
+        ),
+        ("no_model_json", "has no model.json"),
+        ("not_a_dir", "is not a directory"),
+        ("format", "was saved with bundle format 1 (this obsstudy reads 2)"),
+        ("sklearn", "was saved with scikit-learn 0.1.0"),
+        ("feature_version", "feature definitions version 0"),
+        ("corrupt", "model.json is not valid JSON"),
+        ("not_object", "model.json does not describe a classifier"),
+        ("no_joblib", "is incomplete"),
+    ],
+)
 def test_unusable_classifier_directory(tmp_path, monkeypatch, capsys, model_dir, case, msg):
     f = write(tmp_path / "p.csv", plot_of("linear"))
     d = tmp_path / "model"
@@ -494,14 +552,52 @@ def test_unusable_classifier_directory(tmp_path, monkeypatch, capsys, model_dir,
 #: hypothesis settings: no example database (nothing written), no deadline
 PROP = dict(deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 COLS = ["p_amp", "u_amp", "f_res", "sweep"]
-TOKENS = ["nan", "NaN", "inf", "-inf", "-1", "0", "-0", "", " ", "abc", "1e999", "1e-320",
-          "1", "2.5", "3", ".5", "1e3", "+4", "1_0", "0x10", "１", "é", "∞", "up", "down", "UP",
-          '"', '"1"', "'", ";", "\t", "\x00", "\r", "1,5", "\n"]
-cells = st.one_of(st.sampled_from(TOKENS), st.text(max_size=4),
-                  st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                  st.floats(min_value=1e-6, max_value=1e6).map(str))
-names = st.one_of(st.sampled_from(COLS + ["P_AMP", "u_ampl", "freq", "", " sweep", "level"]),
-                  st.text(max_size=6))
+TOKENS = [
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "-1",
+    "0",
+    "-0",
+    "",
+    " ",
+    "abc",
+    "1e999",
+    "1e-320",
+    "1",
+    "2.5",
+    "3",
+    ".5",
+    "1e3",
+    "+4",
+    "1_0",
+    "0x10",
+    "１",
+    "é",
+    "∞",
+    "up",
+    "down",
+    "UP",
+    '"',
+    '"1"',
+    "'",
+    ";",
+    "\t",
+    "\x00",
+    "\r",
+    "1,5",
+    "\n",
+]
+cells = st.one_of(
+    st.sampled_from(TOKENS),
+    st.text(max_size=4),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.floats(min_value=1e-6, max_value=1e6).map(str),
+)
+names = st.one_of(
+    st.sampled_from(COLS + ["P_AMP", "u_ampl", "freq", "", " sweep", "level"]), st.text(max_size=6)
+)
 
 
 @st.composite
@@ -512,11 +608,11 @@ def csv_text(draw):
     if draw(st.booleans()):
         header = draw(st.permutations(COLS[:3] + draw(st.sampled_from([[], ["sweep"]]))))
     ncol = len(header)
-    rows = draw(st.lists(st.lists(cells, min_size=max(ncol - 1, 0), max_size=ncol + 1),
-                         max_size=8))
+    rows = draw(st.lists(st.lists(cells, min_size=max(ncol - 1, 0), max_size=ncol + 1), max_size=8))
     sep = draw(st.sampled_from(["\n", "\r\n"]))
     return sep.join([",".join(header)] + [",".join(r) for r in rows]) + draw(
-        st.sampled_from(["", sep, sep + sep]))
+        st.sampled_from(["", sep, sep + sep])
+    )
 
 
 @st.composite
@@ -527,8 +623,7 @@ def valid_like_text(draw):
     header = COLS if sweep else COLS[:3]
     rows = []
     for i in range(n):
-        row = [f"{(i + 1) * 1.5:g}" if draw(st.integers(0, 19)) else draw(cells)
-               for _ in range(3)]
+        row = [f"{(i + 1) * 1.5:g}" if draw(st.integers(0, 19)) else draw(cells) for _ in range(3)]
         if sweep:
             row.append(draw(st.sampled_from(["up", "down", "up ", "down", "Down", ""])))
         rows.append(",".join(row))
@@ -583,29 +678,49 @@ def test_property_random_bytes(raw):
 
 PARAM_NAMES = sorted({p.name for mid in M.ALL_IDS for p in M.definition(mid).params})
 plain_values = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e308, 1e308),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e308, 1e308),
     st.sampled_from([0.0, -0.0, 1e-320, 5e-324, 1e308, -1e308, 1e300, float("nan")]),
-    st.integers(-10 ** 6, 10 ** 6), st.none(), st.booleans(), st.text(max_size=5),
-    st.sampled_from(["nan", "1e3", "-1", "inf", "knl"]), st.decimals(allow_nan=True),
-    st.fractions(max_denominator=1000), st.complex_numbers(), st.lists(st.floats(), max_size=2),
+    st.integers(-(10**6), 10**6),
+    st.none(),
+    st.booleans(),
+    st.text(max_size=5),
+    st.sampled_from(["nan", "1e3", "-1", "inf", "knl"]),
+    st.decimals(allow_nan=True),
+    st.fractions(max_denominator=1000),
+    st.complex_numbers(),
+    st.lists(st.floats(), max_size=2),
     st.dictionaries(st.text(max_size=2), st.integers(), max_size=1),
-    st.builds(np.float64, st.floats()), st.builds(np.array, st.lists(st.floats(), max_size=2)))
+    st.builds(np.float64, st.floats()),
+    st.builds(np.array, st.lists(st.floats(), max_size=2)),
+)
 # integers and fractions beyond the float range (float() raises OverflowError)
-huge_values = st.one_of(st.integers(min_value=10 ** 309, max_value=10 ** 400),
-                        st.integers(min_value=10 ** 309).map(lambda n: Fraction(-n, 7)))
+huge_values = st.one_of(
+    st.integers(min_value=10**309, max_value=10**400),
+    st.integers(min_value=10**309).map(lambda n: Fraction(-n, 7)),
+)
 
 
 def _case(values):
     @st.composite
     def case(draw):
-        mid = draw(st.one_of(st.sampled_from(M.ALL_IDS),
-                             st.sampled_from(M.ALL_IDS).map(lambda s: s[:-1] + "x"),
-                             st.text(max_size=12)))
+        mid = draw(
+            st.one_of(
+                st.sampled_from(M.ALL_IDS),
+                st.sampled_from(M.ALL_IDS).map(lambda s: s[:-1] + "x"),
+                st.text(max_size=12),
+            )
+        )
         own = [p.name for p in M.definition(mid).params] if mid in M.ALL_IDS else []
-        keys = st.one_of(st.sampled_from(own or PARAM_NAMES), st.sampled_from(PARAM_NAMES),
-                         st.sampled_from(own or PARAM_NAMES).map(lambda s: s.upper() + "_"),
-                         st.text(max_size=6), st.integers(0, 3))
+        keys = st.one_of(
+            st.sampled_from(own or PARAM_NAMES),
+            st.sampled_from(PARAM_NAMES),
+            st.sampled_from(own or PARAM_NAMES).map(lambda s: s.upper() + "_"),
+            st.text(max_size=6),
+            st.integers(0, 3),
+        )
         return mid, draw(st.dictionaries(keys, values, max_size=4))
+
     return case()
 
 
@@ -629,8 +744,9 @@ def test_property_get_model_random_overrides(case):
 def _huge_case(draw):
     mid = draw(st.sampled_from(M.ALL_IDS))
     names = [p.name for p in M.definition(mid).params]
-    return mid, draw(st.dictionaries(st.sampled_from(names), st.one_of(plain_values, huge_values),
-                                     min_size=1, max_size=3))
+    return mid, draw(
+        st.dictionaries(st.sampled_from(names), st.one_of(plain_values, huge_values), min_size=1, max_size=3)
+    )
 
 
 @settings(max_examples=100, **PROP)
@@ -639,7 +755,7 @@ def test_property_get_model_huge_numbers(case):
     _get_model_property(case)
 
 
-@pytest.mark.parametrize("value", [10 ** 400, Fraction(10 ** 400, 3)], ids=["int", "fraction"])
+@pytest.mark.parametrize("value", [10**400, Fraction(10**400, 3)], ids=["int", "fraction"])
 def test_get_model_value_beyond_float_range(value):
     with pytest.raises(M.ModelError, match="knl"):
         M.get_model("cubic_hardening", {"knl": value})

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from obsstudy import elements as el
-from obsstudy import models as M
+from obsstudy.physics import elements as el
+from obsstudy.physics import models as M
 
 
 def test_catalogue_counts():
@@ -33,16 +33,20 @@ def test_every_model_builds_with_defaults(mid):
 # paper Table 1 restoring forces, written out independently of the element packing
 PAPER_FS = {
     "linear": lambda u: 6e3 * u,
-    "piecewise_linear": lambda u: np.where(np.abs(u) < 0.04, 5e3 * u,
-                                           7e3 * u + (5e3 - 7e3) * 0.04 * np.sign(u)),
+    "piecewise_linear": lambda u: np.where(
+        np.abs(u) < 0.04, 5e3 * u, 7e3 * u + (5e3 - 7e3) * 0.04 * np.sign(u)
+    ),
     "preloaded_piecewise_linear": lambda u: np.where(
-        u < 0.05, 9e3 * u, np.where(u < 0.10, 5e3 * u + (9e3 - 5e3) * 0.05,
-                                    9e3 * u + (9e3 - 5e3) * 0.05 + (5e3 - 9e3) * 0.10)),
+        u < 0.05,
+        9e3 * u,
+        np.where(u < 0.10, 5e3 * u + (9e3 - 5e3) * 0.05, 9e3 * u + (9e3 - 5e3) * 0.05 + (5e3 - 9e3) * 0.10),
+    ),
     "bilinear": lambda u: np.where(u < 0, 9e3 * u, 6e3 * u),
     "bilinear_offset": lambda u: np.where(u < 0.05, 9e3 * u, 12e3 * u + (9e3 - 12e3) * 0.05),
     "clearance": lambda u: np.where(np.abs(u) < 0.2, 0.0, 6e3 * (u - 0.2 * np.sign(u))),
-    "offcenter_clearance": lambda u: np.where(u > 0.2, 6e3 * (u - 0.2),
-                                              np.where(u < -0.4, 6e3 * (u + 0.4), 0.0)),
+    "offcenter_clearance": lambda u: np.where(
+        u > 0.2, 6e3 * (u - 0.2), np.where(u < -0.4, 6e3 * (u + 0.4), 0.0)
+    ),
     "saturation": lambda u: np.where(np.abs(u) < 0.04, 5e3 * u, 5e3 * 0.04 * np.sign(u)),
     "cubic_softening": lambda u: 6e3 * u - 4e6 * u**3,
     "cubic_hardening": lambda u: 6e3 * u + 7e6 * u**3,
@@ -62,8 +66,9 @@ def test_restoring_force_matches_paper_table(mid):
 def test_damping_forces():
     v = np.linspace(-2, 2, 101)
     np.testing.assert_allclose(M.get_model("quadratic_damping").f_d(v), 0.8 * v + 8 * v * np.abs(v))
-    np.testing.assert_allclose(M.get_model("coulomb_friction").f_d(v[v != 0]),
-                               0.8 * v[v != 0] + 0.85 * np.sign(v[v != 0]))
+    np.testing.assert_allclose(
+        M.get_model("coulomb_friction").f_d(v[v != 0]), 0.8 * v[v != 0] + 0.85 * np.sign(v[v != 0])
+    )
 
 
 def test_paper_defaults():
@@ -100,28 +105,31 @@ def test_param_id_stable_and_sensitive():
     assert a != M.param_id("cubic_hardening", M.get_model("linear").params)
 
 
-@pytest.mark.parametrize("mid, params, needle", [
-    ("linear", {"m": 0}, "'m' = 0.0 [kg] is outside the allowed range (0, inf)"),
-    ("linear", {"m": -1.5}, "parameter 'm'"),
-    ("linear", {"kk": 1}, "unknown parameter 'kk'; allowed: m, c, k"),
-    ("linear", {"c": -0.1}, "'c' = -0.1 [N s/m] is outside the allowed range [0, inf)"),
-    ("linear", {"k": "stiff"}, "parameter 'k' must be a number"),
-    ("linear", {"k": float("nan")}, "parameter 'k'"),
-    ("linear", {"k": True}, "must be a number"),
-    ("cubic_hardening", {"knl": -1.0}, "'knl'"),
-    ("cubic_softening", {"knl": 1.0}, "'knl'"),
-    ("preloaded_piecewise_linear", {"b": 0.1}, "needs b < g"),
-    ("preloaded_piecewise_linear", {"b": 0.2, "g": 0.1}, "needs b < g"),
-    ("piecewise_linear", {"k2": -5.0}, "'k2'"),
-    ("valanis", {"kappa": 0.0}, "'kappa' = 0.0 [-] is outside the allowed range (0, 1)"),
-    ("valanis", {"kappa": 1.0}, "'kappa'"),
-    ("valanis", {"Et": 3e6}, "needs Et < E0"),
-    ("saturation", {"k2": 6e3}, "needs k2 < k1"),
-    ("arctan_neg", {"alpha": -200.0}, "needs k + alpha beta > 0"),
-    ("elasto_slip", {"mu": 0}, "'mu'"),
-    ("cubic_hardening+valanis", {"kappa": 2}, "'kappa'"),
-    ("cubic_hardening+elasto_slip", {"k1": 5.0}, "unknown parameter 'k1'"),
-])
+@pytest.mark.parametrize(
+    "mid, params, needle",
+    [
+        ("linear", {"m": 0}, "'m' = 0.0 [kg] is outside the allowed range (0, inf)"),
+        ("linear", {"m": -1.5}, "parameter 'm'"),
+        ("linear", {"kk": 1}, "unknown parameter 'kk'; allowed: m, c, k"),
+        ("linear", {"c": -0.1}, "'c' = -0.1 [N s/m] is outside the allowed range [0, inf)"),
+        ("linear", {"k": "stiff"}, "parameter 'k' must be a number"),
+        ("linear", {"k": float("nan")}, "parameter 'k'"),
+        ("linear", {"k": True}, "must be a number"),
+        ("cubic_hardening", {"knl": -1.0}, "'knl'"),
+        ("cubic_softening", {"knl": 1.0}, "'knl'"),
+        ("preloaded_piecewise_linear", {"b": 0.1}, "needs b < g"),
+        ("preloaded_piecewise_linear", {"b": 0.2, "g": 0.1}, "needs b < g"),
+        ("piecewise_linear", {"k2": -5.0}, "'k2'"),
+        ("valanis", {"kappa": 0.0}, "'kappa' = 0.0 [-] is outside the allowed range (0, 1)"),
+        ("valanis", {"kappa": 1.0}, "'kappa'"),
+        ("valanis", {"Et": 3e6}, "needs Et < E0"),
+        ("saturation", {"k2": 6e3}, "needs k2 < k1"),
+        ("arctan_neg", {"alpha": -200.0}, "needs k + alpha beta > 0"),
+        ("elasto_slip", {"mu": 0}, "'mu'"),
+        ("cubic_hardening+valanis", {"kappa": 2}, "'kappa'"),
+        ("cubic_hardening+elasto_slip", {"k1": 5.0}, "unknown parameter 'k1'"),
+    ],
+)
 def test_bad_parameters_are_named(mid, params, needle):
     with pytest.raises(M.ModelError) as exc:
         M.get_model(mid, params)
@@ -129,8 +137,9 @@ def test_bad_parameters_are_named(mid, params, needle):
     assert needle in str(exc.value)
 
 
-@pytest.mark.parametrize("bad", ["cubic", "linear+valanis", "valanis+cubic_hardening",
-                                 "cubic_hardening+linear", ""])
+@pytest.mark.parametrize(
+    "bad", ["cubic", "linear+valanis", "valanis+cubic_hardening", "cubic_hardening+linear", ""]
+)
 def test_unknown_model_id_lists_allowed(bad):
     with pytest.raises(M.ModelError, match="unknown model id") as exc:
         M.get_model(bad)

@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from obsstudy import classify as C
-from obsstudy import observability as O
 from obsstudy import plots
+from obsstudy.learn import classify as C
+from obsstudy.learn import observability as O
 
 PAPER = "/work/shared/spec/paper_table2.csv"
 
@@ -20,11 +20,26 @@ def _pred(spec, method="hb", noise=0.0, n_levels=10, design="d"):
         for pred, n in outs:
             ps, pd_ = C.families(pred)
             for _ in range(n):
-                rows.append(dict(model=true, stiffness=s, damping=d, param_id=f"{true}-{i // 2}",
-                                 design=design, method=method, sweep="phase_resonance",
-                                 noise=noise, n_levels=n_levels, replicate=0, true=true,
-                                 pred=pred, pred_stiffness=ps, pred_damping=pd_, fold=0,
-                                 classifier="x"))
+                rows.append(
+                    dict(
+                        model=true,
+                        stiffness=s,
+                        damping=d,
+                        param_id=f"{true}-{i // 2}",
+                        design=design,
+                        method=method,
+                        sweep="phase_resonance",
+                        noise=noise,
+                        n_levels=n_levels,
+                        replicate=0,
+                        true=true,
+                        pred=pred,
+                        pred_stiffness=ps,
+                        pred_damping=pd_,
+                        fold=0,
+                        classifier="x",
+                    )
+                )
                 i += 1
     return pd.DataFrame(rows)
 
@@ -32,11 +47,14 @@ def _pred(spec, method="hb", noise=0.0, n_levels=10, design="d"):
 SPEC = {
     "linear": [("linear", 9), ("cubic_hardening", 1)],
     "cubic_hardening": [("cubic_hardening", 20)],
-    "bilinear": [("bilinear", 8), ("linear", 2)],                  # 80 %, not detected enough
-    "clearance": [("clearance", 6), ("offcenter_clearance", 4)],   # recall 0.6 -> lo < 0.5
+    "bilinear": [("bilinear", 8), ("linear", 2)],  # 80 %, not detected enough
+    "clearance": [("clearance", 6), ("offcenter_clearance", 4)],  # recall 0.6 -> lo < 0.5
     "offcenter_clearance": [("offcenter_clearance", 30)],
-    "cubic_hardening+quadratic_damping": [("cubic_hardening", 7), ("linear", 1),
-                                          ("cubic_hardening+quadratic_damping", 2)],
+    "cubic_hardening+quadratic_damping": [
+        ("cubic_hardening", 7),
+        ("linear", 1),
+        ("cubic_hardening+quadratic_damping", 2),
+    ],
 }
 
 
@@ -61,7 +79,7 @@ def test_verdict_rule():
     # linear: recall 0.9, false alarm 0.1
     assert t.loc["linear", "recall"] == pytest.approx(0.9)
     assert t.loc["linear", "detectability"] == pytest.approx(0.1)
-    assert t.loc["linear", "verdict"] == "possible"   # Wilson lo(9/10) = 0.596
+    assert t.loc["linear", "verdict"] == "possible"  # Wilson lo(9/10) = 0.596
     assert t.loc["cubic_hardening", "verdict"] == "possible"
     assert t.loc["cubic_hardening", "recall_lo"] == pytest.approx(O.wilson(20, 20)[0])
     # bilinear: recall 0.8 (lo 0.49 < 0.5) and detectability 0.8 < 0.9
@@ -103,15 +121,20 @@ def test_sink_class_is_not_observable():
 def test_thresholds_are_configurable():
     t = O.build_table(_pred(SPEC), PAPER, {"recall_lower": 0.4, "detectability": 0.75})
     t = t.set_index("model")
-    assert t.loc["bilinear", "verdict"] == "possible"      # lo 0.49 >= 0.4, det 0.8 >= 0.75
+    assert t.loc["bilinear", "verdict"] == "possible"  # lo 0.49 >= 0.4, det 0.8 >= 0.75
     assert t.loc["clearance", "verdict"] == "not possible"  # lo(6/10) = 0.31
 
 
 def test_reference_condition_and_trends():
-    p = pd.concat([_pred(SPEC, noise=0.0, n_levels=10), _pred(SPEC, noise=0.0, n_levels=4),
-                   _pred({k: [(k, sum(n for _, n in v))] for k, v in SPEC.items()},
-                         noise=0.05, n_levels=10),
-                   _pred(SPEC, method="time")], ignore_index=True)
+    p = pd.concat(
+        [
+            _pred(SPEC, noise=0.0, n_levels=10),
+            _pred(SPEC, noise=0.0, n_levels=4),
+            _pred({k: [(k, sum(n for _, n in v))] for k, v in SPEC.items()}, noise=0.05, n_levels=10),
+            _pred(SPEC, method="time"),
+        ],
+        ignore_index=True,
+    )
     cond = O.reference_condition(p, {})
     assert cond["noise"] == 0.0 and cond["n_levels"] == 10 and cond["design"] == "all"
     t = O.build_table(p, PAPER, {})
@@ -131,8 +154,12 @@ def test_reference_condition_and_trends():
 
 
 def test_verdict_by_design():
-    p = pd.concat([_pred({"coulomb_friction": [("coulomb_friction", 20)]}, design="low"),
-                   _pred({"coulomb_friction": [("linear", 20)]}, design="high")])
+    p = pd.concat(
+        [
+            _pred({"coulomb_friction": [("coulomb_friction", 20)]}, design="low"),
+            _pred({"coulomb_friction": [("linear", 20)]}, design="high"),
+        ]
+    )
     p["param_id"] = p["param_id"] + p["design"]
     t = O.build_table(p, PAPER, {})
     assert t["verdict_by_design"].item() == "high: 0/20 not possible; low: 20/20 possible"
@@ -181,20 +208,23 @@ def test_write_table_and_figures(tmp_path):
 
 
 def test_confusion_figure_60_classes(tmp_path):
-    from obsstudy import models as M
+    from obsstudy.physics import models as M
+
     ids = list(M.ALL_IDS)
     rng = np.random.default_rng(0)
     a = rng.random((len(ids), len(ids))) ** 8 + 3 * np.eye(len(ids))
     cm = pd.DataFrame(a / a.sum(1, keepdims=True), index=ids, columns=ids)
     f = plots.confusion_figure(cm, tmp_path / "cm60.png", "60 classes")
     from matplotlib.image import imread
+
     h, w = imread(f).shape[:2]
-    assert w > 1500 and h > 1500   # about 5.5 pt labels at 150 dpi
+    assert w > 1500 and h > 1500  # about 5.5 pt labels at 150 dpi
 
 
 # --------------------------------------------------------------------------
 # curves excluded from classification
 # --------------------------------------------------------------------------
+
 
 def _lin_rows(model, method, pid, statuses, sweep=None, extra_ok_root=False):
     """Linearity rows of one curve: level i has status statuses[i] (NaN values unless 'ok';
@@ -206,14 +236,29 @@ def _lin_rows(model, method, pid, statuses, sweep=None, extra_ok_root=False):
         for lv, st in enumerate(statuses[sw] if isinstance(statuses, dict) else statuses):
             p = 10 ** (lv / 4)
             good = st == "ok"
-            base = dict(model=model, stiffness=s, damping=d, param_id=pid, design="d",
-                        method=method, sweep=sw, level=lv, p_amp=p, jump=False)
-            if extra_ok_root:   # hb: a falling middle root next to the ok upper one
-                rows.append(dict(base, branch=0, u_amp=0.5 * p, f_res=1.0,
-                                 status="falling_branch"))
-            rows.append(dict(base, branch=1 if extra_ok_root else 0,
-                             u_amp=p if good else np.nan, f_res=1.0 if good else np.nan,
-                             status="ok" if st == "ok_nan" else st))
+            base = dict(
+                model=model,
+                stiffness=s,
+                damping=d,
+                param_id=pid,
+                design="d",
+                method=method,
+                sweep=sw,
+                level=lv,
+                p_amp=p,
+                jump=False,
+            )
+            if extra_ok_root:  # hb: a falling middle root next to the ok upper one
+                rows.append(dict(base, branch=0, u_amp=0.5 * p, f_res=1.0, status="falling_branch"))
+            rows.append(
+                dict(
+                    base,
+                    branch=1 if extra_ok_root else 0,
+                    u_amp=p if good else np.nan,
+                    f_res=1.0 if good else np.nan,
+                    status="ok" if st == "ok_nan" else st,
+                )
+            )
     return rows
 
 
@@ -225,15 +270,25 @@ def _excl_case():
     hb cubic_hardening: levels 0-3 no_hb_solution, level 4 'ok' with NaN
     amplitude: every curve excluded. hb linear: a falling root beside the ok one.
     """
-    from obsstudy import features as F
+    from obsstudy.learn import features as F
+
     ok5 = ["ok"] * 5
-    rows = (_lin_rows("linear", "time", "L0", ok5) + _lin_rows("linear", "time", "L1", ok5)
-            + _lin_rows("coulomb_friction", "time", "C0", ok5)
-            + _lin_rows("coulomb_friction", "time", "C1",
-                        {"up": ["diverged"] * 3 + ["band_edge", "ok"],
-                         "down": ["band_edge"] * 2 + ["non_finite", "ok", "ok"]})
-            + _lin_rows("cubic_hardening", "hb", "H0", ["no_hb_solution"] * 4 + ["ok_nan"])
-            + _lin_rows("linear", "hb", "L0", ok5, extra_ok_root=True))
+    rows = (
+        _lin_rows("linear", "time", "L0", ok5)
+        + _lin_rows("linear", "time", "L1", ok5)
+        + _lin_rows("coulomb_friction", "time", "C0", ok5)
+        + _lin_rows(
+            "coulomb_friction",
+            "time",
+            "C1",
+            {
+                "up": ["diverged"] * 3 + ["band_edge", "ok"],
+                "down": ["band_edge"] * 2 + ["non_finite", "ok", "ok"],
+            },
+        )
+        + _lin_rows("cubic_hardening", "hb", "H0", ["no_hb_solution"] * 4 + ["ok_nan"])
+        + _lin_rows("linear", "hb", "L0", ok5, extra_ok_root=True)
+    )
     lin = pd.DataFrame(rows)
     feats = F.build_features(lin, {"noise": [0.0], "n_levels": [3, 5, 7]}, seed=1)
     use = F.usable(feats)
@@ -255,19 +310,18 @@ def test_point_flags_and_causes():
         ("time", "coulomb_friction", "C1", "up"): ["diverged"] * 3 + ["band_edge"],
         ("time", "coulomb_friction", "C1", "down"): ["band_edge", "band_edge", "non_finite"],
         ("hb", "cubic_hardening", "H0", "phase_resonance"): ["no_hb_solution"] * 4 + ["non_finite"],
-    }   # hb linear: the falling root does not flag a level that has an ok root
+    }  # hb linear: the falling root does not flag a level that has an ok root
     assert (pf["L"] == 5).all()
     ex = O.exclusion_causes(feats, lin).set_index(["model", "param_id", "sweep", "n_levels"])
-    assert ex.loc[("coulomb_friction", "C1", "up", 5), "cause"] == "diverged"      # 3 of 4
-    assert ex.loc[("coulomb_friction", "C1", "down", 5), "cause"] == "band_edge"   # 2 of 3
+    assert ex.loc[("coulomb_friction", "C1", "up", 5), "cause"] == "diverged"  # 3 of 4
+    assert ex.loc[("coulomb_friction", "C1", "down", 5), "cause"] == "band_edge"  # 2 of 3
     # 3 levels [0, 2, 4]: up 0, 2 diverged; down band_edge vs non_finite 1:1 -> more severe
     assert ex.loc[("coulomb_friction", "C1", "up", 3), "cause"] == "diverged"
     assert ex.loc[("coulomb_friction", "C1", "down", 3), "cause"] == "non_finite"
     assert ex.loc[("cubic_hardening", "H0", "phase_resonance", 5), "cause"] == "no_hb_solution"
     assert (ex.xs(7, level="n_levels")["cause"] == "n_levels_gt_levels").all()
     # without the linearity table the cause is the feature table's reason
-    assert set(O.exclusion_causes(feats)["cause"]) == {"too_few_valid_levels",
-                                                       "n_levels_gt_levels"}
+    assert set(O.exclusion_causes(feats)["cause"]) == {"too_few_valid_levels", "n_levels_gt_levels"}
 
 
 def test_table_counts_excluded_curves():
@@ -275,14 +329,13 @@ def test_table_counts_excluded_curves():
     t = O.build_table(pred, PAPER, {}, features_df=feats, linearity_df=lin)
     t = t.set_index(["method", "model"])
     assert list(t.columns[7:13]) == list(O.EXCLUSION_COLUMNS)
-    assert t["n_levels"].unique().tolist() == [5]       # largest n_levels with predictions
+    assert t["n_levels"].unique().tolist() == [5]  # largest n_levels with predictions
     c = t.loc[("time", "coulomb_friction")]
     assert (c["n_curves"], c["n_excluded"]) == (2, 2)
     assert c["excluded_reasons"] == "diverged: 1; band_edge: 1"
     # n_levels 3: 2 (diverged, non_finite), 5: 2 (diverged, band_edge), 7: 4 curves
     assert c["n_excluded_all"] == 8
-    assert c["excluded_reasons_all"] == ("n_levels_gt_levels: 4; diverged: 2; non_finite: 1; "
-                                         "band_edge: 1")
+    assert c["excluded_reasons_all"] == ("n_levels_gt_levels: 4; diverged: 2; non_finite: 1; band_edge: 1")
     assert c["n_flagged_points"] == 7
     assert c["flagged_points"] == "diverged: 3; band_edge: 3; non_finite: 1"
     lt = t.loc[("time", "linear")]
@@ -317,10 +370,12 @@ def test_excluded_curves_in_csv_and_markdown(tmp_path):
     assert int(r["n_excluded"]) == 2 and r["excluded_reasons"] == "diverged: 1; band_edge: 1"
     md = (tmp_path / "obs.md").read_text()
     assert "| coulomb_friction | 2 | 2 (diverged: 1; band_edge: 1) |" in md
-    sec = md[md.index("## Curves excluded from classification"):]
-    assert ("| hb | cubic_hardening | 0 | 1 (no_hb_solution: 1) | "
-            "3 (no_hb_solution: 2; n_levels_gt_levels: 1) | "
-            "5 (no_hb_solution: 4; non_finite: 1) |") in sec
+    sec = md[md.index("## Curves excluded from classification") :]
+    assert (
+        "| hb | cubic_hardening | 0 | 1 (no_hb_solution: 1) | "
+        "3 (no_hb_solution: 2; n_levels_gt_levels: 1) | "
+        "5 (no_hb_solution: 4; non_finite: 1) |"
+    ) in sec
     # n_levels 7 > 5 levels: excluded at that condition only, no flagged point
     assert "| time | linear | 4 | 0 | 4 (n_levels_gt_levels: 4) | 0 |" in sec
     t2 = O.build_table(pred, PAPER, {}, features_df=feats[feats["n_levels"] < 7], linearity_df=lin)

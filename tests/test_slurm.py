@@ -47,6 +47,7 @@ def _skip_or_fail(reason: str):
 # ----------------------------------------------------------------------------- profiles
 # (no cluster needed)
 
+
 def _profile(name: str, env: dict | None = None) -> dict:
     import yte
 
@@ -71,15 +72,25 @@ def test_profiles_parse_and_differ_only_in_accounting_keys():
     assert plain["restart-times"] == 0 and plain["cores"] >= 1
     for key in plain["default-resources"]:
         assert key not in ("slurm_partition", "slurm_account")
-    accounting = {"slurm-status-command", "slurm-no-account", "slurm-efficiency-report",
-                  "slurm-efficiency-report-path"}
+    accounting = {
+        "slurm-status-command",
+        "slurm-no-account",
+        "slurm-efficiency-report",
+        "slurm-efficiency-report-path",
+    }
     common = (set(plain) | set(sacct)) - accounting
     assert {k: plain.get(k) for k in common} == {k: sacct.get(k) for k in common}
 
 
 def test_profile_partition_account_and_batch_size_from_environment():
-    p = _profile("slurm", {"OBSSTUDY_SLURM_PARTITION": "compute", "OBSSTUDY_SLURM_ACCOUNT": "proj1",
-                           "OBSSTUDY_SLURM_GROUP_SIZE": "20"})
+    p = _profile(
+        "slurm",
+        {
+            "OBSSTUDY_SLURM_PARTITION": "compute",
+            "OBSSTUDY_SLURM_ACCOUNT": "proj1",
+            "OBSSTUDY_SLURM_GROUP_SIZE": "20",
+        },
+    )
     # resource values are Python expressions for Snakemake: strings must stay quoted
     assert p["default-resources"]["slurm_partition"] == "'compute'"
     assert p["default-resources"]["slurm_account"] == "'proj1'"
@@ -91,16 +102,21 @@ def test_profile_partition_account_and_batch_size_from_environment():
 
 # ----------------------------------------------------------------------------- cluster
 
+
 @pytest.fixture(scope="module")
 def slurm_cluster():
     """Run slurm-up.sh; yield facts about the cluster; slurm-down.sh afterwards."""
     if os.environ.get("OBSSTUDY_SLURM_TESTS") != "1" and not REQUIRE:
-        pytest.skip("SLURM cluster tests are opt-in for now: set OBSSTUDY_SLURM_TESTS=1 "
-                    "(root on Debian/Ubuntu; tests/cluster/slurm-up.sh installs and starts "
-                    "a single-node cluster)")
+        pytest.skip(
+            "SLURM cluster tests are opt-in for now: set OBSSTUDY_SLURM_TESTS=1 "
+            "(root on Debian/Ubuntu; tests/cluster/slurm-up.sh installs and starts "
+            "a single-node cluster)"
+        )
     if os.geteuid() != 0:
-        _skip_or_fail("SLURM test cluster needs root (tests/cluster/slurm-up.sh installs and "
-                      "starts slurmctld/slurmd/munged)")
+        _skip_or_fail(
+            "SLURM test cluster needs root (tests/cluster/slurm-up.sh installs and "
+            "starts slurmctld/slurmd/munged)"
+        )
     try:
         import snakemake_executor_plugin_slurm  # noqa: F401
     except ImportError:
@@ -108,21 +124,23 @@ def slurm_cluster():
     if not shutil.which("apt-get") and not shutil.which("slurmctld"):
         _skip_or_fail("no apt-get and no SLURM installed: slurm-up.sh needs Debian/Ubuntu")
     t0 = time.perf_counter()
-    up = subprocess.run(["bash", str(CLUSTER / "slurm-up.sh")], capture_output=True, text=True,
-                        timeout=900)
+    up = subprocess.run(["bash", str(CLUSTER / "slurm-up.sh")], capture_output=True, text=True, timeout=900)
     setup_s = time.perf_counter() - t0
     print(up.stdout)
     if up.returncode in (2, 3):  # not root / cannot install: this host cannot run a cluster
-        _skip_or_fail(f"slurm-up.sh cannot work here (exit {up.returncode}): "
-                      f"{up.stderr.strip().splitlines()[-1] if up.stderr.strip() else up.stdout[-500:]}")
+        _skip_or_fail(
+            f"slurm-up.sh cannot work here (exit {up.returncode}): "
+            f"{up.stderr.strip().splitlines()[-1] if up.stderr.strip() else up.stdout[-500:]}"
+        )
     assert up.returncode == 0, f"slurm-up.sh failed (exit {up.returncode}):\n{up.stdout}\n{up.stderr}"
     if not shutil.which("sbatch"):
         _skip_or_fail("no sbatch on PATH after slurm-up.sh")
     info = {"setup_s": round(setup_s, 1)}
     yield info
     if os.environ.get("OBSSTUDY_SLURM_KEEP") != "1":
-        down = subprocess.run(["bash", str(CLUSTER / "slurm-down.sh")], capture_output=True,
-                              text=True, timeout=300)
+        down = subprocess.run(
+            ["bash", str(CLUSTER / "slurm-down.sh")], capture_output=True, text=True, timeout=300
+        )
         print(down.stdout, down.stderr)
         assert down.returncode == 0, down.stdout + down.stderr
 
@@ -157,8 +175,15 @@ def _snakemake(workdir: Path, *args: str, env_extra: dict | None = None, log_nam
     env.update(env_extra or {})
     t0 = time.perf_counter()
     with open(workdir / log_name, "w") as fh:
-        r = subprocess.run([*SNAKEMAKE, *args], cwd=workdir, stdout=fh, stderr=subprocess.STDOUT,
-                           text=True, env=env, timeout=RUN_TIMEOUT)
+        r = subprocess.run(
+            [*SNAKEMAKE, *args],
+            cwd=workdir,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+            timeout=RUN_TIMEOUT,
+        )
     wall = time.perf_counter() - t0
     out = (workdir / log_name).read_text()
     return r.returncode, out, wall
@@ -166,8 +191,12 @@ def _snakemake(workdir: Path, *args: str, env_extra: dict | None = None, log_nam
 
 def _squeue(job_ids) -> dict[str, tuple[str, str]]:
     """job id -> (state, comment) from squeue (finished jobs stay listed for MinJobAge)."""
-    r = subprocess.run(["squeue", "-h", "-t", "all", "-j", ",".join(job_ids), "-o", "%i|%T|%k"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        ["squeue", "-h", "-t", "all", "-j", ",".join(job_ids), "-o", "%i|%T|%k"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     rows = [line.split("|", 2) for line in r.stdout.splitlines() if line.strip()]
     return {jid: (state, comment) for jid, state, comment in rows}
@@ -184,9 +213,12 @@ def study_runs(slurm_cluster, run_root):
     """The quick study run locally (-j2) and through SLURM, in two directories."""
     if not (ROOT / QUICK).exists():
         pytest.fail(f"{QUICK} missing: the workflow is not complete")
-    dry = subprocess.run([*SNAKEMAKE, "-n", "--configfile", QUICK], cwd=ROOT, capture_output=True,
-                         text=True, timeout=600)
-    assert dry.returncode == 0, f"dry run of the quick study fails:\n{dry.stdout[-3000:]}\n{dry.stderr[-3000:]}"
+    dry = subprocess.run(
+        [*SNAKEMAKE, "-n", "--configfile", QUICK], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
+    assert dry.returncode == 0, (
+        f"dry run of the quick study fails:\n{dry.stdout[-3000:]}\n{dry.stderr[-3000:]}"
+    )
 
     local = _workdir(run_root, "local")
     rc, out, local_wall = _snakemake(local, "-j2", "--configfile", QUICK)
@@ -194,16 +226,25 @@ def study_runs(slurm_cluster, run_root):
 
     slurm = _workdir(run_root, "slurm")
     rc, out, slurm_wall = _snakemake(
-        slurm, "--workflow-profile", "profiles/slurm", "--configfile", QUICK,
-        "--slurm-keep-successful-logs", env_extra=_slurm_env())
+        slurm,
+        "--workflow-profile",
+        "profiles/slurm",
+        "--configfile",
+        QUICK,
+        "--slurm-keep-successful-logs",
+        env_extra=_slurm_env(),
+    )
     assert rc == 0, f"SLURM run failed:\n{out[-8000:]}"
     submitted = SUBMITTED.findall(out)
-    summary = {"setup_s": slurm_cluster["setup_s"], "local_wall_s": round(local_wall, 1),
-               "slurm_wall_s": round(slurm_wall, 1), "slurm_jobs": len(submitted)}
+    summary = {
+        "setup_s": slurm_cluster["setup_s"],
+        "local_wall_s": round(local_wall, 1),
+        "slurm_wall_s": round(slurm_wall, 1),
+        "slurm_jobs": len(submitted),
+    }
     print("SLURM quick study:", json.dumps(summary))
     (run_root / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    return {"local": local, "slurm": slurm, "slurm_out": out, "submitted": submitted,
-            "summary": summary}
+    return {"local": local, "slurm": slurm, "slurm_out": out, "submitted": submitted, "summary": summary}
 
 
 @pytest.mark.slurm
@@ -229,8 +270,12 @@ def test_jobs_really_went_through_slurm(study_runs):
     models = [p for p in (study_runs["slurm"] / "results" / "linearity").iterdir() if p.is_dir()]
     group_size = _profile("slurm")["group-components"]["sim"]
     assert len(sim_groups) == -(-len(models) // group_size), (len(sim_groups), len(models))
-    cpus = subprocess.run(["squeue", "-h", "-t", "all", "-j", ",".join(ids), "-o", "%k|%C"],
-                          capture_output=True, text=True, timeout=60).stdout.split()
+    cpus = subprocess.run(
+        ["squeue", "-h", "-t", "all", "-j", ",".join(ids), "-o", "%k|%C"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stdout.split()
     assert all(c.endswith("|1") for c in cpus if "simulate" in c), cpus
     # the local run did not touch SLURM
     assert not (study_runs["local"] / ".snakemake" / "slurm_logs").exists()
@@ -246,14 +291,17 @@ def test_slurm_artifacts_equal_local_ones(study_runs):
     lp, sp = _parquets(local), _parquets(slurm)
     assert lp and lp.keys() == sp.keys()
     for rel in lp:
-        pd.testing.assert_frame_equal(pd.read_parquet(lp[rel]), pd.read_parquet(sp[rel]),
-                                      check_exact=True, obj=rel)
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(lp[rel]), pd.read_parquet(sp[rel]), check_exact=True, obj=rel
+        )
     for rel in ["results/features.parquet", "results/predictions.parquet"]:
-        pd.testing.assert_frame_equal(pd.read_parquet(local / rel), pd.read_parquet(slurm / rel),
-                                      check_exact=True, obj=rel)
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(local / rel), pd.read_parquet(slurm / rel), check_exact=True, obj=rel
+        )
     rel = "results/observability.csv"
-    pd.testing.assert_frame_equal(pd.read_csv(local / rel), pd.read_csv(slurm / rel),
-                                  check_exact=True, obj=rel)
+    pd.testing.assert_frame_equal(
+        pd.read_csv(local / rel), pd.read_csv(slurm / rel), check_exact=True, obj=rel
+    )
     # figures: same set of files (bytes may differ)
     lf = {str(p.relative_to(local)) for p in (local / "results" / "figures").rglob("*.png")}
     sf = {str(p.relative_to(slurm)) for p in (slurm / "results" / "figures").rglob("*.png")}
@@ -265,23 +313,36 @@ def test_failing_cluster_job_is_reported(slurm_cluster, run_root):
     """A simulation job forced to fail: non-zero exit and the job's SLURM log path shown."""
     schema = (ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text()
     if "debug" not in schema or FAIL_KEY not in schema:
-        pytest.fail("the workflow has no fault-injection key debug.fail_job yet "
-                    "(docs/cluster.md, 'Failure reporting')")
+        pytest.fail(
+            "the workflow has no fault-injection key debug.fail_job yet "
+            "(docs/cluster.md, 'Failure reporting')"
+        )
     d = _workdir(run_root, "failing")
     # the first simulation job of the quick study, from a dry run
-    dry = subprocess.run([*SNAKEMAKE, "-n", "--configfile", QUICK], cwd=d, capture_output=True,
-                         text=True, timeout=600)
+    dry = subprocess.run(
+        [*SNAKEMAKE, "-n", "--configfile", QUICK], cwd=d, capture_output=True, text=True, timeout=600
+    )
     assert dry.returncode == 0, dry.stdout[-3000:] + dry.stderr[-3000:]
-    targets = sorted(set(re.findall(r"results/linearity/model=[^/\s]+/(?:hb|time)-chunk\d+\.parquet",
-                                    dry.stdout)))
+    targets = sorted(
+        set(re.findall(r"results/linearity/model=[^/\s]+/(?:hb|time)-chunk\d+\.parquet", dry.stdout))
+    )
     assert targets, "no simulation job in the dry run"
     target = targets[0]
     m = re.search(r"model=([^/]+)/(hb|time)-chunk(\d+)\.parquet$", target)
     fail_job = f"{m.group(1)}/{m.group(2)}/{int(m.group(3))}"
 
-    rc, out, _ = _snakemake(d, target, "--workflow-profile", "profiles/slurm", "--configfile", QUICK,
-                            "--config", f"debug={{{FAIL_KEY!r}: {fail_job!r}}}",
-                            env_extra=_slurm_env(), log_name="failing.out")
+    rc, out, _ = _snakemake(
+        d,
+        target,
+        "--workflow-profile",
+        "profiles/slurm",
+        "--configfile",
+        QUICK,
+        "--config",
+        f"debug={{{FAIL_KEY!r}: {fail_job!r}}}",
+        env_extra=_slurm_env(),
+        log_name="failing.out",
+    )
     assert rc != 0, f"the run with debug.fail_job={fail_job} succeeded:\n{out[-3000:]}"
     submitted = SUBMITTED.findall(out)
     assert submitted, f"the failing job never went to SLURM:\n{out[-3000:]}"
@@ -289,8 +350,9 @@ def test_failing_cluster_job_is_reported(slurm_cluster, run_root):
     # the job's SLURM log path is shown in the error report, exists and holds the error
     # the failed job's log is named in the error report: the SLURM log, or (for a
     # job group) the failed rule's own log under results/logs/
-    shown = (re.search(rf"log: {re.escape(log)}", out)
-             or re.search(r"log: results/logs/simulate/\S+ \(check log file", out))
+    shown = re.search(rf"log: {re.escape(log)}", out) or re.search(
+        r"log: results/logs/simulate/\S+ \(check log file", out
+    )
     assert shown, out[-3000:]
     assert Path(log).exists(), log
     assert fail_job in Path(log).read_text() or fail_job in out

@@ -1,14 +1,14 @@
 """Swept-sine time integration against harmonic balance, and its convergence.
 
-Uses the automatic sweep design (obsstudy.sweep) at its defaults: these are
+Uses the automatic sweep design (obsstudy.physics.sweep) at its defaults: these are
 the numbers the study runs on.
 """
 
 import numpy as np
 import pytest
 
-from obsstudy.simulate import simulate_batch
-from obsstudy.sweep import SweepSettings
+from obsstudy.physics.simulate import simulate_batch
+from obsstudy.physics.sweep import SweepSettings
 
 BASE = SweepSettings(threads=1)
 
@@ -91,8 +91,10 @@ def test_up_sweep_of_strong_hardening_climbs_the_upper_branch():
     upper branch to its top (regression: the band used to start at
     band_ratio x f_peak, above it, and the sweep stayed on the lower branch
     at 1/25 of HB's amplitude with status 'ok')."""
-    from obsstudy import grid, models
-    from obsstudy.sweep import design
+    from obsstudy.physics import models
+    from obsstudy.physics.sweep import design
+    from obsstudy.study import grid
+
     p = 5.0 * grid.reference_force({}, "cubic_hardening")
     params = {"knl": 7e6}
     m = models.get_model("cubic_hardening", params)
@@ -102,22 +104,25 @@ def test_up_sweep_of_strong_hardening_climbs_the_upper_branch():
     hb = simulate_batch("cubic_hardening", [params], [p], "hb")
     h = hb[hb["status"] == "ok"]
     h = h.loc[h["u_amp"].idxmax()]
-    up = simulate_batch("cubic_hardening", [params], [p], "time", sweeps=("up",),
-                        settings=BASE).iloc[0]
+    up = simulate_batch("cubic_hardening", [params], [p], "time", sweeps=("up",), settings=BASE).iloc[0]
     assert up["status"] == "ok"
-    assert up["u_amp"] == pytest.approx(h["u_amp"], rel=3e-2)    # measured: +2.2 %
-    assert up["f_res"] == pytest.approx(h["f_res"], rel=1e-2)    # measured: 0.3 %
+    assert up["u_amp"] == pytest.approx(h["u_amp"], rel=3e-2)  # measured: +2.2 %
+    assert up["f_res"] == pytest.approx(h["f_res"], rel=1e-2)  # measured: 0.3 %
 
 
-@pytest.mark.parametrize("mid, factor, sweeps, tol_u", [
-    ("valanis", 3.0, ("up", "down"), 5e-3),             # measured: 1e-4
-    ("clearance+valanis", 20.0, ("up",), 2e-2),          # measured: 1.2e-3
-])
+@pytest.mark.parametrize(
+    "mid, factor, sweeps, tol_u",
+    [
+        ("valanis", 3.0, ("up", "down"), 5e-3),  # measured: 1e-4
+        ("clearance+valanis", 20.0, ("up",), 2e-2),  # measured: 1.2e-3
+    ],
+)
 def test_valanis_time_matches_hb_at_large_amplitude(mid, factor, sweeps, tol_u):
     """Valanis elements moved by hundreds of relaxation lengths per cycle
     (regression: one RK4 step in u per time step was unstable there and the
     clearance+valanis sweeps peaked at the band edges, 100 m off HB)."""
-    from obsstudy import grid
+    from obsstudy.study import grid
+
     p = factor * grid.reference_force({}, mid)
     hb = simulate_batch(mid, None, [p], "hb")
     h = hb[hb["status"] == "ok"]

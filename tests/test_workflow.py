@@ -20,7 +20,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from obsstudy import grid, io, models, study
+from obsstudy import io
+from obsstudy.study import grid, jobs
 
 pytestmark = pytest.mark.slow
 
@@ -30,8 +31,7 @@ QUICK_BUDGET_S = 600  # generous: the target is < 3 min on 2 idle cores
 
 
 def _snakemake(cwd: Path, *args: str, timeout: float = 1800) -> subprocess.CompletedProcess:
-    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +56,7 @@ def test_rerun_has_nothing_to_do(run):
 def test_every_rule_wrote_its_log(run):
     d, cfg, _ = run
     logs = d / "results" / "logs"
-    for name in ("warmup.log", "features.log", "classify.log", "observability.log",
-                 "confusion.log"):
+    for name in ("warmup.log", "features.log", "classify.log", "observability.log", "confusion.log"):
         assert (logs / name).is_file()
     for mid in grid.model_ids(cfg):
         assert (logs / "grid" / f"{mid}.log").is_file()
@@ -72,13 +71,32 @@ def test_every_rule_wrote_its_log(run):
 # --------------------------------------------------------------------------
 
 EXPECTED_TYPES = {
-    "model": "string", "stiffness": "string", "damping": "string", "params": "string",
-    "param_id": "string", "method": "string", "sweep": "string", "branch": "int16",
-    "level": "int32", "p_amp": "double", "u_amp": "double", "f_res": "double",
-    "zeta_eq": "double", "u_mean": "double", "jump": "bool", "status": "string",
-    "f_start": "double", "f_end": "double", "duration": "double", "dt": "double",
-    "design": "string", "grid_point": "int32", "grid_coords": "string", "chunk": "int32",
-    "p_ref": "double", "force_factor": "double",
+    "model": "string",
+    "stiffness": "string",
+    "damping": "string",
+    "params": "string",
+    "param_id": "string",
+    "method": "string",
+    "sweep": "string",
+    "branch": "int16",
+    "level": "int32",
+    "p_amp": "double",
+    "u_amp": "double",
+    "f_res": "double",
+    "zeta_eq": "double",
+    "u_mean": "double",
+    "jump": "bool",
+    "status": "string",
+    "f_start": "double",
+    "f_end": "double",
+    "duration": "double",
+    "dt": "double",
+    "design": "string",
+    "grid_point": "int32",
+    "grid_coords": "string",
+    "chunk": "int32",
+    "p_ref": "double",
+    "force_factor": "double",
 }
 
 
@@ -100,7 +118,7 @@ def test_linearity_dataset_schema_and_files(run):
         assert "model" not in pq.read_schema(f).names
     dset = ds.dataset(root, format="parquet", partitioning="hive")
     schema = {f.name: str(f.type) for f in dset.schema}
-    assert set(schema) == set(EXPECTED_TYPES) == set(io.COLUMNS) | set(study.GRID_COLUMNS)
+    assert set(schema) == set(EXPECTED_TYPES) == set(io.COLUMNS) | set(jobs.GRID_COLUMNS)
     for name, typ in EXPECTED_TYPES.items():
         assert schema[name] == typ, (name, schema[name])
     # documented units travel with the files
@@ -111,7 +129,7 @@ def test_linearity_dataset_schema_and_files(run):
 
 def test_linearity_dataset_contents(run):
     d, cfg, _ = run
-    df = study.read_linearity(d / grid.linearity_path(*j) for j in grid.jobs(cfg))
+    df = jobs.read_linearity(d / grid.linearity_path(*j) for j in grid.jobs(cfg))
     ids = grid.model_ids(cfg)
     assert sorted(df["model"].unique()) == sorted(ids)
     levels = cfg["forces"]["levels"]
@@ -155,21 +173,21 @@ def test_linearity_dataset_is_one_dataset_for_every_reader(run):
     con = duckdb.connect()
     rows = con.execute(
         f"select model, count(*) from read_parquet('{root}/*/*.parquet', hive_partitioning=true) "
-        "group by model order by model").fetchall()
+        "group by model order by model"
+    ).fetchall()
     assert [r[0] for r in rows] == ids and sum(r[1] for r in rows) == n
     # duckdb detects the partition by itself
-    auto = con.execute(f"select count(distinct model) from read_parquet('{root}/**/*.parquet')"
-                       ).fetchone()[0]
+    auto = con.execute(f"select count(distinct model) from read_parquet('{root}/**/*.parquet')").fetchone()[0]
     assert auto == len(ids)
     for lf in (pl.scan_parquet(root), pl.scan_parquet(f"{root}/**/*.parquet", hive_partitioning=True)):
         out = lf.group_by("model").len().collect()
         assert sorted(out["model"].to_list()) == ids and out["len"].sum() == n
     # typed query on the partition and a file column
-    q = con.execute(f"select count(*) from read_parquet('{root}/*/*.parquet') "
-                    "where model = 'cubic_hardening+quadratic_damping' and method = 'time'"
-                    ).fetchone()[0]
-    assert q == len(pdf[(pdf["model"] == "cubic_hardening+quadratic_damping")
-                        & (pdf["method"] == "time")])
+    q = con.execute(
+        f"select count(*) from read_parquet('{root}/*/*.parquet') "
+        "where model = 'cubic_hardening+quadratic_damping' and method = 'time'"
+    ).fetchone()[0]
+    assert q == len(pdf[(pdf["model"] == "cubic_hardening+quadratic_damping") & (pdf["method"] == "time")])
 
 
 def test_grid_files(run):
@@ -186,6 +204,7 @@ def test_grid_files(run):
 # --------------------------------------------------------------------------
 # features, predictions, model
 # --------------------------------------------------------------------------
+
 
 def test_features(run):
     d, cfg, _ = run
@@ -215,7 +234,7 @@ def test_predictions_grouped_folds(run):
 
 
 def test_saved_classifier(run):
-    from obsstudy import classify
+    from obsstudy.learn import classify
 
     d, _, _ = run
     mdir = d / "results" / "model"
@@ -230,6 +249,7 @@ def test_saved_classifier(run):
 # observability and confusion
 # --------------------------------------------------------------------------
 
+
 def test_observability_table_has_every_model(run):
     d, cfg, _ = run
     t = pd.read_csv(d / "results" / "observability.csv")
@@ -237,8 +257,18 @@ def test_observability_table_has_every_model(run):
         got = set(t.loc[t["method"] == meth, "model"])
         assert got == set(grid.model_ids(cfg)), (meth, set(grid.model_ids(cfg)) - got)
     assert t["verdict"].isin(["possible", "not possible"]).all()
-    for c in ("n_curves", "detectability", "recall", "recall_lo", "recall_hi", "precision",
-              "confused_with", "confused_share", "paper_verdict", "agreement"):
+    for c in (
+        "n_curves",
+        "detectability",
+        "recall",
+        "recall_lo",
+        "recall_hi",
+        "precision",
+        "confused_with",
+        "confused_share",
+        "paper_verdict",
+        "agreement",
+    ):
         assert c in t.columns
     assert ((t["recall_lo"] <= t["recall"] + 1e-12) & (t["recall"] <= t["recall_hi"] + 1e-12)).all()
     paper = pd.read_csv(ROOT / "workflow" / "resources" / "paper_table2.csv")
@@ -248,14 +278,15 @@ def test_observability_table_has_every_model(run):
     for meth in cfg["methods"]:
         assert f"method: {meth}" in md
     for x, col in (("noise", "noise"), ("levels", "n_levels")):
-        tr = pd.read_csv(d / study.trend_path(x))
+        tr = pd.read_csv(d / jobs.trend_path(x))
         assert col in tr.columns and set(tr["model"]) == set(grid.model_ids(cfg))
 
 
 def test_confusion_matrices(run):
     d, cfg, _ = run
-    csvs = study.confusion_files(str(d / "results" / "confusion"), cfg["methods"],
-                                 cfg["features"]["noise"], "csv")
+    csvs = jobs.confusion_files(
+        str(d / "results" / "confusion"), cfg["methods"], cfg["features"]["noise"], "csv"
+    )
     assert len(csvs) == 3 * len(cfg["methods"]) * len(cfg["features"]["noise"])
     for f in csvs:
         cm = pd.read_csv(f, index_col=0)
@@ -271,6 +302,7 @@ def test_confusion_matrices(run):
 # figures and report
 # --------------------------------------------------------------------------
 
+
 def test_figures(run):
     d, cfg, _ = run
     fig = d / "results" / "figures"
@@ -282,8 +314,7 @@ def test_figures(run):
 
 def test_report(run):
     d, _, _ = run
-    r = _snakemake(d, "--report", "results/report.html", "--configfile", "config/quick.yaml",
-                   timeout=600)
+    r = _snakemake(d, "--report", "results/report.html", "--configfile", "config/quick.yaml", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     html = d / "results" / "report.html"
     assert html.stat().st_size > 100_000

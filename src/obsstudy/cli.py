@@ -15,7 +15,7 @@ import numpy as np
 
 from . import __version__
 from .errors import InputError
-from .models import catalogue
+from .physics.models import catalogue
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,8 +31,7 @@ def _param(text: str) -> tuple[str, float]:
     try:
         return name, float(value)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--param {name}: value must be a number, got {value!r}") from None
+        raise argparse.ArgumentTypeError(f"--param {name}: value must be a number, got {value!r}") from None
 
 
 def _positive(text: str) -> float:
@@ -53,54 +52,95 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("models", help="list every model id with parameters, defaults and units")
     fmt = m.add_mutually_exclusive_group()
     fmt.add_argument("--json", action="store_true", help="print the catalogue as JSON")
-    fmt.add_argument("--markdown", action="store_true",
-                     help="print the catalogue as the Markdown of docs/models.md")
+    fmt.add_argument(
+        "--markdown", action="store_true", help="print the catalogue as the Markdown of docs/models.md"
+    )
 
     s = sub.add_parser("simulate", help="linearity-plot rows of one model into a Parquet file")
     s.add_argument("--model", required=True, help="model id (see 'obsstudy models')")
-    s.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
-                   help="override a parameter (SI units), repeatable")
+    s.add_argument(
+        "--param",
+        action="append",
+        type=_param,
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a parameter (SI units), repeatable",
+    )
     s.add_argument("--method", required=True, choices=("hb", "time"))
-    s.add_argument("--force", required=True, nargs="+", type=_positive, metavar="P",
-                   help="force amplitudes [N]")
-    s.add_argument("--sweep", choices=("up", "down", "both"), default="both",
-                   help="time method: sweep direction(s) (default both)")
-    s.add_argument("--band", nargs=2, type=_positive, metavar=("F_LO", "F_HI"),
-                   help="time method: sweep band [Hz] instead of the automatic one")
-    s.add_argument("--duration", type=_positive, metavar="SECONDS",
-                   help="time method: sweep duration [s] instead of the automatic one")
+    s.add_argument(
+        "--force", required=True, nargs="+", type=_positive, metavar="P", help="force amplitudes [N]"
+    )
+    s.add_argument(
+        "--sweep",
+        choices=("up", "down", "both"),
+        default="both",
+        help="time method: sweep direction(s) (default both)",
+    )
+    s.add_argument(
+        "--band",
+        nargs=2,
+        type=_positive,
+        metavar=("F_LO", "F_HI"),
+        help="time method: sweep band [Hz] instead of the automatic one",
+    )
+    s.add_argument(
+        "--duration",
+        type=_positive,
+        metavar="SECONDS",
+        help="time method: sweep duration [s] instead of the automatic one",
+    )
     s.add_argument("--threads", type=int, default=None, help="engine threads (default: all cores)")
     s.add_argument("--out", required=True, metavar="FILE.parquet", help="output Parquet file")
 
-    c = sub.add_parser("classify",
-                       help="classify a measured linearity plot (CSV, docs/measured.md)")
-    c.add_argument("measured", metavar="MEASURED.csv",
-                   help="columns p_amp [N], u_amp [m], f_res [Hz], optional sweep (up|down)")
-    c.add_argument("--model-dir", default="results/model", metavar="DIR",
-                   help="trained classifier (default results/model, written by the study)")
-    c.add_argument("--top", type=int, default=5, metavar="N",
-                   help="model ids in the ranking (default 5)")
-    c.add_argument("--method", choices=("auto", "hb", "time"), default="auto",
-                   help="classifier: time (swept sine), hb (phase resonance); auto (default): "
-                        "time if the plot has up and down sweeps, else hb")
+    c = sub.add_parser("classify", help="classify a measured linearity plot (CSV, docs/measured.md)")
+    c.add_argument(
+        "measured",
+        metavar="MEASURED.csv",
+        help="columns p_amp [N], u_amp [m], f_res [Hz], optional sweep (up|down)",
+    )
+    c.add_argument(
+        "--model-dir",
+        default="results/model",
+        metavar="DIR",
+        help="trained classifier (default results/model, written by the study)",
+    )
+    c.add_argument("--top", type=int, default=5, metavar="N", help="model ids in the ranking (default 5)")
+    c.add_argument(
+        "--method",
+        choices=("auto", "hb", "time"),
+        default="auto",
+        help="classifier: time (swept sine), hb (phase resonance); auto (default): "
+        "time if the plot has up and down sweeps, else hb",
+    )
     c.add_argument("--json", action="store_true", help="print the result as one JSON object")
     return p
 
 
 def catalogue_markdown() -> str:
     """docs/models.md, generated from the model definitions."""
-    lines = ["# Model catalogue", "",
-             "Generated by `obsstudy models --markdown` from `src/obsstudy/models.py`; "
-             "do not edit by hand. SI units. Physics: docs/physics.md.", ""]
+    lines = [
+        "# Model catalogue",
+        "",
+        "Generated by `obsstudy models --markdown` from `src/obsstudy/physics/models.py`; "
+        "do not edit by hand. SI units. Physics: docs/physics.md.",
+        "",
+    ]
     for rec in catalogue():
-        lines += [f"## `{rec['id']}` ({rec['family']})", "",
-                  f"f_s = {rec['f_s']}; f_d = {rec['f_d']}", "",
-                  "elements at the defaults: " + ", ".join(f"`{e}`" for e in rec["elements"]), ""]
+        lines += [
+            f"## `{rec['id']}` ({rec['family']})",
+            "",
+            f"f_s = {rec['f_s']}; f_d = {rec['f_d']}",
+            "",
+            "elements at the defaults: " + ", ".join(f"`{e}`" for e in rec["elements"]),
+            "",
+        ]
         if rec["note"]:
             lines += [f"Note: {rec['note']}", ""]
         lines += ["| parameter | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
-        lines += [f"| {q['name']} | {q['default']:.6g} | {q['unit']} | {q['allowed']} | {q['doc']} |"
-                  for q in rec["params"]]
+        lines += [
+            f"| {q['name']} | {q['default']:.6g} | {q['unit']} | {q['allowed']} | {q['doc']} |"
+            for q in rec["params"]
+        ]
         lines.append("")
     return "\n".join(lines)
 
@@ -125,8 +165,8 @@ def _cmd_models(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from .io import provenance, write_parquet
-    from .simulate import simulate_batch
-    from .sweep import SweepSettings
+    from .physics.simulate import simulate_batch
+    from .physics.sweep import SweepSettings
 
     if args.method == "hb" and (args.band or args.duration):
         raise InputError("--band and --duration apply to --method time only")
@@ -135,15 +175,29 @@ def _cmd_simulate(args) -> int:
     if not args.out.endswith(".parquet"):
         raise InputError(f"--out must name a .parquet file, got {args.out!r}")
     params = dict(args.param)
-    settings = SweepSettings(band=tuple(args.band) if args.band else None,
-                             duration=args.duration, threads=args.threads)
+    settings = SweepSettings(
+        band=tuple(args.band) if args.band else None, duration=args.duration, threads=args.threads
+    )
     sweeps = ("up", "down") if args.sweep == "both" else (args.sweep,)
-    df = simulate_batch(args.model, [params], np.array(args.force), args.method, sweeps,
-                        settings, progress=True)
-    write_parquet(df, args.out, provenance(command=args.command_line,
-                                           settings=settings.__dict__, model=args.model))
-    cols = ["method", "sweep", "level", "branch", "p_amp", "u_amp", "f_res", "zeta_eq",
-            "u_mean", "jump", "status"]
+    df = simulate_batch(
+        args.model, [params], np.array(args.force), args.method, sweeps, settings, progress=True
+    )
+    write_parquet(
+        df, args.out, provenance(command=args.command_line, settings=settings.__dict__, model=args.model)
+    )
+    cols = [
+        "method",
+        "sweep",
+        "level",
+        "branch",
+        "p_amp",
+        "u_amp",
+        "f_res",
+        "zeta_eq",
+        "u_mean",
+        "jump",
+        "status",
+    ]
     with __import__("pandas").option_context("display.width", 160, "display.max_rows", 200):
         print(df[cols].to_string(index=False, float_format=lambda x: f"{x:.6g}"))
     print(f"wrote {len(df)} rows to {args.out}", file=sys.stderr)
@@ -151,7 +205,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_classify(args) -> int:
-    from .measured import classify_measured, format_result
+    from .learn.measured import classify_measured, format_result
 
     res = classify_measured(args.measured, args.model_dir, args.top, args.method)
     if args.json:

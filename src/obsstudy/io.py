@@ -19,8 +19,8 @@ import json
 import os
 import sys
 import tempfile
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Iterator, Mapping
 
 import pandas as pd
 import pyarrow as pa
@@ -41,13 +41,20 @@ COLUMNS: dict[str, tuple[pa.DataType, str, str]] = {
     "level": (pa.int32(), "", "force level index, 0 = smallest force"),
     "p_amp": (pa.float64(), "N", "excitation force amplitude"),
     "u_amp": (pa.float64(), "m", "response amplitude 0.5(|max u| + |min u|) (hb: A)"),
-    "f_res": (pa.float64(), "Hz", "resonance frequency: excitation frequency at the largest response "
-                                  "(hb: phase-resonance frequency)"),
+    "f_res": (
+        pa.float64(),
+        "Hz",
+        "resonance frequency: excitation frequency at the largest response (hb: phase-resonance frequency)",
+    ),
     "zeta_eq": (pa.float64(), "-", "equivalent viscous damping ratio at resonance (hb; null for time)"),
     "u_mean": (pa.float64(), "m", "mean offset 0.5(max u + min u) (hb: bias u0, 0 without bias term)"),
     "jump": (pa.bool_(), "", "time: up and down sweeps disagree beyond tolerance; hb: several roots"),
-    "status": (pa.string(), "", "'ok' or the flag: no_hb_solution, falling_branch (hb root where "
-                                "dp/dA < 0), band_edge, no_motion, diverged, non_finite (time)"),
+    "status": (
+        pa.string(),
+        "",
+        "'ok' or the flag: no_hb_solution, falling_branch (hb root where "
+        "dp/dA < 0), band_edge, no_motion, diverged, non_finite (time)",
+    ),
     "f_start": (pa.float64(), "Hz", "sweep start frequency (time; null for hb)"),
     "f_end": (pa.float64(), "Hz", "sweep end frequency (time; null for hb)"),
     "duration": (pa.float64(), "s", "sweep duration (time; null for hb)"),
@@ -76,8 +83,7 @@ def schema_for(df: pd.DataFrame, extra_docs: Mapping[str, tuple[str, str]] | Non
         else:
             typ = f.type
             unit, doc = (extra_docs or {}).get(f.name, ("", ""))
-        fields.append(pa.field(f.name, typ, nullable=True,
-                               metadata={"unit": unit, "doc": doc}))
+        fields.append(pa.field(f.name, typ, nullable=True, metadata={"unit": unit, "doc": doc}))
     return pa.schema(fields)
 
 
@@ -110,8 +116,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
-def provenance(config: Mapping | None = None, command: str | None = None,
-               **extra) -> dict[str, str]:
+def provenance(config: Mapping | None = None, command: str | None = None, **extra) -> dict[str, str]:
     """Provenance metadata: package version, command line, config hash."""
     meta = {
         "obsstudy_version": __version__,
@@ -119,13 +124,21 @@ def provenance(config: Mapping | None = None, command: str | None = None,
     }
     if config is not None:
         meta["config_hash"] = config_hash(config)
-    meta.update({k: (v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str))
-                 for k, v in extra.items()})
+    meta.update(
+        {
+            k: (v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str))
+            for k, v in extra.items()
+        }
+    )
     return meta
 
 
-def write_parquet(df: pd.DataFrame, path: str | os.PathLike, metadata: Mapping[str, str] | None = None,
-                  extra_docs: Mapping[str, tuple[str, str]] | None = None) -> Path:
+def write_parquet(
+    df: pd.DataFrame,
+    path: str | os.PathLike,
+    metadata: Mapping[str, str] | None = None,
+    extra_docs: Mapping[str, tuple[str, str]] | None = None,
+) -> Path:
     """Write ``df`` atomically as Parquet with documented schema and metadata.
 
     ``metadata`` (str -> str) is stored in the schema metadata next to the
@@ -137,8 +150,9 @@ def write_parquet(df: pd.DataFrame, path: str | os.PathLike, metadata: Mapping[s
     meta = dict(provenance())
     meta.update(metadata or {})
     meta["units"] = json.dumps({f.name: f.metadata[b"unit"].decode() for f in schema}, sort_keys=True)
-    table = table.replace_schema_metadata({**(table.schema.metadata or {}),
-                                           **{k: str(v) for k, v in meta.items()}})
+    table = table.replace_schema_metadata(
+        {**(table.schema.metadata or {}), **{k: str(v) for k, v in meta.items()}}
+    )
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
     return Path(path)

@@ -24,14 +24,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from . import features as fx
-from . import models as M
-from .classify import label_order
+from .learn import features as fx
+from .learn.classify import label_order
+from .physics import models as M
 
 METHOD_COLOURS = {"hb": "#1f77b4", "time": "#d62728"}
-SWEEP_STYLE = {"phase_resonance": dict(ls="-", marker="o"),
-               "up": dict(ls="-", marker="^"),
-               "down": dict(ls="--", marker="v")}
+SWEEP_STYLE = {
+    "phase_resonance": dict(ls="-", marker="o"),
+    "up": dict(ls="-", marker="^"),
+    "down": dict(ls="--", marker="v"),
+}
 
 
 def _save(fig: Figure, path, dpi: int = 130) -> Path:
@@ -49,6 +51,7 @@ def _save(fig: Figure, path, dpi: int = 130) -> Path:
 # --------------------------------------------------------------------------
 # linearity plot
 # --------------------------------------------------------------------------
+
 
 def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
     """Two-panel linearity plot of ``model_id`` (see module docstring)."""
@@ -79,15 +82,20 @@ def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
                 o = np.argsort(y, kind="stable")
                 axf.plot(y[o], f[o], color=col, ls=st["ls"], lw=0.6, alpha=0.25)
                 axu.plot(x, y, color=col, ls=st["ls"], lw=0.6, alpha=0.25)
-                curves.append(pd.DataFrame({"level": c["level"].to_numpy(), "x": x, "y": y,
-                                            "f": f}))
+                curves.append(pd.DataFrame({"level": c["level"].to_numpy(), "x": x, "y": y, "f": f}))
             if curves:
                 med = pd.concat(curves).groupby("level").median().sort_index()
                 # hb drawn wide with hollow markers so that time curves on top stay visible
                 hb = method == "hb"
-                kw = dict(color=col, ls=st["ls"], marker=st["marker"], lw=2.8 if hb else 1.4,
-                          ms=7 if hb else 4, alpha=0.75 if hb else 1.0,
-                          mfc="none" if hb else ("white" if sweep == "down" else col))
+                kw = dict(
+                    color=col,
+                    ls=st["ls"],
+                    marker=st["marker"],
+                    lw=2.8 if hb else 1.4,
+                    ms=7 if hb else 4,
+                    alpha=0.75 if hb else 1.0,
+                    mfc="none" if hb else ("white" if sweep == "down" else col),
+                )
                 o = np.argsort(med["y"].to_numpy(), kind="stable")
                 axf.plot(med["y"].to_numpy()[o], med["f"].to_numpy()[o], **kw)
                 axu.plot(med["x"], med["y"], **kw)
@@ -103,24 +111,38 @@ def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
         axf.set_xlabel("u / u_max")
         axu.set_xlabel("p / p_max")
         axf.tick_params(labelbottom=True)
-    handles = [Line2D([], [], color=c, lw=2, label=m) for m, c in METHOD_COLOURS.items()
-               if m in set(pts["method"])]
-    handles += [Line2D([], [], color="k", lw=1.5, ls=s["ls"], marker=s["marker"],
-                       mfc={"down": "white", "phase_resonance": "none"}.get(k, "k"),
-                       label=k.replace("_", " "))
-                for k, s in SWEEP_STYLE.items() if k in set(pts["sweep"])]
-    handles += [Line2D([], [], color="k", lw=0.6, alpha=0.4, label="one grid point"),
-                Line2D([], [], color="k", lw=1.8, label="median over grid")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 7),
-               fontsize=8, frameon=False)
-    fig.suptitle(f"{model_id}  ({n_sets} parameter set{'s' if n_sets != 1 else ''})",
-                 fontsize=12)
+    handles = [
+        Line2D([], [], color=c, lw=2, label=m) for m, c in METHOD_COLOURS.items() if m in set(pts["method"])
+    ]
+    handles += [
+        Line2D(
+            [],
+            [],
+            color="k",
+            lw=1.5,
+            ls=s["ls"],
+            marker=s["marker"],
+            mfc={"down": "white", "phase_resonance": "none"}.get(k, "k"),
+            label=k.replace("_", " "),
+        )
+        for k, s in SWEEP_STYLE.items()
+        if k in set(pts["sweep"])
+    ]
+    handles += [
+        Line2D([], [], color="k", lw=0.6, alpha=0.4, label="one grid point"),
+        Line2D([], [], color="k", lw=1.8, label="median over grid"),
+    ]
+    fig.legend(
+        handles=handles, loc="outside lower center", ncol=min(len(handles), 7), fontsize=8, frameon=False
+    )
+    fig.suptitle(f"{model_id}  ({n_sets} parameter set{'s' if n_sets != 1 else ''})", fontsize=12)
     return _save(fig, path)
 
 
 # --------------------------------------------------------------------------
 # confusion matrix
 # --------------------------------------------------------------------------
+
 
 def _family_group(label: str) -> str:
     if label in ("linear", "viscous"):
@@ -161,8 +183,9 @@ def confusion_figure(cm_df: pd.DataFrame, path, title: str = "") -> Path:
     h = cell * len(rows) + lab_w + 0.9
     fig = Figure(figsize=(max(w, 4.5), max(h, 3.8)), layout="constrained")
     ax = fig.subplots()
-    im = ax.imshow(cm_df.to_numpy(float), cmap="viridis", vmin=0, vmax=1,
-                   aspect="auto", interpolation="nearest")
+    im = ax.imshow(
+        cm_df.to_numpy(float), cmap="viridis", vmin=0, vmax=1, aspect="auto", interpolation="nearest"
+    )
     ax.set_xticks(range(len(cols)), labels=cols, rotation=90, fontsize=fs)
     ax.set_yticks(range(len(rows)), labels=rows, fontsize=fs)
     ax.set_xlabel("predicted", fontsize=fs + 2)
@@ -183,8 +206,15 @@ def confusion_figure(cm_df: pd.DataFrame, path, title: str = "") -> Path:
             for j in range(len(cols)):
                 v = vals[i, j]
                 if v >= 0.005:
-                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=fs - 1,
-                            color="k" if v > 0.6 else "w")
+                    ax.text(
+                        j,
+                        i,
+                        f"{v:.2f}",
+                        ha="center",
+                        va="center",
+                        fontsize=fs - 1,
+                        color="k" if v > 0.6 else "w",
+                    )
     cb = fig.colorbar(im, ax=ax, shrink=0.6 if n > 12 else 0.9, pad=0.01)
     cb.set_label("share of the true class", fontsize=fs + 1)
     cb.ax.tick_params(labelsize=fs)
@@ -195,12 +225,14 @@ def confusion_figure(cm_df: pd.DataFrame, path, title: str = "") -> Path:
 
 def _rect(x, y):
     from matplotlib.patches import Rectangle
+
     return Rectangle((x, y), 1, 1, fill=False, ec="white", lw=0.5, alpha=0.7)
 
 
 # --------------------------------------------------------------------------
 # trend
 # --------------------------------------------------------------------------
+
 
 def observability_trend(trend_df: pd.DataFrame, path, x: str = "noise") -> Path:
     """Recall per model against ``x`` ('noise' or 'n_levels'), one heat map per method.
@@ -225,8 +257,11 @@ def observability_trend(trend_df: pd.DataFrame, path, x: str = "noise") -> Path:
     for j, method in enumerate(methods):
         d = trend_df[trend_df["method"].astype(str) == method]
         top = fig.add_subplot(gs[0, j])
-        agg = d.groupby(x).agg(possible=("verdict", lambda v: np.mean(v == "possible")),
-                               recall=("recall", "mean")).reindex(xs)
+        agg = (
+            d.groupby(x)
+            .agg(possible=("verdict", lambda v: np.mean(v == "possible")), recall=("recall", "mean"))
+            .reindex(xs)
+        )
         top.plot(range(len(xs)), agg["possible"], "o-", label="share 'possible'")
         top.plot(range(len(xs)), agg["recall"], "s--", label="mean recall")
         top.set_ylim(-0.03, 1.03)
@@ -241,15 +276,23 @@ def observability_trend(trend_df: pd.DataFrame, path, x: str = "noise") -> Path:
         pv = pv.reindex(index=models, columns=xs)
         vd = d.pivot_table(index="model", columns=x, values="verdict", aggfunc="first")
         vd = vd.reindex(index=models, columns=xs)
-        im = ax.imshow(pv.to_numpy(float), cmap="viridis", vmin=0, vmax=1, aspect="auto",
-                       interpolation="nearest")
+        im = ax.imshow(
+            pv.to_numpy(float), cmap="viridis", vmin=0, vmax=1, aspect="auto", interpolation="nearest"
+        )
         for i in range(nm):
             for k in range(len(xs)):
                 v = pv.iat[i, k]
                 if np.isfinite(v):
                     mark = "" if vd.iat[i, k] == "possible" else "\u00d7"
-                    ax.text(k, i, f"{100 * v:.0f}{mark}", ha="center", va="center",
-                            fontsize=fs - 0.5, color="k" if v > 0.6 else "w")
+                    ax.text(
+                        k,
+                        i,
+                        f"{100 * v:.0f}{mark}",
+                        ha="center",
+                        va="center",
+                        fontsize=fs - 0.5,
+                        color="k" if v > 0.6 else "w",
+                    )
         ax.set_xticks(range(len(xs)), labels=[f"{v:g}" for v in xs], fontsize=fs + 1)
         ax.set_yticks(range(nm), labels=models if j == 0 else [""] * nm, fontsize=fs)
         ax.set_xlabel(x.replace("_", " "), fontsize=fs + 2)

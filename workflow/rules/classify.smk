@@ -9,14 +9,14 @@ rule classify:
         model=directory("results/model"),
     log:
         "results/logs/classify.log",
-    params:
-        classifier=config["classifier"],
-        seed=config["seed"],
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 2
     resources:
         mem_mb=2000,
         runtime=60,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        classifier=config["classifier"],
+        seed=config["seed"],
     script:
         "../scripts/classify.py"

@@ -3,7 +3,8 @@
 
 from snakemake.exceptions import WorkflowError
 
-from obsstudy import grid, study
+from obsstudy.study import grid
+from obsstudy.study import jobs
 from obsstudy.errors import InputError
 
 # model ids, parameter names and values, force designs: fail before any job runs
@@ -43,7 +44,7 @@ def model_study_config(wildcards):
 
 
 def confusion_files(ext):
-    return study.confusion_files("results/confusion", METHODS, NOISE, ext)
+    return jobs.confusion_files("results/confusion", METHODS, NOISE, ext)
 
 
 def sim_runtime(wildcards):
@@ -59,8 +60,8 @@ def all_outputs():
             "results/model",
             "results/observability.csv",
             "results/observability.md",
-            study.trend_path("noise"),
-            study.trend_path("levels"),
+            jobs.trend_path("noise"),
+            jobs.trend_path("levels"),
             "results/figures/observability_vs_noise.png",
             "results/figures/observability_vs_levels.png",
         ]

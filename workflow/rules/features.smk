@@ -8,14 +8,14 @@ rule features:
         "results/features.parquet",
     log:
         "results/logs/features.log",
-    params:
-        features=config["features"],
-        seed=config["seed"],
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=30,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        features=config["features"],
+        seed=config["seed"],
     script:
         "../scripts/features.py"

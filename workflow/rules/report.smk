@@ -17,27 +17,27 @@ rule observability:
         ),
         md="results/observability.md",
         noise=report(
-            study.trend_path("noise"),
+            jobs.trend_path("noise"),
             caption="../report/trend_table.rst",
             category="Observability",
             labels={"table": "observability vs noise"},
         ),
         levels=report(
-            study.trend_path("levels"),
+            jobs.trend_path("levels"),
             caption="../report/trend_table.rst",
             category="Observability",
             labels={"table": "observability vs number of levels"},
         ),
     log:
         "results/logs/observability.log",
-    params:
-        verdict=config["verdict"],
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=10,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        verdict=config["verdict"],
     script:
         "../scripts/observability.py"
 
@@ -54,16 +54,16 @@ rule confusion:
         ),
     log:
         "results/logs/confusion.log",
-    params:
-        verdict=config["verdict"],
-        methods=METHODS,
-        noise=NOISE,
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=20,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        verdict=config["verdict"],
+        methods=METHODS,
+        noise=NOISE,
     script:
         "../scripts/confusion.py"
 
@@ -80,14 +80,14 @@ rule linearity_figure:
         ),
     log:
         "results/logs/figures/linearity/{model}.log",
-    params:
-        methods=METHODS,
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        methods=METHODS,
     script:
         "../scripts/linearity_figure.py"
 
@@ -104,13 +104,13 @@ rule trend_figure:
         ),
     log:
         "results/logs/figures/observability_vs_{x}.log",
-    params:
-        column=lambda wildcards: {"noise": "noise", "levels": "n_levels"}[wildcards.x],
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        column=lambda wildcards: {"noise": "noise", "levels": "n_levels"}[wildcards.x],
     script:
         "../scripts/trend_figure.py"

@@ -7,14 +7,14 @@ rule grid:
         "results/grid/{model}.json",
     log:
         "results/logs/grid/{model}.log",
-    params:
-        study=model_study_config,
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=500,
         runtime=5,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        study=model_study_config,
     script:
         "../scripts/grid.py"
 
@@ -25,14 +25,14 @@ rule warmup:
         "results/warmup.json",
     log:
         "results/logs/warmup.log",
-    params:
-        models=study.WARMUP_MODELS,
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        models=jobs.WARMUP_MODELS,
     script:
         "../scripts/warmup.py"
 
@@ -46,13 +46,13 @@ rule simulate:
         "results/linearity/model={model}/{method}-chunk{chunk}.parquet",
     log:
         "results/logs/simulate/{model}/{method}-chunk{chunk}.log",
-    params:
-        chunk=lambda wildcards: int(wildcards.chunk),
+    conda:
+        "../envs/obsstudy.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=sim_runtime,
-    conda:
-        "../envs/obsstudy.yaml"
+    params:
+        chunk=lambda wildcards: int(wildcards.chunk),
     script:
         "../scripts/simulate.py"

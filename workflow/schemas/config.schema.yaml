@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: obsstudy study configuration
 description: >
   The study definition (config.yaml, config/quick.yaml). Snakemake's validate
-  checks this schema and fills in defaults; obsstudy.grid.validate_study then
+  checks this schema and fills in defaults; obsstudy.study.grid.validate_study then
   checks what a schema cannot express (model ids, parameter names and ranges
   of every grid point, force-design names). Units: SI; force designs are
   multiples of the reference force p_ref (see docs/workflow.md).
@@ -152,7 +152,7 @@ properties:
     default: [hb, time]
 
   sweep:
-    description: swept-sine design (obsstudy.sweep.SweepSettings; engine threads come from the job)
+    description: swept-sine design (obsstudy.physics.sweep.SweepSettings; engine threads come from the job)
     type: object
     additionalProperties: false
     default: {}
@@ -196,7 +196,7 @@ properties:
           time: {type: integer, minimum: 1}
 
   features:
-    description: measurement model of the features (obsstudy.features.build_features)
+    description: measurement model of the features (obsstudy.learn.features.build_features)
     type: object
     additionalProperties: false
     default: {}
@@ -226,7 +226,7 @@ properties:
         default: 1
 
   classifier:
-    description: classifier candidates and cross-validation (obsstudy.classify.fit_evaluate)
+    description: classifier candidates and cross-validation (obsstudy.learn.classify.fit_evaluate)
     type: object
     additionalProperties: false
     default: {}
@@ -265,7 +265,7 @@ properties:
 
   verdict:
     description: >
-      measured verdict (obsstudy.observability): possible iff the Wilson lower bound
+      measured verdict (obsstudy.learn.observability): possible iff the Wilson lower bound
       of recall >= recall_lower and detectability >= detectability (nonlinear models),
       at the reference condition noise / n_levels / design
     type: object

@@ -1,8 +1,8 @@
 """Rule classify: grouped cross-validated predictions and the trained classifier."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_classify(
+jobs.run_classify(
     snakemake.params.classifier,
     snakemake.params.seed,
     snakemake.input.features,

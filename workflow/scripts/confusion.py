@@ -1,8 +1,8 @@
 """Rule confusion: row-normalised confusion matrices (CSV and PNG)."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_confusion(
+jobs.run_confusion(
     snakemake.params.verdict,
     snakemake.params.methods,
     snakemake.params.noise,

@@ -1,8 +1,8 @@
 """Rule features: feature rows of every curve, noise level and number of levels."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_features(
+jobs.run_features(
     snakemake.params.features,
     snakemake.params.seed,
     list(snakemake.input.linearity),

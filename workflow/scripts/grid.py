@@ -1,8 +1,8 @@
 """Rule grid: resolved grid, force designs and reference forces of one model."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_grid(
+jobs.run_grid(
     snakemake.params.study,
     snakemake.wildcards.model,
     snakemake.output[0],

@@ -1,8 +1,8 @@
 """Rule linearity_figure: the paper-style linearity plot of one model."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_linearity_figure(
+jobs.run_linearity_figure(
     snakemake.wildcards.model,
     list(snakemake.input.linearity),
     snakemake.output[0],

@@ -1,8 +1,8 @@
 """Rule observability: the measured observability table next to the paper's Table 2."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_observability(
+jobs.run_observability(
     snakemake.params.verdict,
     snakemake.input.predictions,
     snakemake.input.paper,

@@ -1,8 +1,8 @@
 """Rule simulate: linearity rows of one model x method x chunk of its grid."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_simulation_job(
+jobs.run_simulation_job(
     snakemake.input.grid,
     snakemake.wildcards.model,
     snakemake.wildcards.method,

@@ -1,8 +1,8 @@
 """Rule trend_figure: observability against noise or the number of levels."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_trend_figure(
+jobs.run_trend_figure(
     snakemake.input.table,
     snakemake.params.column,
     snakemake.output[0],

@@ -1,5 +1,5 @@
 """Rule warmup: compile the harmonic-balance and engine kernels once."""
 
-from obsstudy import study
+from obsstudy.study import jobs
 
-study.run_warmup(snakemake.output[0], log_path=snakemake.log[0])
+jobs.run_warmup(snakemake.output[0], log_path=snakemake.log[0])

@@ -147,28 +147,36 @@ def _inlined(dispatcher, **callees):
     if callees:
         g = dict(py.__globals__)
         g.update(callees)
-        py = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__,
-                                py.__closure__)
+        py = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
     return njit(inline="always", error_model="numpy")(py)
 
 
 static_force = _inlined(el.static_force)
 rate_force = _inlined(el.rate_force)
-jenkins_update = _inlined(el.jenkins_update,
-                          _jenkins_smooth_slope=_inlined(el._jenkins_smooth_slope))
+jenkins_update = _inlined(el.jenkins_update, _jenkins_smooth_slope=_inlined(el._jenkins_smooth_slope))
 # the engine's Valanis increment: one RK4 step in u for small relaxations,
 # the exact map where a time step moves u by a relaxation length or more
 # (large amplitudes), where one RK4 step is inaccurate or unstable
 _valanis_lambda = _inlined(el.valanis_lambda)
-_valanis_rk4 = _inlined(el.valanis_update,
-                        valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_valanis_lambda))
+_valanis_rk4 = _inlined(
+    el.valanis_update, valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_valanis_lambda)
+)
 valanis_update = _inlined(
     el.valanis_step,
-    valanis_map=_inlined(el.valanis_map, valanis_lambda=_valanis_lambda,
-                         valanis_update=_valanis_rk4))
+    valanis_map=_inlined(el.valanis_map, valanis_lambda=_valanis_lambda, valanis_update=_valanis_rk4),
+)
 
-__all__ = ["SweepResult", "run_sweeps", "extract_series", "STATUS_OK", "STATUS_DIVERGED",
-           "STATUS_NON_FINITE", "STATUS_NAMES", "hermite_extremum", "envelope_vertex"]
+__all__ = [
+    "SweepResult",
+    "run_sweeps",
+    "extract_series",
+    "STATUS_OK",
+    "STATUS_DIVERGED",
+    "STATUS_NON_FINITE",
+    "STATUS_NAMES",
+    "hermite_extremum",
+    "envelope_vertex",
+]
 
 STATUS_OK = 0
 STATUS_DIVERGED = 1
@@ -250,9 +258,9 @@ def hermite_extremum(h, u0, v0, u1, v1):
     d0 = h * v0
     d1 = h * v1
     dd = u1 - u0
-    b3 = 3.0 * dd - 2.0 * d0 - d1          # u(s) = u0 + d0 s + b3 s^2 + c3 s^3
+    b3 = 3.0 * dd - 2.0 * d0 - d1  # u(s) = u0 + d0 s + b3 s^2 + c3 s^3
     c3 = d0 + d1 - 2.0 * dd
-    qa = 3.0 * c3                           # u'(s) = qa s^2 + qb s + d0, u'(0)=d0, u'(1)=d1
+    qa = 3.0 * c3  # u'(s) = qa s^2 + qb s + d0, u'(0)=d0, u'(1)=d1
     qb = 2.0 * b3
     s = -1.0
     if qa == 0.0:
@@ -369,11 +377,12 @@ def tracker_result(tr, j):
     if u_max == u_min:
         return u_max, u_min, _NAN
     o = 0 if abs(u_max) >= abs(u_min) else 10
-    if tr[j, o] >= tr[j, 20 + o // 5]:       # a peak is the extreme of this side
+    if tr[j, o] >= tr[j, 20 + o // 5]:  # a peak is the extreme of this side
         t_res = tr[j, o + 1]
         if tr[j, o + 4] == tr[j, o + 4] and tr[j, o + 6] == tr[j, o + 6]:
-            t_res = envelope_vertex(tr[j, o + 4], tr[j, o + 3], tr[j, o + 1], tr[j, o],
-                                    tr[j, o + 6], tr[j, o + 5])
+            t_res = envelope_vertex(
+                tr[j, o + 4], tr[j, o + 3], tr[j, o + 1], tr[j, o], tr[j, o + 6], tr[j, o + 5]
+            )
     else:
         t_res = tr[j, 21 + o // 5]
     return u_max, u_min, t_res
@@ -461,8 +470,7 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric,
-         u, v, z, h, pa, pb, pc):
+def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
     """One classical RK4 step of length h; pa, pb, pc = p(t), p(t+h/2), p(t+h);
     ffric = frozen Coulomb force. Returns (u, v, z) at t+h."""
     hh = 0.5 * h
@@ -502,14 +510,76 @@ def _bad(u, v, ulim):
 # --------------------------------------------------------------------------
 
 # rows of the lane work array W[_NW, nl] (A1..A4 and V2..V4 must stay contiguous)
-(_U, _V, _Z, _UO, _VO, _US, _V2, _V3, _V4, _A1, _A2, _A3, _A4, _PA, _PB, _PC,
- _MINV, _AMP, _F0, _HB, _H, _TS, _ULIM, _EV, _SMAX, _TMAX, _SMIN, _TMIN, _ALIVE,
- _KS, _CV, _CQ, _ZN, _FF, _STK, _CS, _FX, _CST, _NS, _DONE, _NW) = range(41)
+(
+    _U,
+    _V,
+    _Z,
+    _UO,
+    _VO,
+    _US,
+    _V2,
+    _V3,
+    _V4,
+    _A1,
+    _A2,
+    _A3,
+    _A4,
+    _PA,
+    _PB,
+    _PC,
+    _MINV,
+    _AMP,
+    _F0,
+    _HB,
+    _H,
+    _TS,
+    _ULIM,
+    _EV,
+    _SMAX,
+    _TMAX,
+    _SMIN,
+    _TMIN,
+    _ALIVE,
+    _KS,
+    _CV,
+    _CQ,
+    _ZN,
+    _FF,
+    _STK,
+    _CS,
+    _FX,
+    _CST,
+    _NS,
+    _DONE,
+    _NW,
+) = range(41)
 
 
 @njit(cache=True, error_model="numpy")
-def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, duration,
-               n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out, status, steps):
+def _run_lanes(
+    idx,
+    kinds,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    n_steps,
+    h,
+    t_settle,
+    u_init,
+    v_init,
+    z_init,
+    u_limit,
+    out,
+    status,
+    steps,
+):
     """nl = _L systems in lock step (same n_steps), SIMD over the systems.
 
     idx: int64[_L] system indices, -1 = padding lane (kept at rest, discarded).
@@ -561,8 +631,9 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
         W[_TMIN, l] = tr[l, 23]
         W[_PA, l] = W[_AMP, l] * sin2pi(0.0)
         if ic >= 0 and i >= 0:
-            stk, cs = _coulomb_start(kinds, pars[i], sidx, ridx, Q[ic, 0, l], W[_PA, l],
-                                     W[_U, l], W[_V, l], 0.0)
+            stk, cs = _coulomb_start(
+                kinds, pars[i], sidx, ridx, Q[ic, 0, l], W[_PA, l], W[_U, l], W[_V, l], 0.0
+            )
             W[_STK, l] = 1.0 if stk else 0.0
             W[_CS, l] = cs
             W[_FF, l] = cs * Q[ic, 0, l]
@@ -630,38 +701,46 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                         W[ra, l] -= static_force(_STOP_UP, Q[e, 0, l], Q[e, 1, l], W[ru, l])
                 elif kd == _STOP_DOWN:
                     for l in range(nl):
-                        W[ra, l] -= static_force(_STOP_DOWN, Q[e, 0, l], Q[e, 1, l],
-                                                 W[ru, l])
+                        W[ra, l] -= static_force(_STOP_DOWN, Q[e, 0, l], Q[e, 1, l], W[ru, l])
                 else:
                     for l in range(nl):
                         W[ra, l] -= static_force(kd, Q[e, 0, l], Q[e, 1, l], W[ru, l])
             # finish stage s: (first other element,) springs and rate forces, / m
             if k1 == _CUBIC:
                 for l in range(nl):
-                    W[ra, l] = (W[ra, l] - static_force(_CUBIC, Q[e1, 0, l], Q[e1, 1, l],
-                                                        W[ru, l])
-                                - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+                    W[ra, l] = (
+                        W[ra, l]
+                        - static_force(_CUBIC, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
+                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
+                    ) * W[_MINV, l]
             elif k1 == _STOP_UP:
                 for l in range(nl):
-                    W[ra, l] = (W[ra, l] - static_force(_STOP_UP, Q[e1, 0, l], Q[e1, 1, l],
-                                                        W[ru, l])
-                                - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+                    W[ra, l] = (
+                        W[ra, l]
+                        - static_force(_STOP_UP, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
+                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
+                    ) * W[_MINV, l]
             elif k1 == _STOP_DOWN:
                 for l in range(nl):
-                    W[ra, l] = (W[ra, l] - static_force(_STOP_DOWN, Q[e1, 0, l], Q[e1, 1, l],
-                                                        W[ru, l])
-                                - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+                    W[ra, l] = (
+                        W[ra, l]
+                        - static_force(_STOP_DOWN, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
+                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
+                    ) * W[_MINV, l]
             else:
                 for l in range(nl):
-                    W[ra, l] = (W[ra, l] - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                                - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                                - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])) * W[_MINV, l]
+                    W[ra, l] = (
+                        W[ra, l]
+                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
+                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
+                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
+                    ) * W[_MINV, l]
             if s == 3:
                 break
             # start stage s+1 at u + f h v_s, v + f h a_s; its force starts as
@@ -670,13 +749,14 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
             rp = cpc if s == 2 else _PB
             rn = _V2 + s
             if zk == _JENKINS and exact:
-                for l in range(nl):     # s = 0 as a constant: the exact map, vectorised
+                for l in range(nl):  # s = 0 as a constant: the exact map, vectorised
                     hf = frac * W[_H, l]
                     us = W[cu, l] + hf * W[rv, l]
                     W[_US, l] = us
                     W[rn, l] = W[cv, l] + hf * W[ra, l]
                     W[ra + 1, l] = W[rp, l] - jenkins_update(
-                        Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], us - W[cu, l], 0.0)
+                        Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], us - W[cu, l], 0.0
+                    )
             elif zk == _JENKINS:
                 for l in range(nl):
                     hf = frac * W[_H, l]
@@ -684,7 +764,8 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                     W[_US, l] = us
                     W[rn, l] = W[cv, l] + hf * W[ra, l]
                     W[ra + 1, l] = W[rp, l] - jenkins_update(
-                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], us - W[cu, l], 0.0)
+                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], us - W[cu, l], 0.0
+                    )
             elif zk == _VALANIS:
                 for l in range(nl):
                     hf = frac * W[_H, l]
@@ -692,8 +773,8 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                     W[_US, l] = us
                     W[rn, l] = W[cv, l] + hf * W[ra, l]
                     W[ra + 1, l] = W[rp, l] - valanis_update(
-                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cu, l],
-                        W[cz, l], us - W[cu, l])
+                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cu, l], W[cz, l], us - W[cu, l]
+                    )
             else:
                 for l in range(nl):
                     hf = frac * W[_H, l]
@@ -704,11 +785,9 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
         # several small branch-free loops, each touching few rows, so that
         # each one vectorises (LLVM limits the run-time alias checks per loop)
         for l in range(nl):
-            W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (
-                W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
+            W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
         for l in range(nl):
-            W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (
-                W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
+            W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
         # the new state went into the rows of the previous one: swap the roles
         cu, ou = ou, cu
         cv, ov = ov, cv
@@ -719,8 +798,7 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
             # the step from its start with the scalar automaton (crossing,
             # stick test, breakaway), which also registers their samples
             for l in range(nl):
-                fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or
-                                               W[_CS, l] * W[cv, l] <= 0.0)
+                fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0)
                 W[_FX, l] = 1.0 if fix else 0.0
                 if not fix:
                     continue
@@ -737,9 +815,32 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                 tr[l, 22] = W[_SMIN, l]
                 tr[l, 23] = W[_TMIN, l]
                 un, vn, _, stk, cs, st = _coulomb_step(
-                    kinds, pars[i], sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, fc, W[_MINV, l],
-                    W[_AMP, l], W[_F0, l], W[_HB, l], k, W[_H, l], W[_TS, l], W[ou, l],
-                    W[ov, l], 0.0, W[_STK, l] != 0.0, W[_CS, l], W[_ULIM, l], tr, l)
+                    kinds,
+                    pars[i],
+                    sidx,
+                    ridx,
+                    -1,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    fc,
+                    W[_MINV, l],
+                    W[_AMP, l],
+                    W[_F0, l],
+                    W[_HB, l],
+                    k,
+                    W[_H, l],
+                    W[_TS, l],
+                    W[ou, l],
+                    W[ov, l],
+                    0.0,
+                    W[_STK, l] != 0.0,
+                    W[_CS, l],
+                    W[_ULIM, l],
+                    tr,
+                    l,
+                )
                 W[_SMAX, l] = tr[l, 20]
                 W[_TMAX, l] = tr[l, 21]
                 W[_SMIN, l] = tr[l, 22]
@@ -769,8 +870,11 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
         for l in range(nl):
             v = W[ov, l]
             y = W[cv, l]
-            ev = ((k + 1.0) * W[_H, l] >= W[_TS, l]) & (W[_FX, l] == 0.0) & (
-                ((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
+            ev = (
+                ((k + 1.0) * W[_H, l] >= W[_TS, l])
+                & (W[_FX, l] == 0.0)
+                & (((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
+            )
             nev += 1 if ev else 0
             W[_EV, l] = 1.0 if ev else 0.0
         # commit the state element with the accepted increment (vectorised);
@@ -780,31 +884,40 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
         # Valanis update require
         if zk == _JENKINS and exact:
             for l in range(nl):
-                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l],
-                                          W[cu, l] - W[ou, l], 0.0)
+                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], W[cu, l] - W[ou, l], 0.0)
         elif zk == _JENKINS:
             for l in range(nl):
-                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l],
-                                          W[cu, l] - W[ou, l], 0.0)
+                W[nz, l] = jenkins_update(
+                    Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], W[cu, l] - W[ou, l], 0.0
+                )
         elif zk == _VALANIS:
             for l in range(nl):
-                W[nz, l] = valanis_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l],
-                                          W[ou, l], W[cz, l], W[cu, l] - W[ou, l])
+                W[nz, l] = valanis_update(
+                    Q[jz, 0, l],
+                    Q[jz, 1, l],
+                    Q[jz, 2, l],
+                    Q[jz, 3, l],
+                    W[ou, l],
+                    W[cz, l],
+                    W[cu, l] - W[ou, l],
+                )
         if zk >= 0:
             for l in range(nl):
                 if W[ov, l] * W[cv, l] < 0.0:
                     u0 = W[ou, l]
                     _, um = hermite_extremum(W[_H, l], u0, W[ov, l], W[cu, l], W[cv, l])
                     if zk == _JENKINS:
-                        zm = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l],
-                                            um - u0, 0.0)
-                        W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], zm,
-                                                  W[cu, l] - um, 0.0)
+                        zm = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], um - u0, 0.0)
+                        W[nz, l] = jenkins_update(
+                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], zm, W[cu, l] - um, 0.0
+                        )
                     else:
-                        zm = valanis_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l],
-                                            Q[jz, 3, l], u0, W[cz, l], um - u0)
-                        W[nz, l] = valanis_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l],
-                                                  Q[jz, 3, l], um, zm, W[cu, l] - um)
+                        zm = valanis_update(
+                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], u0, W[cz, l], um - u0
+                        )
+                        W[nz, l] = valanis_update(
+                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], um, zm, W[cu, l] - um
+                        )
             cz, nz = nz, cz
         if nbad > 0:
             for l in range(nl):
@@ -834,8 +947,9 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
             for l in range(nl):
                 if W[_EV, l] != 0.0 and W[_ALIVE, l] != 0.0:
                     hl = W[_H, l]
-                    tracker_peak(tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l],
-                                 (k + 1.0) * hl, W[cu, l], W[cv, l])
+                    tracker_peak(
+                        tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l], (k + 1.0) * hl, W[cu, l], W[cv, l]
+                    )
         if k + 1 == kend:
             # lanes at their last step: results out, lane parked at rest
             kend = n + 1
@@ -876,7 +990,7 @@ def _run_lanes(idx, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end, d
                 break
     for l in range(nl):
         i = idx[l]
-        if i >= 0 and W[_DONE, l] == 0.0:      # stopped (diverged / non-finite)
+        if i >= 0 and W[_DONE, l] == 0.0:  # stopped (diverged / non-finite)
             out[i, 0] = _NAN
             out[i, 1] = _NAN
             out[i, 2] = _NAN
@@ -931,8 +1045,33 @@ def _coulomb_start(kinds, P, sidx, ridx, fc, p0, u, v, z):
 
 
 @njit(cache=True, error_model="numpy")
-def _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc, minv, p_amp, f0, half_beta,
-                  n, h, t_settle, u, v, z, stuck, cs, ulim, tr, j):
+def _coulomb_step(
+    kinds,
+    P,
+    sidx,
+    ridx,
+    zk,
+    z0,
+    z1,
+    z2,
+    z3,
+    fc,
+    minv,
+    p_amp,
+    f0,
+    half_beta,
+    n,
+    h,
+    t_settle,
+    u,
+    v,
+    z,
+    stuck,
+    cs,
+    ulim,
+    tr,
+    j,
+):
     """Step n (from t = n h to (n+1) h) of the stick/slip automaton (module
     docstring) from (u, v, z, stuck, s); registers every sub-step in tracker
     row j. Returns (u, v, z, stuck, s, status)."""
@@ -966,8 +1105,7 @@ def _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc, minv, p_amp, f0,
         else:
             pb = _excite(p_amp, f0, half_beta, ta + 0.5 * hs)
         ffric = cs * fc
-        un, vn, zn = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric,
-                          u, v, z, hs, p_ta, pb, pc)
+        un, vn, zn = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc)
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
@@ -986,8 +1124,9 @@ def _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc, minv, p_amp, f0,
             for _ in range(8):
                 pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
                 pcx = _excite(p_amp, f0, half_beta, ta + hx)
-                ux, vx, zx = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric,
-                                  u, v, z, hx, p_ta, pbx, pcx)
+                ux, vx, zx = _rk4(
+                    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx
+                )
                 ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx) - zx - ffric) * minv
                 if vx == 0.0 or ax == 0.0:
                     break
@@ -1019,8 +1158,9 @@ def _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc, minv, p_amp, f0,
 
 
 @njit(cache=True, error_model="numpy")
-def _run_coulomb(kinds, P, sidx, ridx, iz, ic, m, p_amp, f0, f1, dur, n_steps, h, t_settle,
-                 u, v, z, ulim, tr):
+def _run_coulomb(
+    kinds, P, sidx, ridx, iz, ic, m, p_amp, f0, f1, dur, n_steps, h, t_settle, u, v, z, ulim, tr
+):
     """One system with a Coulomb element and a state element: the automaton
     step by step, scalar. Returns (status, steps done)."""
     zk = -1
@@ -1037,32 +1177,116 @@ def _run_coulomb(kinds, P, sidx, ridx, iz, ic, m, p_amp, f0, f1, dur, n_steps, h
     minv = 1.0 / m
     half_beta = 0.5 * (f1 - f0) / dur
     tracker_sample(tr, 0, t_settle, 0.0, u)
-    stuck, cs = _coulomb_start(kinds, P, sidx, ridx, fc, _excite(p_amp, f0, half_beta, 0.0),
-                               u, v, z)
+    stuck, cs = _coulomb_start(kinds, P, sidx, ridx, fc, _excite(p_amp, f0, half_beta, 0.0), u, v, z)
     for n in range(n_steps):
-        u, v, z, stuck, cs, st = _coulomb_step(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, fc,
-                                               minv, p_amp, f0, half_beta, n, h, t_settle,
-                                               u, v, z, stuck, cs, ulim, tr, 0)
+        u, v, z, stuck, cs, st = _coulomb_step(
+            kinds,
+            P,
+            sidx,
+            ridx,
+            zk,
+            z0,
+            z1,
+            z2,
+            z3,
+            fc,
+            minv,
+            p_amp,
+            f0,
+            half_beta,
+            n,
+            h,
+            t_settle,
+            u,
+            v,
+            z,
+            stuck,
+            cs,
+            ulim,
+            tr,
+            0,
+        )
         if st != 0:
             return st, n + 1
     return 0, n_steps
 
 
 @njit(cache=True, error_model="numpy")
-def _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
-              duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
-              status, steps):
+def _run_unit(
+    g,
+    groups,
+    kinds,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    n_steps,
+    h,
+    t_settle,
+    u_init,
+    v_init,
+    z_init,
+    u_limit,
+    out,
+    status,
+    steps,
+):
     if ic < 0 or iz < 0:
-        _run_lanes(groups[g], kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
-                   duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
-                   status, steps)
+        _run_lanes(
+            groups[g],
+            kinds,
+            sidx,
+            ridx,
+            iz,
+            ic,
+            pars,
+            m,
+            p_amp,
+            f_start,
+            f_end,
+            duration,
+            n_steps,
+            h,
+            t_settle,
+            u_init,
+            v_init,
+            z_init,
+            u_limit,
+            out,
+            status,
+            steps,
+        )
         return
     i = groups[g, 0]
     tr = np.empty((1, _NT))
     tracker_init(tr, 0)
-    st, ns = _run_coulomb(kinds, pars[i], sidx, ridx, iz, ic, m[i], p_amp[i], f_start[i],
-                          f_end[i], duration[i], n_steps[i], h[i], t_settle[i],
-                          u_init[i], v_init[i], z_init[i], u_limit[i], tr)
+    st, ns = _run_coulomb(
+        kinds,
+        pars[i],
+        sidx,
+        ridx,
+        iz,
+        ic,
+        m[i],
+        p_amp[i],
+        f_start[i],
+        f_end[i],
+        duration[i],
+        n_steps[i],
+        h[i],
+        t_settle[i],
+        u_init[i],
+        v_init[i],
+        z_init[i],
+        u_limit[i],
+        tr,
+    )
     status[i] = st
     steps[i] = ns
     if st == 0:
@@ -1077,34 +1301,124 @@ def _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_e
 
 
 @njit(cache=True, error_model="numpy")
-def _kernel_serial(groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
-                   duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
-                   status, steps):
+def _kernel_serial(
+    groups,
+    kinds,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    n_steps,
+    h,
+    t_settle,
+    u_init,
+    v_init,
+    z_init,
+    u_limit,
+    out,
+    status,
+    steps,
+):
     for g in range(groups.shape[0]):
-        _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
-                  duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
-                  status, steps)
+        _run_unit(
+            g,
+            groups,
+            kinds,
+            sidx,
+            ridx,
+            iz,
+            ic,
+            pars,
+            m,
+            p_amp,
+            f_start,
+            f_end,
+            duration,
+            n_steps,
+            h,
+            t_settle,
+            u_init,
+            v_init,
+            z_init,
+            u_limit,
+            out,
+            status,
+            steps,
+        )
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _kernel_parallel(groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
-                     duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
-                     status, steps):
+def _kernel_parallel(
+    groups,
+    kinds,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    n_steps,
+    h,
+    t_settle,
+    u_init,
+    v_init,
+    z_init,
+    u_limit,
+    out,
+    status,
+    steps,
+):
     for g in prange(groups.shape[0]):
-        _run_unit(g, groups, kinds, sidx, ridx, iz, ic, pars, m, p_amp, f_start, f_end,
-                  duration, n_steps, h, t_settle, u_init, v_init, z_init, u_limit, out,
-                  status, steps)
+        _run_unit(
+            g,
+            groups,
+            kinds,
+            sidx,
+            ridx,
+            iz,
+            ic,
+            pars,
+            m,
+            p_amp,
+            f_start,
+            f_end,
+            duration,
+            n_steps,
+            h,
+            t_settle,
+            u_init,
+            v_init,
+            z_init,
+            u_limit,
+            out,
+            status,
+            steps,
+        )
 
 
 # --------------------------------------------------------------------------
 # cache guard: flush this module's cache when elements.py changes
 # --------------------------------------------------------------------------
 
+
 def _cached_dispatchers():
-    return [d for d in globals().values()
-            if isinstance(d, numba.core.registry.CPUDispatcher)
-            and d.py_func.__module__ == __name__
-            and getattr(getattr(d, "_cache", None), "_cache_path", None)]
+    return [
+        d
+        for d in globals().values()
+        if isinstance(d, numba.core.registry.CPUDispatcher)
+        and d.py_func.__module__ == __name__
+        and getattr(getattr(d, "_cache", None), "_cache_path", None)
+    ]
 
 
 def _guard_cache(stamp_name="engine.elements-hash"):
@@ -1144,6 +1458,7 @@ _guard_cache()
 # Python API
 # --------------------------------------------------------------------------
 
+
 @dataclass
 class SweepResult:
     """Per-system results of ``run_sweeps`` (all float64[n_sys] unless noted).
@@ -1173,8 +1488,7 @@ class SweepResult:
 def _vec(name, x, n, *, positive=False, nonneg=False, allow_inf=False):
     a = np.asarray(x, dtype=np.float64)
     if a.ndim > 1:
-        raise ValueError(f"{name} must be a scalar or a 1-D array of length {n}, "
-                         f"got shape {a.shape}")
+        raise ValueError(f"{name} must be a scalar or a 1-D array of length {n}, got shape {a.shape}")
     if a.ndim == 1 and a.shape[0] != n:
         raise ValueError(f"{name} must have length n_sys = {n}, got {a.shape[0]}")
     # always a fresh writable C array: numba compiles one kernel per array
@@ -1204,18 +1518,15 @@ def _structure(kinds):
     known = set(el.KIND_NAMES)
     for e, kind in enumerate(k):
         if int(kind) not in known:
-            raise ValueError(f"kinds[{e}] = {int(kind)} is not an element code; "
-                             f"allowed: {sorted(known)}")
+            raise ValueError(f"kinds[{e}] = {int(kind)} is not an element code; allowed: {sorted(known)}")
     sidx = np.array([e for e, kd in enumerate(k) if kd in el.STATIC_KINDS], dtype=np.int64)
-    ridx = np.array([e for e, kd in enumerate(k) if kd in el.RATE_KINDS and kd != el.COULOMB],
-                    dtype=np.int64)
+    ridx = np.array([e for e, kd in enumerate(k) if kd in el.RATE_KINDS and kd != el.COULOMB], dtype=np.int64)
     cidx = [e for e, kd in enumerate(k) if kd == el.COULOMB]
     zidx = [e for e, kd in enumerate(k) if kd in el.STATE_KINDS]
     if len(cidx) > 1:
         raise ValueError(f"at most one COULOMB element per model, got {len(cidx)}")
     if len(zidx) > 1:
-        raise ValueError(f"at most one state element (JENKINS or VALANIS) per model, "
-                         f"got {len(zidx)}")
+        raise ValueError(f"at most one state element (JENKINS or VALANIS) per model, got {len(zidx)}")
     return k, sidx, ridx, (zidx[0] if zidx else -1), (cidx[0] if cidx else -1)
 
 
@@ -1225,12 +1536,26 @@ def _groups(n_steps):
     order = np.argsort(n_steps, kind="stable").astype(np.int64)
     n_groups = -(-order.shape[0] // _L)
     groups = np.full(n_groups * _L, -1, dtype=np.int64)
-    groups[:order.shape[0]] = order
+    groups[: order.shape[0]] = order
     return groups.reshape(n_groups, _L)
 
 
-def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
-               u_init=None, v_init=None, z_init=None, u_limit=None, threads=None) -> SweepResult:
+def run_sweeps(
+    kinds,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    dt,
+    t_settle,
+    u_init=None,
+    v_init=None,
+    z_init=None,
+    u_limit=None,
+    threads=None,
+) -> SweepResult:
     """Integrate a batch of swept-sine simulations (see the module docstring).
 
     kinds: int64[n_el], one element structure for the batch; pars:
@@ -1255,23 +1580,28 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
     P = np.asarray(pars, dtype=np.float64)
     if P.ndim == 2:
         if P.shape != (n_el, 4):
-            raise ValueError(f"pars must have shape (n_sys, {n_el}, 4) or ({n_el}, 4), "
-                             f"got {P.shape}")
-        sizes = [np.size(x) for x in (m, p_amp, f_start, f_end, duration, dt, t_settle,
-                                       u_init, v_init, z_init, u_limit) if x is not None]
+            raise ValueError(f"pars must have shape (n_sys, {n_el}, 4) or ({n_el}, 4), got {P.shape}")
+        sizes = [
+            np.size(x)
+            for x in (m, p_amp, f_start, f_end, duration, dt, t_settle, u_init, v_init, z_init, u_limit)
+            if x is not None
+        ]
         n = max(sizes) if sizes else 1
         P = np.broadcast_to(P, (n, n_el, 4))
     elif P.ndim != 3 or P.shape[1:] != (n_el, 4):
-        raise ValueError(f"pars must have shape (n_sys, {n_el}, 4) matching kinds "
-                         f"(n_el = {n_el}), got {P.shape}")
+        raise ValueError(
+            f"pars must have shape (n_sys, {n_el}, 4) matching kinds (n_el = {n_el}), got {P.shape}"
+        )
     n = P.shape[0]
     if n == 0:
         raise ValueError("empty batch: pars has n_sys = 0")
     P = np.array(P, dtype=np.float64, order="C")
     if not np.isfinite(P).all():
         j, e, c = (int(x[0]) for x in np.nonzero(~np.isfinite(P)))
-        raise ValueError(f"pars must be finite, got {P[j, e, c]!r} at system {j}, "
-                         f"element {e} ({el.KIND_NAMES[int(k[e])]}), parameter {c}")
+        raise ValueError(
+            f"pars must be finite, got {P[j, e, c]!r} at system {j}, "
+            f"element {e} ({el.KIND_NAMES[int(k[e])]}), parameter {c}"
+        )
     m = _vec("m", m, n, positive=True)
     p_amp = _vec("p_amp", p_amp, n)
     f_start = _vec("f_start", f_start, n, positive=True)
@@ -1282,16 +1612,16 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
     u_init = _vec("u_init", 0.0 if u_init is None else u_init, n)
     v_init = _vec("v_init", 0.0 if v_init is None else v_init, n)
     z_init = _vec("z_init", 0.0 if z_init is None else z_init, n)
-    u_limit = _vec("u_limit", _INF if u_limit is None else u_limit, n, positive=True,
-                   allow_inf=True)
+    u_limit = _vec("u_limit", _INF if u_limit is None else u_limit, n, positive=True, allow_inf=True)
     if (dt > duration).any():
         j = int(np.argmax(dt > duration))
-        raise ValueError(f"dt must be <= duration, got dt={dt[j]!r}, "
-                         f"duration={duration[j]!r} for system {j}")
+        raise ValueError(f"dt must be <= duration, got dt={dt[j]!r}, duration={duration[j]!r} for system {j}")
     if (t_settle >= duration).any():
         j = int(np.argmax(t_settle >= duration))
-        raise ValueError(f"t_settle must be < duration, got t_settle={t_settle[j]!r}, "
-                         f"duration={duration[j]!r} for system {j}")
+        raise ValueError(
+            f"t_settle must be < duration, got t_settle={t_settle[j]!r}, "
+            f"duration={duration[j]!r} for system {j}"
+        )
     if ic >= 0 and (P[:, ic, 0] < 0).any():
         raise ValueError("COULOMB friction force Fc (pars[:, e, 0]) must be >= 0")
     if iz >= 0:
@@ -1300,8 +1630,10 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
                 raise ValueError("JENKINS needs k1 > 0 and Fs > 0 (pars[:, e, 0:2])")
             if (np.abs(z_init) > P[:, iz, 1]).any():
                 j = int(np.argmax(np.abs(z_init) > P[:, iz, 1]))
-                raise ValueError(f"z_init must satisfy |z_init| <= Fs for the JENKINS "
-                                 f"element, got {z_init[j]!r} for system {j}")
+                raise ValueError(
+                    f"z_init must satisfy |z_init| <= Fs for the JENKINS "
+                    f"element, got {z_init[j]!r} for system {j}"
+                )
     elif (z_init != 0).any():
         raise ValueError("z_init must be 0 for a model without a state element")
     ratio = duration / dt
@@ -1313,12 +1645,34 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
     out = np.empty((n, 3))
     status = np.zeros(n, dtype=np.int8)
     steps = np.zeros(n, dtype=np.int64)
-    if ic >= 0 and iz >= 0:   # Coulomb with a state element: scalar, one system per unit
+    if ic >= 0 and iz >= 0:  # Coulomb with a state element: scalar, one system per unit
         groups = np.arange(n, dtype=np.int64).reshape(n, 1)
     else:
         groups = _groups(n_steps)
-    args = (groups, k, sidx, ridx, iz, ic, P, m, p_amp, f_start, f_end, duration, n_steps,
-            h, t_settle, u_init, v_init, z_init, u_limit, out, status, steps)
+    args = (
+        groups,
+        k,
+        sidx,
+        ridx,
+        iz,
+        ic,
+        P,
+        m,
+        p_amp,
+        f_start,
+        f_end,
+        duration,
+        n_steps,
+        h,
+        t_settle,
+        u_init,
+        v_init,
+        z_init,
+        u_limit,
+        out,
+        status,
+        steps,
+    )
     if threads == 1 or groups.shape[0] == 1:
         _kernel_serial(*args)
     else:
@@ -1332,10 +1686,17 @@ def run_sweeps(kinds, pars, m, p_amp, f_start, f_end, duration, dt, t_settle,
     u_min = out[:, 1].copy()
     t_res = out[:, 2].copy()
     f_res = f_start + (f_end - f_start) * t_res / duration
-    return SweepResult(u_max=u_max, u_min=u_min,
-                       u_amp=0.5 * (np.abs(u_max) + np.abs(u_min)),
-                       u_mean=0.5 * (u_max + u_min), f_res=f_res, t_res=t_res,
-                       status=status, n_steps=steps, dt=h)
+    return SweepResult(
+        u_max=u_max,
+        u_min=u_min,
+        u_amp=0.5 * (np.abs(u_max) + np.abs(u_min)),
+        u_mean=0.5 * (u_max + u_min),
+        f_res=f_res,
+        t_res=t_res,
+        status=status,
+        n_steps=steps,
+        dt=h,
+    )
 
 
 def extract_series(t, u, v, f_of_t, t_settle=0.0) -> dict:
@@ -1352,8 +1713,9 @@ def extract_series(t, u, v, f_of_t, t_settle=0.0) -> dict:
     u = np.array(u, dtype=np.float64, order="C")
     v = np.array(v, dtype=np.float64, order="C")
     if t.ndim != 1 or u.shape != t.shape or v.shape != t.shape or t.shape[0] < 2:
-        raise ValueError(f"t, u, v must be 1-D arrays of the same length >= 2, got shapes "
-                         f"{t.shape}, {u.shape}, {v.shape}")
+        raise ValueError(
+            f"t, u, v must be 1-D arrays of the same length >= 2, got shapes {t.shape}, {u.shape}, {v.shape}"
+        )
     if not (np.isfinite(t).all() and np.isfinite(u).all() and np.isfinite(v).all()):
         raise ValueError("t, u, v must be finite")
     if not (np.diff(t) > 0).all():
@@ -1371,6 +1733,11 @@ def extract_series(t, u, v, f_of_t, t_settle=0.0) -> dict:
         if f.shape != t.shape:
             raise ValueError(f"f_of_t must be callable or an array like t, got shape {f.shape}")
         f_res = float(np.interp(t_res, t, f))
-    return {"u_max": float(u_max), "u_min": float(u_min),
-            "u_amp": 0.5 * (abs(u_max) + abs(u_min)), "u_mean": 0.5 * (u_max + u_min),
-            "f_res": f_res, "t_res": float(t_res)}
+    return {
+        "u_max": float(u_max),
+        "u_min": float(u_min),
+        "u_amp": 0.5 * (abs(u_max) + abs(u_min)),
+        "u_mean": 0.5 * (u_max + u_min),
+        "f_res": f_res,
+        "t_res": float(t_res),
+    }

@@ -30,8 +30,8 @@ import json
 import logging
 import os
 import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -44,8 +44,12 @@ log = logging.getLogger("obsstudy.study")
 GRID_COLUMNS: dict[str, tuple[str, str, str]] = {
     "design": ("string", "", "force design name (config forces.designs)"),
     "grid_point": ("int32", "", "index of the parameter set in the model's grid (product order)"),
-    "grid_coords": ("string", "", "grid coordinates, JSON {parameter: scale factor of the default "
-                                  "(or the value for {values: [...]} entries)}"),
+    "grid_coords": (
+        "string",
+        "",
+        "grid coordinates, JSON {parameter: scale factor of the default "
+        "(or the value for {values: [...]} entries)}",
+    ),
     "chunk": ("int32", "", "simulation job (chunk of the model's grid) that produced the row"),
     "p_ref": ("float64", "N", "reference force: HB phase-resonance force at the model's u_ref"),
     "force_factor": ("float64", "-", "p_amp / p_ref"),
@@ -58,6 +62,7 @@ CONFUSION_LEVELS = ("model", "stiffness", "damping")
 # --------------------------------------------------------------------------
 # job plumbing
 # --------------------------------------------------------------------------
+
 
 @contextlib.contextmanager
 def job_log(path: str | os.PathLike | None) -> Iterator[None]:
@@ -132,13 +137,16 @@ def clear_stale_temp(*paths) -> list[Path]:
                 q.unlink()
                 removed.append(q)
     if removed:
-        log.warning("removed %d temporary file(s) of an interrupted earlier run: %s",
-                    len(removed), ", ".join(str(q) for q in removed))
+        log.warning(
+            "removed %d temporary file(s) of an interrupted earlier run: %s",
+            len(removed),
+            ", ".join(str(q) for q in removed),
+        )
     return removed
 
 
 def _write_text(path, text: str) -> None:
-    from .io import atomic_path
+    from ..io import atomic_path
 
     with atomic_path(path) as tmp:
         Path(tmp).write_text(text)
@@ -159,9 +167,9 @@ def run_warmup(out_path, *, log_path=None) -> None:
     that the simulation jobs that start in parallel load the compiled
     kernels instead of each compiling them. Writes the timings as JSON.
     """
-    from . import __version__
-    from .simulate import simulate_batch
-    from .sweep import SweepSettings
+    from .. import __version__
+    from ..physics.simulate import simulate_batch
+    from ..physics.sweep import SweepSettings
 
     with job_log(log_path):
         clear_stale_temp(out_path)
@@ -173,8 +181,10 @@ def run_warmup(out_path, *, log_path=None) -> None:
                 simulate_batch(mid, [{}], np.array([1.0]), method, settings=settings)
             times[mid] = round(time.perf_counter() - t0, 3)
             log.info("warm-up %s: %.1f s", mid, times[mid])
-        _write_text(out_path, json.dumps({"obsstudy_version": __version__, "seconds": times},
-                                         indent=1, sort_keys=True) + "\n")
+        _write_text(
+            out_path,
+            json.dumps({"obsstudy_version": __version__, "seconds": times}, indent=1, sort_keys=True) + "\n",
+        )
 
 
 def grid_table(config: Mapping, model_id: str) -> dict:
@@ -186,13 +196,21 @@ def grid_table(config: Mapping, model_id: str) -> dict:
     out_points = []
     for p in points:
         p_ref = p_def if p_def is not None else grid.reference_force(mc, model_id, p.params)
-        out_points.append({"grid_point": p.index, "param_id": p.param_id, "coords": p.coords,
-                           "params": p.params, "p_ref": p_ref})
-    designs = {name: {"lo": lo, "hi": hi, "factors": grid.force_factors(mc, lo, hi).tolist()}
-               for name, (lo, hi) in grid.designs(mc, model_id).items()}
+        out_points.append(
+            {
+                "grid_point": p.index,
+                "param_id": p.param_id,
+                "coords": p.coords,
+                "params": p.params,
+                "p_ref": p_ref,
+            }
+        )
+    designs = {
+        name: {"lo": lo, "hi": hi, "factors": grid.force_factors(mc, lo, hi).tolist()}
+        for name, (lo, hi) in grid.designs(mc, model_id).items()
+    }
     chunks = {m: grid.n_chunks(mc, model_id, m) for m in grid.methods(mc)}
-    return {"model": model_id, "config": mc, "points": out_points, "designs": designs,
-            "chunks": chunks}
+    return {"model": model_id, "config": mc, "points": out_points, "designs": designs, "chunks": chunks}
 
 
 def run_grid(config: Mapping, model_id: str, out_path, *, log_path=None) -> None:
@@ -200,15 +218,21 @@ def run_grid(config: Mapping, model_id: str, out_path, *, log_path=None) -> None
     with job_log(log_path):
         clear_stale_temp(out_path)
         table = grid_table(config, model_id)
-        log.info("model %s: %d grid points, designs %s, jobs %s", model_id,
-                 len(table["points"]), list(table["designs"]), table["chunks"])
+        log.info(
+            "model %s: %d grid points, designs %s, jobs %s",
+            model_id,
+            len(table["points"]),
+            list(table["designs"]),
+            table["chunks"],
+        )
         _write_text(out_path, json.dumps(table, indent=1, sort_keys=True, default=_jsonable) + "\n")
 
 
-def simulate_job(config: Mapping, model_id: str, method: str, chunk: int,
-                 threads: int | None = None) -> pd.DataFrame:
+def simulate_job(
+    config: Mapping, model_id: str, method: str, chunk: int, threads: int | None = None
+) -> pd.DataFrame:
     """Linearity rows of one simulation job (all designs, levels and sweeps of a chunk)."""
-    from .simulate import simulate_batch
+    from ..physics.simulate import simulate_batch
 
     b = grid.batch(config, model_id, method, chunk)
     settings = grid.sweep_settings(config, threads)
@@ -217,9 +241,17 @@ def simulate_job(config: Mapping, model_id: str, method: str, chunk: int,
     for d in b.designs:
         t0 = time.perf_counter()
         df = simulate_batch(model_id, b.param_sets, d.p_amp, method, settings=settings, scaling=sc)
-        log.info("%s %s chunk %d design %s: %d points x %d levels -> %d rows in %.1f s",
-                 model_id, method, chunk, d.name, len(b.points), d.factors.size, len(df),
-                 time.perf_counter() - t0)
+        log.info(
+            "%s %s chunk %d design %s: %d points x %d levels -> %d rows in %.1f s",
+            model_id,
+            method,
+            chunk,
+            d.name,
+            len(b.points),
+            d.factors.size,
+            len(df),
+            time.perf_counter() - t0,
+        )
         row_of = {p.param_id: i for i, p in enumerate(b.points)}
         ii = np.array([row_of[pid] for pid in df["param_id"]], dtype=np.int64)
         pts = [b.points[i] for i in ii]
@@ -240,9 +272,17 @@ def simulate_job(config: Mapping, model_id: str, method: str, chunk: int,
 PARTITION_KEY = "model"
 
 
-def run_simulation_job(config: Mapping | str | os.PathLike, model_id: str, method: str, chunk: int,
-                       out_path, *, log_path=None, threads: int | None = None,
-                       fail_job: str | None = None) -> None:
+def run_simulation_job(
+    config: Mapping | str | os.PathLike,
+    model_id: str,
+    method: str,
+    chunk: int,
+    out_path,
+    *,
+    log_path=None,
+    threads: int | None = None,
+    fail_job: str | None = None,
+) -> None:
     """One simulation job -> ``results/linearity/model=ID/METHOD-chunkNNN.parquet``.
 
     ``config``: the study configuration, its :func:`obsstudy.grid.model_config`
@@ -251,7 +291,7 @@ def run_simulation_job(config: Mapping | str | os.PathLike, model_id: str, metho
     (``MODEL/METHOD/CHUNK``) the job fails on purpose (tests of failure
     reporting), before anything is written.
     """
-    from .io import config_hash, write_parquet
+    from ..io import config_hash, write_parquet
 
     with job_log(log_path):
         if fail_job == f"{model_id}/{method}/{int(chunk)}":
@@ -261,16 +301,23 @@ def run_simulation_job(config: Mapping | str | os.PathLike, model_id: str, metho
         cfg = _load_config(config)
         df = simulate_job(cfg, model_id, method, int(chunk), threads)
         bad = df["status"] != "ok"
-        log.info("%d rows, %d flagged: %s", len(df), int(bad.sum()),
-                 df.loc[bad, "status"].value_counts().to_dict())
+        log.info(
+            "%d rows, %d flagged: %s", len(df), int(bad.sum()), df.loc[bad, "status"].value_counts().to_dict()
+        )
         mc = grid.model_config(cfg, model_id)
-        meta = {"model": model_id, "method": method, "chunk": str(int(chunk)),
-                "study_config": json.dumps(mc, sort_keys=True), "config_hash": config_hash(mc)}
+        meta = {
+            "model": model_id,
+            "method": method,
+            "chunk": str(int(chunk)),
+            "study_config": json.dumps(mc, sort_keys=True),
+            "config_hash": config_hash(mc),
+        }
         # the model id is the hive partition (directory model=ID): not stored in
         # the file, so that every reader sees one 'model' column
         df = df.drop(columns=[PARTITION_KEY])
-        write_parquet(df, out_path, metadata=meta,
-                      extra_docs={k: (u, d) for k, (_, u, d) in GRID_COLUMNS.items()})
+        write_parquet(
+            df, out_path, metadata=meta, extra_docs={k: (u, d) for k, (_, u, d) in GRID_COLUMNS.items()}
+        )
 
 
 def partition_model(path: str | os.PathLike) -> str:
@@ -308,11 +355,13 @@ def read_linearity(paths: Iterable[str | os.PathLike]) -> pd.DataFrame:
 # features and classifier
 # --------------------------------------------------------------------------
 
-def run_features(cfg_features: Mapping, seed: int, linearity_paths: Sequence, out_path, *,
-                 log_path=None) -> None:
+
+def run_features(
+    cfg_features: Mapping, seed: int, linearity_paths: Sequence, out_path, *, log_path=None
+) -> None:
     """``results/features.parquet``: one row per curve, noise level, n_levels, replicate."""
-    from . import features
-    from .io import write_parquet
+    from ..io import write_parquet
+    from ..learn import features
 
     with job_log(log_path):
         clear_stale_temp(out_path)
@@ -320,24 +369,30 @@ def run_features(cfg_features: Mapping, seed: int, linearity_paths: Sequence, ou
         log.info("%d linearity rows from %d files", len(lin), len(linearity_paths))
         feats = features.build_features(lin, dict(cfg_features), int(seed))
         log.info("%d feature rows (%d usable)", len(feats), len(features.usable(feats)))
-        write_parquet(feats, out_path, metadata={"features_config": json.dumps(cfg_features, sort_keys=True),
-                                                  "seed": str(seed)})
+        write_parquet(
+            feats,
+            out_path,
+            metadata={"features_config": json.dumps(cfg_features, sort_keys=True), "seed": str(seed)},
+        )
 
 
-def run_classify(cfg_classifier: Mapping, seed: int, features_path, predictions_path, model_dir, *,
-                 log_path=None) -> None:
+def run_classify(
+    cfg_classifier: Mapping, seed: int, features_path, predictions_path, model_dir, *, log_path=None
+) -> None:
     """``results/predictions.parquet`` and the trained classifier in ``results/model/``."""
-    from . import classify
-    from .io import write_parquet
+    from ..io import write_parquet
+    from ..learn import classify
 
     with job_log(log_path):
         clear_stale_temp(predictions_path, model_dir)
         feats = pd.read_parquet(features_path)
         pred, bundle = classify.fit_evaluate(feats, dict(cfg_classifier), int(seed))
         log.info("%d predictions", len(pred))
-        write_parquet(pred, predictions_path,
-                      metadata={"classifier_config": json.dumps(cfg_classifier, sort_keys=True),
-                                "seed": str(seed)})
+        write_parquet(
+            pred,
+            predictions_path,
+            metadata={"classifier_config": json.dumps(cfg_classifier, sort_keys=True), "seed": str(seed)},
+        )
         classify.save_model(bundle, model_dir)
 
 
@@ -345,14 +400,19 @@ def run_classify(cfg_classifier: Mapping, seed: int, features_path, predictions_
 # observability, confusion matrices, figures
 # --------------------------------------------------------------------------
 
+
 def noise_tag(x: float) -> str:
     return f"{float(x):g}"
 
 
 def confusion_files(out_dir: str, methods: Sequence[str], noise: Sequence[float], ext: str) -> list[str]:
     """Paths of the confusion matrices: ``{out_dir}/{level}-{method}-noise{noise}.{ext}``."""
-    return [f"{out_dir}/{lv}-{m}-noise{noise_tag(s)}.{ext}"
-            for lv in CONFUSION_LEVELS for m in methods for s in noise]
+    return [
+        f"{out_dir}/{lv}-{m}-noise{noise_tag(s)}.{ext}"
+        for lv in CONFUSION_LEVELS
+        for m in methods
+        for s in noise
+    ]
 
 
 TREND_BY = {"noise": "noise", "levels": "n_levels"}
@@ -363,9 +423,18 @@ def trend_path(x: str) -> str:
     return f"results/observability_vs_{x}.csv"
 
 
-def run_observability(cfg_verdict: Mapping, predictions_path, paper_csv, out_csv, out_md,
-                      trend_csv: Mapping[str, str], *, features_path=None,
-                      linearity_paths: Sequence | None = None, log_path=None) -> None:
+def run_observability(
+    cfg_verdict: Mapping,
+    predictions_path,
+    paper_csv,
+    out_csv,
+    out_md,
+    trend_csv: Mapping[str, str],
+    *,
+    features_path=None,
+    linearity_paths: Sequence | None = None,
+    log_path=None,
+) -> None:
     """``results/observability.{csv,md}`` (reference condition, per method and model)
     and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``).
 
@@ -373,8 +442,8 @@ def run_observability(cfg_verdict: Mapping, predictions_path, paper_csv, out_csv
     (the partition files) give the table its counts of curves excluded from
     classification and the simulation flags behind them
     (``observability.exclusion_table``)."""
-    from . import observability
-    from .io import atomic_path
+    from ..io import atomic_path
+    from ..learn import observability
 
     with job_log(log_path):
         clear_stale_temp(out_csv, out_md, *trend_csv.values())
@@ -387,8 +456,14 @@ def run_observability(cfg_verdict: Mapping, predictions_path, paper_csv, out_csv
         table = observability.build_table(pred, paper_csv, cfg, features_df=feats, linearity_df=lin)
         if feats is not None:
             for r in table[table["n_excluded_all"] > 0].itertuples(index=False):
-                log.info("%s %s: %d feature rows excluded (%s); %d at the reference condition",
-                         r.method, r.model, r.n_excluded_all, r.excluded_reasons_all, r.n_excluded)
+                log.info(
+                    "%s %s: %d feature rows excluded (%s); %d at the reference condition",
+                    r.method,
+                    r.model,
+                    r.n_excluded_all,
+                    r.excluded_reasons_all,
+                    r.n_excluded,
+                )
         trends = {}
         for x, path in trend_csv.items():
             by = TREND_BY[x]
@@ -399,13 +474,21 @@ def run_observability(cfg_verdict: Mapping, predictions_path, paper_csv, out_csv
         log.info("observability table: %d rows", len(table))
 
 
-def run_confusion(cfg_verdict: Mapping, methods: Sequence[str], noise: Sequence[float],
-                  predictions_path, out_csv: Sequence[str], out_png: Sequence[str], *,
-                  log_path=None) -> None:
+def run_confusion(
+    cfg_verdict: Mapping,
+    methods: Sequence[str],
+    noise: Sequence[float],
+    predictions_path,
+    out_csv: Sequence[str],
+    out_png: Sequence[str],
+    *,
+    log_path=None,
+) -> None:
     """Row-normalised confusion matrices per label level, method and noise level,
     at the reference number of levels and design of the observability table."""
-    from . import observability, plots
-    from .io import atomic_path
+    from .. import plots
+    from ..io import atomic_path
+    from ..learn import observability
 
     with job_log(log_path):
         clear_stale_temp(*out_csv, *out_png)
@@ -427,8 +510,10 @@ def run_confusion(cfg_verdict: Mapping, methods: Sequence[str], noise: Sequence[
                     with atomic_path(want_csv[k]) as tmp:
                         cm.to_csv(tmp)
                     n = int(((pred["method"] == m) & np.isclose(pred["noise"], float(s))).sum())
-                    title = (f"{lv} labels, method {m}, noise {noise_tag(s)}, "
-                             f"{cond.get('n_levels')} levels ({n} curves)")
+                    title = (
+                        f"{lv} labels, method {m}, noise {noise_tag(s)}, "
+                        f"{cond.get('n_levels')} levels ({n} curves)"
+                    )
                     plots.confusion_figure(cm, want_png[k], title)
                     k += 1
         log.info("%d confusion matrices at %s", k, cond)
@@ -436,7 +521,7 @@ def run_confusion(cfg_verdict: Mapping, methods: Sequence[str], noise: Sequence[
 
 def run_linearity_figure(model_id: str, linearity_paths: Sequence, out_png, *, log_path=None) -> None:
     """``results/figures/linearity/ID.png``: the paper-style two-panel linearity plot."""
-    from . import plots
+    from .. import plots
 
     with job_log(log_path):
         clear_stale_temp(out_png)
@@ -447,7 +532,7 @@ def run_linearity_figure(model_id: str, linearity_paths: Sequence, out_png, *, l
 def run_trend_figure(table_csv, x: str, out_png, *, log_path=None) -> None:
     """``results/figures/observability_vs_{noise,levels}.png`` from a trend table
     (``x``: its column, 'noise' or 'n_levels')."""
-    from . import plots
+    from .. import plots
 
     with job_log(log_path):
         clear_stale_temp(out_png)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import hashlib
 import math
 import warnings
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -45,36 +45,48 @@ FLAT_TOL = 1e-9
 
 FEATURES = (
     # frequency plot f/f_max against u/u_max
-    "feat_f_range",      # 1 - min f/f_max
-    "feat_f_net",        # f/f_max at largest u minus at smallest u
-    "feat_f_slope",      # LS slope of f/f_max vs u/u_max
-    "feat_f_curv",       # LS quadratic coefficient of f/f_max vs standardised u/u_max
-    "feat_f_logslope",   # LS slope of f/f_max vs log10(u/u_max)
-    "feat_f_monotone",   # |net| / total variation
-    "feat_f_argmin_u",   # u/u_max where f is lowest
-    "feat_f_argmax_u",   # u/u_max where f is highest
-    "feat_f_onset",      # log-position along u where half of the f variation is reached
+    "feat_f_range",  # 1 - min f/f_max
+    "feat_f_net",  # f/f_max at largest u minus at smallest u
+    "feat_f_slope",  # LS slope of f/f_max vs u/u_max
+    "feat_f_curv",  # LS quadratic coefficient of f/f_max vs standardised u/u_max
+    "feat_f_logslope",  # LS slope of f/f_max vs log10(u/u_max)
+    "feat_f_monotone",  # |net| / total variation
+    "feat_f_argmin_u",  # u/u_max where f is lowest
+    "feat_f_argmax_u",  # u/u_max where f is highest
+    "feat_f_onset",  # log-position along u where half of the f variation is reached
     # amplitude plot u/u_max against p/p_max
-    "feat_u_logslope",   # LS slope of ln(u/u_max) vs ln(p/p_max)
-    "feat_u_logcurv",    # LS quadratic coefficient of the same
-    "feat_u_gain",       # ln((u/u_max)/(p/p_max)) at the smallest force
-    "feat_u_dev_mean",   # mean of u/u_max - p/p_max
-    "feat_u_dev_max",    # max |u/u_max - p/p_max|
-    "feat_u_monotone",   # |net| / total variation of u/u_max sorted by p
+    "feat_u_logslope",  # LS slope of ln(u/u_max) vs ln(p/p_max)
+    "feat_u_logcurv",  # LS quadratic coefficient of the same
+    "feat_u_gain",  # ln((u/u_max)/(p/p_max)) at the smallest force
+    "feat_u_dev_mean",  # mean of u/u_max - p/p_max
+    "feat_u_dev_max",  # max |u/u_max - p/p_max|
+    "feat_u_monotone",  # |net| / total variation of u/u_max sorted by p
     # up/down sweep disagreement (time method; 0 where one sweep only)
-    "feat_ud_jump",      # share of levels flagged as a jump
-    "feat_ud_df",        # max |f_up - f_down| / f_max over common levels
-    "feat_ud_du",        # max |u_up - u_down| / u_max over common levels
+    "feat_ud_jump",  # share of levels flagged as a jump
+    "feat_ud_df",  # max |f_up - f_down| / f_max over common levels
+    "feat_ud_du",  # max |u_up - u_down| / u_max over common levels
 )
 
 #: feature values of a noise-free linear system
 LINEAR_REFERENCE = {
-    "feat_f_range": 0.0, "feat_f_net": 0.0, "feat_f_slope": 0.0, "feat_f_curv": 0.0,
-    "feat_f_logslope": 0.0, "feat_f_monotone": 1.0, "feat_f_argmin_u": 1.0,
-    "feat_f_argmax_u": 1.0, "feat_f_onset": 0.5,
-    "feat_u_logslope": 1.0, "feat_u_logcurv": 0.0, "feat_u_gain": 0.0,
-    "feat_u_dev_mean": 0.0, "feat_u_dev_max": 0.0, "feat_u_monotone": 1.0,
-    "feat_ud_jump": 0.0, "feat_ud_df": 0.0, "feat_ud_du": 0.0,
+    "feat_f_range": 0.0,
+    "feat_f_net": 0.0,
+    "feat_f_slope": 0.0,
+    "feat_f_curv": 0.0,
+    "feat_f_logslope": 0.0,
+    "feat_f_monotone": 1.0,
+    "feat_f_argmin_u": 1.0,
+    "feat_f_argmax_u": 1.0,
+    "feat_f_onset": 0.5,
+    "feat_u_logslope": 1.0,
+    "feat_u_logcurv": 0.0,
+    "feat_u_gain": 0.0,
+    "feat_u_dev_mean": 0.0,
+    "feat_u_dev_max": 0.0,
+    "feat_u_monotone": 1.0,
+    "feat_ud_jump": 0.0,
+    "feat_ud_df": 0.0,
+    "feat_ud_du": 0.0,
 }
 
 DEFAULT_CFG = {"noise": [0.0], "freq_noise_ratio": 0.1, "n_levels": [4, 7, 10], "replicates": 1}
@@ -83,6 +95,7 @@ DEFAULT_CFG = {"noise": [0.0], "freq_noise_ratio": 0.1, "n_levels": [4, 7, 10], 
 # --------------------------------------------------------------------------
 # curves
 # --------------------------------------------------------------------------
+
 
 def select_levels(n_total: int, n: int) -> np.ndarray:
     """Indices of ``n`` of ``n_total`` levels, evenly spaced, always 0 and the largest."""
@@ -101,7 +114,7 @@ def curve_points(linearity_df: pd.DataFrame) -> pd.DataFrame:
     Adds ``design`` = ``DEFAULT_DESIGN`` if the table has none.
     """
     df = _with_design(linearity_df)
-    ok = (df["status"].astype(str) == "ok")
+    ok = df["status"].astype(str) == "ok"
     for c in ("p_amp", "u_amp", "f_res"):
         v = pd.to_numeric(df[c], errors="coerce")
         ok &= np.isfinite(v) & (v > 0)
@@ -111,8 +124,23 @@ def curve_points(linearity_df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _with_design(df: pd.DataFrame) -> pd.DataFrame:
-    missing = [c for c in ("model", "stiffness", "damping", "param_id", "method", "sweep",
-                           "level", "p_amp", "u_amp", "f_res", "status") if c not in df]
+    missing = [
+        c
+        for c in (
+            "model",
+            "stiffness",
+            "damping",
+            "param_id",
+            "method",
+            "sweep",
+            "level",
+            "p_amp",
+            "u_amp",
+            "f_res",
+            "status",
+        )
+        if c not in df
+    ]
     if missing:
         raise KeyError(f"linearity table lacks columns {missing}")
     if "design" not in df:
@@ -126,8 +154,9 @@ def _h64(s: str) -> int:
 
 def curve_seed(seed: int, key: Iterable, replicate: int) -> np.random.SeedSequence:
     """Seed of the noise of one curve and replicate (independent of row order)."""
-    return np.random.SeedSequence([int(seed) & 0xFFFFFFFFFFFFFFFF]
-                                  + [_h64(k) for k in key] + [int(replicate)])
+    return np.random.SeedSequence(
+        [int(seed) & 0xFFFFFFFFFFFFFFFF] + [_h64(k) for k in key] + [int(replicate)]
+    )
 
 
 class _Curves:
@@ -149,8 +178,7 @@ class _Curves:
         pts = curve_points(df)
         for k in keys:
             pts[k] = pts[k].astype(str)
-        idx = cid.loc[pd.MultiIndex.from_frame(pts[keys])].to_numpy() if len(pts) else \
-            np.zeros(0, np.int64)
+        idx = cid.loc[pd.MultiIndex.from_frame(pts[keys])].to_numpy() if len(pts) else np.zeros(0, np.int64)
         lev = pts["level"].to_numpy(np.int64)
         self.P = np.full((n, lmax), np.nan)
         self.U = np.full((n, lmax), np.nan)
@@ -206,6 +234,7 @@ class _Curves:
 # vectorised features
 # --------------------------------------------------------------------------
 
+
 def _nanfill(a, v):
     return np.where(np.isfinite(a), a, v)
 
@@ -244,11 +273,16 @@ def _lsq_quad(x, y, w, standardise: bool):
     t = np.where(w, (x - xb[:, None]) / xs1[:, None], 0)
     yy = np.where(w, y, 0)
     wf = w.astype(float)
-    S = [(wf * t ** k).sum(axis=1) for k in range(5)]
-    T = [(yy * t ** k).sum(axis=1) for k in range(3)]
-    M = np.stack([np.stack([S[0], S[1], S[2]], -1),
-                  np.stack([S[1], S[2], S[3]], -1),
-                  np.stack([S[2], S[3], S[4]], -1)], -2)
+    S = [(wf * t**k).sum(axis=1) for k in range(5)]
+    T = [(yy * t**k).sum(axis=1) for k in range(3)]
+    M = np.stack(
+        [
+            np.stack([S[0], S[1], S[2]], -1),
+            np.stack([S[1], S[2], S[3]], -1),
+            np.stack([S[2], S[3], S[4]], -1),
+        ],
+        -2,
+    )
     b = np.stack(T, -1)
     det = np.linalg.det(M)
     scale = np.maximum(S[0], 1.0) ** 3
@@ -258,7 +292,7 @@ def _lsq_quad(x, y, w, standardise: bool):
     c = np.linalg.solve(M, b[..., None])[..., 0]
     c2 = c[:, 2]
     if not standardise:
-        c2 = c2 / xs1 ** 2
+        c2 = c2 / xs1**2
     return np.where(good, c2, np.nan)
 
 
@@ -340,7 +374,7 @@ def _updown_features(u, f, j, pu, pf, pj, has_partner):
     out = {}
     both = np.isfinite(u) & np.isfinite(f) & np.isfinite(pu) & np.isfinite(pf) & has_partner[:, None]
     own = np.isfinite(u) & np.isfinite(f)
-    jj = (j | (pj & has_partner[:, None]))
+    jj = j | (pj & has_partner[:, None])
     nown = own.sum(axis=1)
     out["feat_ud_jump"] = np.where(nown > 0, (jj & own).sum(axis=1) / np.maximum(nown, 1), 0.0)
     fmax = np.nanmax(np.where(both, np.maximum(f, pf), np.nan), axis=1, initial=-np.inf)
@@ -386,8 +420,7 @@ def force_span(p, u, f):
     return np.where(valid.sum(axis=1) >= MIN_LEVELS, span, np.nan)
 
 
-def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None,
-                         partner_jump=None):
+def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None, partner_jump=None):
     """Features of curves given as arrays (n_curves, n_levels), NaN = missing level.
 
     Returns (dict feature -> array, n_valid). Rows with fewer than
@@ -421,8 +454,11 @@ def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None,
             else:
                 pu = np.asarray(partner_u, float).reshape(valid.shape)[ok]
                 pf = np.asarray(partner_f, float).reshape(valid.shape)[ok]
-                pj = (np.zeros_like(j) if partner_jump is None
-                      else np.asarray(partner_jump, bool).reshape(valid.shape)[ok])
+                pj = (
+                    np.zeros_like(j)
+                    if partner_jump is None
+                    else np.asarray(partner_jump, bool).reshape(valid.shape)[ok]
+                )
                 pvalid = np.isfinite(pu) & np.isfinite(pf) & (pu > 0) & (pf > 0)
                 pu = np.where(pvalid, pu, np.nan)
                 pf = np.where(pvalid, pf, np.nan)
@@ -436,6 +472,7 @@ def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None,
 # --------------------------------------------------------------------------
 # public API
 # --------------------------------------------------------------------------
+
 
 def _cfg(cfg: Mapping | None) -> dict:
     c = dict(DEFAULT_CFG)
@@ -457,8 +494,9 @@ def _cfg(cfg: Mapping | None) -> dict:
     return c
 
 
-def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = None,
-                   seed: int = 0) -> pd.DataFrame:
+def build_features(
+    linearity_df: pd.DataFrame, cfg_features: Mapping | None = None, seed: int = 0
+) -> pd.DataFrame:
     """One row per curve x noise x n_levels x replicate (see module docstring).
 
     ``cfg_features``: ``noise`` (list of relative std of p_amp and u_amp),
@@ -514,14 +552,18 @@ def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = No
                     pf = np.where(hpr[:, None], Fn[pr][:, sel], np.nan)
                     pj = cur.J[pr][:, sel] & hpr[:, None]
                     vals, nv = features_from_arrays(
-                        Pn[rows][:, sel], Un[rows][:, sel], Fn[rows][:, sel],
-                        jump=cur.J[rows][:, sel], partner_u=pu, partner_f=pf,
-                        partner_jump=pj)
+                        Pn[rows][:, sel],
+                        Un[rows][:, sel],
+                        Fn[rows][:, sel],
+                        jump=cur.J[rows][:, sel],
+                        partner_u=pu,
+                        partner_f=pf,
+                        partner_jump=pj,
+                    )
                     for k in FEATURES:
                         feats[k][rows] = vals[k]
                     nvalid[rows] = nv
-                    pspan[rows] = force_span(Pn[rows][:, sel], Un[rows][:, sel],
-                                             Fn[rows][:, sel])
+                    pspan[rows] = force_span(Pn[rows][:, sel], Un[rows][:, sel], Fn[rows][:, sel])
                     reason[rows[nv < MIN_LEVELS]] = "too_few_valid_levels"
                 b = keydf[list(CURVE_KEYS)].copy()
                 b["noise"] = s
@@ -537,8 +579,9 @@ def build_features(linearity_df: pd.DataFrame, cfg_features: Mapping | None = No
                 blocks.append(b)
     if not blocks:
         cols = list(KEY_COLUMNS) + ["n_valid", "p_span", "exclude_reason"] + list(FEATURES)
-        return pd.DataFrame({c: pd.Series(dtype=float if c.startswith("feat_") or c == "p_span"
-                                          else object) for c in cols})
+        return pd.DataFrame(
+            {c: pd.Series(dtype=float if c.startswith("feat_") or c == "p_span" else object) for c in cols}
+        )
     out = pd.concat(blocks, ignore_index=True)
     out["n_levels"] = out["n_levels"].astype(np.int64)
     out["replicate"] = out["replicate"].astype(np.int64)
@@ -563,10 +606,11 @@ def feature_columns(df: pd.DataFrame) -> list[str]:
 # synthetic linearity tables (development and tests; the study uses simulate_batch)
 # --------------------------------------------------------------------------
 
+
 def _H(r):
     r = np.asarray(r, float)
     rc = np.clip(r, -1, 1)
-    h = (np.pi / 2 - np.arcsin(rc) - rc * np.sqrt(1 - rc ** 2)) / np.pi
+    h = (np.pi / 2 - np.arcsin(rc) - rc * np.sqrt(1 - rc**2)) / np.pi
     return np.where(r >= 1, 0.0, np.where(r <= -1, 1.0, h))
 
 
@@ -607,9 +651,9 @@ def closed_form_keq_ceq(model_id: str, P: Mapping[str, float], A, W=None):
     elif sid == "offcenter_clearance":
         keq = P["k2"] * (_H(P["g"] / A) + _H(P["b"] / A))
     elif sid in ("cubic_softening", "cubic_hardening"):
-        keq = P["k"] + 0.75 * P["knl"] * A ** 2
+        keq = P["k"] + 0.75 * P["knl"] * A**2
     elif sid in ("arctan_pos", "arctan_neg"):
-        keq = P["k"] + 2 * P["alpha"] / (P["beta"] * A ** 2) * (np.sqrt(1 + (P["beta"] * A) ** 2) - 1)
+        keq = P["k"] + 2 * P["alpha"] / (P["beta"] * A**2) * (np.sqrt(1 + (P["beta"] * A) ** 2) - 1)
     else:
         raise NotImplementedError(model_id)
     if W is None:
@@ -639,10 +683,15 @@ def closed_form_keq_ceq(model_id: str, P: Mapping[str, float], A, W=None):
     return keq, ceq
 
 
-def synthetic_linearity(model_ids: Iterable[str], n_params: int = 3, levels: int = 10,
-                        designs: Mapping[str, tuple[float, float]] | None = None,
-                        spread: float = 0.3, seed: int = 0,
-                        methods: Iterable[str] = ("hb", "time")) -> pd.DataFrame:
+def synthetic_linearity(
+    model_ids: Iterable[str],
+    n_params: int = 3,
+    levels: int = 10,
+    designs: Mapping[str, tuple[float, float]] | None = None,
+    spread: float = 0.3,
+    seed: int = 0,
+    methods: Iterable[str] = ("hb", "time"),
+) -> pd.DataFrame:
     """A linearity table in the simulate_batch schema from HB closed forms.
 
     Development helper, not physics of record: parameter sets are the
@@ -654,7 +703,7 @@ def synthetic_linearity(model_ids: Iterable[str], n_params: int = 3, levels: int
     backbone (the smallest for a softening one), the down sweep the other
     end, ``jump`` where several roots exist.
     """
-    from . import models as M
+    from ..physics import models as M
 
     designs = dict(designs or {"low": (0.2, 2.0), "high": (1.0, 20.0)})
     rng = np.random.default_rng(seed)
@@ -689,33 +738,78 @@ def synthetic_linearity(model_ids: Iterable[str], n_params: int = 3, levels: int
                     idx = np.flatnonzero(ok & (np.sign(d[:-1]) != np.sign(d[1:])))
                     roots = [A[i] - d[i] * (A[i + 1] - A[i]) / (d[i + 1] - d[i]) for i in idx]
                     fr = [float(np.interp(a, A, W)) / (2 * np.pi) for a in roots]
-                    base_row = dict(model=mid, stiffness=model.stiffness, damping=model.damping,
-                                    params=model.params_json, param_id=model.param_id,
-                                    design=dname, grid_point=gp, level=lev, p_amp=p,
-                                    zeta_eq=np.nan, u_mean=0.0)
+                    base_row = dict(
+                        model=mid,
+                        stiffness=model.stiffness,
+                        damping=model.damping,
+                        params=model.params_json,
+                        param_id=model.param_id,
+                        design=dname,
+                        grid_point=gp,
+                        level=lev,
+                        p_amp=p,
+                        zeta_eq=np.nan,
+                        u_mean=0.0,
+                    )
                     if "hb" in methods:
                         if not roots:
-                            rows.append(dict(base_row, method="hb", sweep="phase_resonance",
-                                             branch=0, u_amp=np.nan, f_res=np.nan, jump=False,
-                                             status="no_hb_solution"))
+                            rows.append(
+                                dict(
+                                    base_row,
+                                    method="hb",
+                                    sweep="phase_resonance",
+                                    branch=0,
+                                    u_amp=np.nan,
+                                    f_res=np.nan,
+                                    jump=False,
+                                    status="no_hb_solution",
+                                )
+                            )
                         for b, (a, f) in enumerate(zip(roots, fr)):
-                            rows.append(dict(base_row, method="hb", sweep="phase_resonance",
-                                             branch=b, u_amp=a, f_res=f, jump=len(roots) > 1,
-                                             status="ok"))
+                            rows.append(
+                                dict(
+                                    base_row,
+                                    method="hb",
+                                    sweep="phase_resonance",
+                                    branch=b,
+                                    u_amp=a,
+                                    f_res=f,
+                                    jump=len(roots) > 1,
+                                    status="ok",
+                                )
+                            )
                     if "time" in methods:
                         if not roots:
                             for sw in ("up", "down"):
-                                rows.append(dict(base_row, method="time", sweep=sw, branch=0,
-                                                 u_amp=np.nan, f_res=np.nan, jump=False,
-                                                 status="band_edge"))
+                                rows.append(
+                                    dict(
+                                        base_row,
+                                        method="time",
+                                        sweep=sw,
+                                        branch=0,
+                                        u_amp=np.nan,
+                                        f_res=np.nan,
+                                        jump=False,
+                                        status="band_edge",
+                                    )
+                                )
                             continue
                         hard = fr[-1] >= fr[0]
                         big, small = (roots[-1], fr[-1]), (roots[0], fr[0])
                         up, down = (big, small) if hard else (small, big)
                         for sw, (a, f) in (("up", up), ("down", down)):
-                            rows.append(dict(base_row, method="time", sweep=sw, branch=0,
-                                             u_amp=a, f_res=f, jump=len(roots) > 1,
-                                             status="ok"))
+                            rows.append(
+                                dict(
+                                    base_row,
+                                    method="time",
+                                    sweep=sw,
+                                    branch=0,
+                                    u_amp=a,
+                                    f_res=f,
+                                    jump=len(roots) > 1,
+                                    status="ok",
+                                )
+                            )
     df = pd.DataFrame(rows)
     df["level"] = df["level"].astype(np.int32)
     df["branch"] = df["branch"].astype(np.int16)

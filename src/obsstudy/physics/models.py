@@ -22,13 +22,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
 
 import numpy as np
 
+from ..errors import InputError
 from . import elements as el
-from .errors import InputError
 
 
 class ModelError(InputError):
@@ -58,8 +58,10 @@ PARAM_DOCS: dict[str, tuple[str, str]] = {
     "Fc": ("N", "Coulomb friction force mu Nf"),
     "mu": ("-", "friction coefficient of the slider"),
     "Nf": ("N", "normal force on the slider"),
-    "s": ("-", "Jenkins smoothing exponent; 0 = exact return map (default), "
-                "the paper's time integration used 10"),
+    "s": (
+        "-",
+        "Jenkins smoothing exponent; 0 = exact return map (default), the paper's time integration used 10",
+    ),
     "E0": ("N/m", "Valanis initial (stick) stiffness"),
     "Et": ("N/m", "Valanis tangent stiffness on the slip line"),
     "sigma0": ("N", "Valanis yield force"),
@@ -170,135 +172,214 @@ def _stops_sym(dk, b):
 
 _SINGLE: tuple[ModelDef, ...] = (
     ModelDef(
-        "linear", "linear", "k u", "c u'",
+        "linear",
+        "linear",
+        "k u",
+        "c u'",
         HOST + (_pos("k", 6e3),),
         lambda P: [_e(el.SPRING, P["k"])],
-        k_ref=lambda P: P["k"], u_ref=lambda P: 0.01,
+        k_ref=lambda P: P["k"],
+        u_ref=lambda P: 0.01,
     ),
     ModelDef(
-        "piecewise_linear", "stiffness",
-        "k1 u for |u|<b; k2 u + (k1-k2) b sgn(u) outside", "c u'",
+        "piecewise_linear",
+        "stiffness",
+        "k1 u for |u|<b; k2 u + (k1-k2) b sgn(u) outside",
+        "c u'",
         HOST + (_pos("k1", 5e3), _nonneg("k2", 7e3), _pos("b", 0.04)),
         lambda P: [_e(el.SPRING, P["k1"])] + _stops_sym(P["k2"] - P["k1"], P["b"]),
-        k_ref=lambda P: P["k1"], u_ref=lambda P: P["b"],
+        k_ref=lambda P: P["k1"],
+        u_ref=lambda P: P["b"],
     ),
     ModelDef(
-        "preloaded_piecewise_linear", "stiffness",
+        "preloaded_piecewise_linear",
+        "stiffness",
         "k1 u for u<b; k2 u + (k1-k2) b for b<u<g; k3 u + (k1-k2) b + (k2-k3) g for u>g",
         "c u'",
-        HOST + (_pos("k1", 9e3), _nonneg("k2", 5e3), _nonneg("k3", 9e3),
-                _pos("b", 0.05), _pos("g", 0.10)),
-        lambda P: [_e(el.SPRING, P["k1"]), _e(el.STOP_UP, P["k2"] - P["k1"], P["b"]),
-                   _e(el.STOP_UP, P["k3"] - P["k2"], P["g"])],
+        HOST + (_pos("k1", 9e3), _nonneg("k2", 5e3), _nonneg("k3", 9e3), _pos("b", 0.05), _pos("g", 0.10)),
+        lambda P: [
+            _e(el.SPRING, P["k1"]),
+            _e(el.STOP_UP, P["k2"] - P["k1"], P["b"]),
+            _e(el.STOP_UP, P["k3"] - P["k2"], P["g"]),
+        ],
         checks=((lambda P: P["b"] < P["g"], "needs b < g"),),
-        k_ref=lambda P: P["k1"], u_ref=lambda P: P["b"], symmetric=False,
+        k_ref=lambda P: P["k1"],
+        u_ref=lambda P: P["b"],
+        symmetric=False,
     ),
     ModelDef(
-        "bilinear", "stiffness", "k1 u for u<0; k2 u for u>0", "c u'",
+        "bilinear",
+        "stiffness",
+        "k1 u for u<0; k2 u for u>0",
+        "c u'",
         HOST + (_pos("k1", 9e3), _pos("k2", 6e3)),
         lambda P: [_e(el.SPRING, P["k1"]), _e(el.STOP_UP, P["k2"] - P["k1"], 0.0)],
-        k_ref=lambda P: 0.5 * (P["k1"] + P["k2"]), u_ref=lambda P: 0.05,
+        k_ref=lambda P: 0.5 * (P["k1"] + P["k2"]),
+        u_ref=lambda P: 0.05,
         symmetric=False,
-        note="no length scale of its own: combinations use u_ref = 0.05 m, "
-             "the offset of bilinear_offset",
+        note="no length scale of its own: combinations use u_ref = 0.05 m, the offset of bilinear_offset",
     ),
     ModelDef(
-        "bilinear_offset", "stiffness", "k1 u for u<b; k2 u + (k1-k2) b for u>b", "c u'",
+        "bilinear_offset",
+        "stiffness",
+        "k1 u for u<b; k2 u + (k1-k2) b for u>b",
+        "c u'",
         HOST + (_pos("k1", 9e3), _pos("k2", 12e3), _pos("b", 0.05)),
         lambda P: [_e(el.SPRING, P["k1"]), _e(el.STOP_UP, P["k2"] - P["k1"], P["b"])],
-        k_ref=lambda P: P["k1"], u_ref=lambda P: P["b"], symmetric=False,
+        k_ref=lambda P: P["k1"],
+        u_ref=lambda P: P["b"],
+        symmetric=False,
     ),
     ModelDef(
-        "clearance", "stiffness", "0 for |u|<b; k2 (u - b sgn(u)) outside", "c u'",
+        "clearance",
+        "stiffness",
+        "0 for |u|<b; k2 (u - b sgn(u)) outside",
+        "c u'",
         HOST + (_pos("k2", 6e3), _pos("b", 0.2)),
         lambda P: _stops_sym(P["k2"], P["b"]),
         # at A = b the stops are just touched (keq = 0): use 2b, where they act
-        k_ref=lambda P: P["k2"], u_ref=lambda P: 2 * P["b"],
+        k_ref=lambda P: P["k2"],
+        u_ref=lambda P: 2 * P["b"],
     ),
     ModelDef(
-        "offcenter_clearance", "stiffness",
-        "0 for -b<u<g; k2 (u-g) for u>g; k2 (u+b) for u<-b", "c u'",
+        "offcenter_clearance",
+        "stiffness",
+        "0 for -b<u<g; k2 (u-g) for u>g; k2 (u+b) for u<-b",
+        "c u'",
         HOST + (_pos("k2", 6e3), _pos("g", 0.2), _pos("b", 0.4)),
         lambda P: [_e(el.STOP_UP, P["k2"], P["g"]), _e(el.STOP_DOWN, P["k2"], -P["b"])],
-        k_ref=lambda P: P["k2"], u_ref=lambda P: 2 * min(P["g"], P["b"]), symmetric=False,
+        k_ref=lambda P: P["k2"],
+        u_ref=lambda P: 2 * min(P["g"], P["b"]),
+        symmetric=False,
     ),
     ModelDef(
-        "saturation", "stiffness",
-        "k1 u for |u|<b; k1 b sgn(u) + k2 (u - b sgn(u)) outside", "c u'",
+        "saturation",
+        "stiffness",
+        "k1 u for |u|<b; k1 b sgn(u) + k2 (u - b sgn(u)) outside",
+        "c u'",
         HOST + (_pos("k1", 5e3), _nonneg("k2", 0.0), _pos("b", 0.04)),
         lambda P: [_e(el.SPRING, P["k1"])] + _stops_sym(P["k2"] - P["k1"], P["b"]),
         checks=((lambda P: P["k2"] < P["k1"], "needs k2 < k1 (saturation softens)"),),
-        k_ref=lambda P: P["k1"], u_ref=lambda P: P["b"],
+        k_ref=lambda P: P["k1"],
+        u_ref=lambda P: P["b"],
         note="continuous form of the paper's k1 b + k2 u (identical for k2 = 0)",
     ),
     ModelDef(
-        "cubic_softening", "stiffness", "k u + knl u^3 (knl < 0)", "c u'",
+        "cubic_softening",
+        "stiffness",
+        "k u + knl u^3 (knl < 0)",
+        "c u'",
         HOST + (_pos("k", 6e3), _neg("knl", -4e6)),
         lambda P: [_e(el.SPRING, P["k"]), _e(el.CUBIC, P["knl"])],
-        k_ref=lambda P: P["k"], u_ref=lambda P: math.sqrt(P["k"] / abs(P["knl"])),
+        k_ref=lambda P: P["k"],
+        u_ref=lambda P: math.sqrt(P["k"] / abs(P["knl"])),
     ),
     ModelDef(
-        "cubic_hardening", "stiffness", "k u + knl u^3 (knl > 0)", "c u'",
+        "cubic_hardening",
+        "stiffness",
+        "k u + knl u^3 (knl > 0)",
+        "c u'",
         HOST + (_pos("k", 6e3), _pos("knl", 7e6)),
         lambda P: [_e(el.SPRING, P["k"]), _e(el.CUBIC, P["knl"])],
-        k_ref=lambda P: P["k"], u_ref=lambda P: math.sqrt(P["k"] / abs(P["knl"])),
+        k_ref=lambda P: P["k"],
+        u_ref=lambda P: math.sqrt(P["k"] / abs(P["knl"])),
     ),
     ModelDef(
-        "arctan_pos", "stiffness", "k u + alpha atan(beta u) (alpha > 0: softening)", "c u'",
+        "arctan_pos",
+        "stiffness",
+        "k u + alpha atan(beta u) (alpha > 0: softening)",
+        "c u'",
         HOST + (_pos("k", 6e3), _pos("alpha", 1.0), _pos("beta", 40.0)),
         lambda P: [_e(el.SPRING, P["k"]), _e(el.ARCTAN, P["alpha"], P["beta"])],
-        k_ref=lambda P: P["k"], u_ref=lambda P: 1.0 / P["beta"],
+        k_ref=lambda P: P["k"],
+        u_ref=lambda P: 1.0 / P["beta"],
     ),
     ModelDef(
-        "arctan_neg", "stiffness", "k u + alpha atan(beta u) (alpha < 0: stiffening)", "c u'",
+        "arctan_neg",
+        "stiffness",
+        "k u + alpha atan(beta u) (alpha < 0: stiffening)",
+        "c u'",
         HOST + (_pos("k", 6e3), _neg("alpha", -1.0), _pos("beta", 40.0)),
         lambda P: [_e(el.SPRING, P["k"]), _e(el.ARCTAN, P["alpha"], P["beta"])],
-        checks=((lambda P: P["k"] + P["alpha"] * P["beta"] > 0,
-                 "needs k + alpha beta > 0 (positive small-amplitude stiffness)"),),
-        k_ref=lambda P: P["k"], u_ref=lambda P: 1.0 / P["beta"],
+        checks=(
+            (
+                lambda P: P["k"] + P["alpha"] * P["beta"] > 0,
+                "needs k + alpha beta > 0 (positive small-amplitude stiffness)",
+            ),
+        ),
+        k_ref=lambda P: P["k"],
+        u_ref=lambda P: 1.0 / P["beta"],
     ),
     ModelDef(
-        "quadratic_damping", "damping", "k u", "c u' + cnl u' |u'|",
+        "quadratic_damping",
+        "damping",
+        "k u",
+        "c u' + cnl u' |u'|",
         HOST + (_pos("k", 6e3), _pos("cnl", 8.0)),
         lambda P: [_e(el.SPRING, P["k"])],
         damping=lambda P: [_e(el.QUADRATIC, P["cnl"])],
-        extra=("cnl",), term="cnl u' |u'|",
+        extra=("cnl",),
+        term="cnl u' |u'|",
         k_ref=lambda P: P["k"],
         # amplitude at which quadratic damping equals the viscous part at resonance
-        u_ref=lambda P: 3 * math.pi * P["c"] / (8 * P["cnl"] * math.sqrt(P["k"] / P["m"]))
-        if P["c"] > 0 else 0.01,
+        u_ref=lambda P: (
+            3 * math.pi * P["c"] / (8 * P["cnl"] * math.sqrt(P["k"] / P["m"])) if P["c"] > 0 else 0.01
+        ),
     ),
     ModelDef(
-        "coulomb_friction", "damping", "k u", "c u' + Fc sgn(u')",
+        "coulomb_friction",
+        "damping",
+        "k u",
+        "c u' + Fc sgn(u')",
         HOST + (_pos("k", 6e3), _pos("Fc", 0.85)),
         lambda P: [_e(el.SPRING, P["k"])],
         damping=lambda P: [_e(el.COULOMB, P["Fc"])],
-        extra=("Fc",), term="Fc sgn(u')",
+        extra=("Fc",),
+        term="Fc sgn(u')",
         k_ref=lambda P: P["k"],
         # amplitude below which friction dissipates more than the viscous part
-        u_ref=lambda P: 4 * P["Fc"] / (math.pi * math.sqrt(P["k"] / P["m"]) * P["c"])
-        if P["c"] > 0 else 0.01,
+        u_ref=lambda P: 4 * P["Fc"] / (math.pi * math.sqrt(P["k"] / P["m"]) * P["c"]) if P["c"] > 0 else 0.01,
     ),
     ModelDef(
-        "elasto_slip", "damping", "k0 u + R (Jenkins: k1 in series with slider mu Nf)", "c u'",
-        (_pos("m", 1.0), _nonneg("c", 1.0), _nonneg("k0", 100.0), _pos("k1", 80.0),
-         _pos("mu", 0.3), _pos("Nf", 40.0), _nonneg("s", 0.0)),
-        lambda P: [_e(el.SPRING, P["k0"]),
-                   _e(el.JENKINS, P["k1"], P["mu"] * P["Nf"], P["s"])],
-        extra=("k1", "mu", "Nf", "s"), term="R (Jenkins element)",
-        k_ref=lambda P: P["k0"] + P["k1"], u_ref=lambda P: P["mu"] * P["Nf"] / P["k1"],
+        "elasto_slip",
+        "damping",
+        "k0 u + R (Jenkins: k1 in series with slider mu Nf)",
+        "c u'",
+        (
+            _pos("m", 1.0),
+            _nonneg("c", 1.0),
+            _nonneg("k0", 100.0),
+            _pos("k1", 80.0),
+            _pos("mu", 0.3),
+            _pos("Nf", 40.0),
+            _nonneg("s", 0.0),
+        ),
+        lambda P: [_e(el.SPRING, P["k0"]), _e(el.JENKINS, P["k1"], P["mu"] * P["Nf"], P["s"])],
+        extra=("k1", "mu", "Nf", "s"),
+        term="R (Jenkins element)",
+        k_ref=lambda P: P["k0"] + P["k1"],
+        u_ref=lambda P: P["mu"] * P["Nf"] / P["k1"],
         note="exact return map by default (s = 0); s > 0 selects the smoothed element",
     ),
     ModelDef(
-        "valanis", "damping", "k0 u + F_V (Valanis eq. 30-31)", "c u'",
-        HOST + (_nonneg("k0", 6e5), _pos("E0", 2.2e6), _nonneg("Et", 1.4e5),
-                _pos("sigma0", 180.0),
-                Param("kappa", 0.7, lo=0.0, hi=1.0, lo_open=True, hi_open=True)),
-        lambda P: [_e(el.SPRING, P["k0"]),
-                   _e(el.VALANIS, P["E0"], P["Et"], P["sigma0"], P["kappa"])],
+        "valanis",
+        "damping",
+        "k0 u + F_V (Valanis eq. 30-31)",
+        "c u'",
+        HOST
+        + (
+            _nonneg("k0", 6e5),
+            _pos("E0", 2.2e6),
+            _nonneg("Et", 1.4e5),
+            _pos("sigma0", 180.0),
+            Param("kappa", 0.7, lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+        ),
+        lambda P: [_e(el.SPRING, P["k0"]), _e(el.VALANIS, P["E0"], P["Et"], P["sigma0"], P["kappa"])],
         checks=((lambda P: P["Et"] < P["E0"], "needs Et < E0"),),
-        extra=("E0", "Et", "sigma0", "kappa"), term="F_V (Valanis element)",
-        k_ref=lambda P: P["k0"] + P["E0"], u_ref=lambda P: P["sigma0"] / P["E0"],
+        extra=("E0", "Et", "sigma0", "kappa"),
+        term="F_V (Valanis element)",
+        k_ref=lambda P: P["k0"] + P["E0"],
+        u_ref=lambda P: P["sigma0"] / P["E0"],
     ),
 )
 
@@ -312,6 +393,7 @@ ALL_IDS = tuple(SINGLE) + COMBINATION_IDS
 # --------------------------------------------------------------------------
 # combinations
 # --------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class HysteresisScaling:
@@ -346,8 +428,12 @@ class HysteresisScaling:
             return {"k1_es": k1, "mu": d["mu"], "Nf": fs / d["mu"], "s": d["s"]}
         if damping.id == "valanis":
             e0 = self.valanis_E0_ratio * kr
-            return {"E0": e0, "Et": self.valanis_Et_ratio * kr,
-                    "sigma0": e0 * self.slip_ratio * ur, "kappa": d["kappa"]}
+            return {
+                "E0": e0,
+                "Et": self.valanis_Et_ratio * kr,
+                "sigma0": e0 * self.slip_ratio * ur,
+                "kappa": d["kappa"],
+            }
         return {name: d[name] for name in damping.extra}
 
 
@@ -381,16 +467,19 @@ def _combination_def(sid: str, did: str, scaling: HysteresisScaling) -> ModelDef
         own = ddef.restoring(as_damping(P))[1:]
         return sdef.restoring(P) + own
 
-    checks = sdef.checks + tuple((lambda P, f=f: f(as_damping(P)), msg)
-                                 for f, msg in ddef.checks)
+    checks = sdef.checks + tuple((lambda P, f=f: f(as_damping(P)), msg) for f, msg in ddef.checks)
     hysteretic = did in ("elasto_slip", "valanis")
     return ModelDef(
-        f"{sid}+{did}", "combination",
+        f"{sid}+{did}",
+        "combination",
         f"{sdef.f_s} + {ddef.term}" if hysteretic else sdef.f_s,
         sdef.f_d if hysteretic else f"{sdef.f_d} + {ddef.term}",
-        sdef.params + tuple(extra), restoring,
+        sdef.params + tuple(extra),
+        restoring,
         damping=lambda P: ddef.damping(as_damping(P)),
-        checks=checks, k_ref=sdef.k_ref, u_ref=sdef.u_ref,
+        checks=checks,
+        k_ref=sdef.k_ref,
+        u_ref=sdef.u_ref,
         symmetric=sdef.symmetric and ddef.symmetric,
     )
 
@@ -406,12 +495,14 @@ def definition(model_id: str, scaling: HysteresisScaling = DEFAULT_SCALING) -> M
     raise ModelError(
         f"unknown model id {model_id!r}; allowed: {', '.join(SINGLE)} "
         f"or STIFFNESS+DAMPING with STIFFNESS in {{{', '.join(STIFFNESS_IDS)}}} "
-        f"and DAMPING in {{{', '.join(DAMPING_IDS)}}}")
+        f"and DAMPING in {{{', '.join(DAMPING_IDS)}}}"
+    )
 
 
 # --------------------------------------------------------------------------
 # resolved models
 # --------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Model:
@@ -496,8 +587,7 @@ class Model:
 
 def param_id(model_id: str, params: Mapping[str, float]) -> str:
     """Stable 12-hex-digit hash of the model id and its sorted parameters."""
-    blob = json.dumps({"model": model_id, "params": {k: float(v) for k, v in params.items()}},
-                      sort_keys=True)
+    blob = json.dumps({"model": model_id, "params": {k: float(v) for k, v in params.items()}}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -505,8 +595,9 @@ def defaults(model_id: str) -> dict:
     return {p.name: p.default for p in definition(model_id).params}
 
 
-def get_model(model_id: str, params: Mapping[str, float] | None = None,
-              scaling: HysteresisScaling = DEFAULT_SCALING) -> Model:
+def get_model(
+    model_id: str, params: Mapping[str, float] | None = None, scaling: HysteresisScaling = DEFAULT_SCALING
+) -> Model:
     """Validate ``params`` (overrides of the defaults) and build the model.
 
     Raises ``ModelError`` naming the model, the parameter and the allowed
@@ -518,22 +609,24 @@ def get_model(model_id: str, params: Mapping[str, float] | None = None,
     P = {p.name: p.default for p in d.params}
     for name, value in (params or {}).items():
         if name not in spec:
-            raise ModelError(f"model {model_id!r}: unknown parameter {name!r}; "
-                             f"allowed: {', '.join(spec)}")
+            raise ModelError(f"model {model_id!r}: unknown parameter {name!r}; allowed: {', '.join(spec)}")
         if isinstance(value, bool):
             raise ModelError(f"model {model_id!r}: parameter {name!r} must be a number, got {value!r}")
         try:
             x = float(value)
         except (TypeError, ValueError, OverflowError):
-            raise ModelError(f"model {model_id!r}: parameter {name!r} must be a number, "
-                             f"got {value!r}") from None
+            raise ModelError(
+                f"model {model_id!r}: parameter {name!r} must be a number, got {value!r}"
+            ) from None
         P[name] = x
     for name, p in spec.items():
         if P[name] is None:
             raise ModelError(f"model {model_id!r}: parameter {name!r} has no value")
         if not p.contains(P[name]):
-            raise ModelError(f"model {model_id!r}: parameter {name!r} = {P[name]!r} "
-                             f"[{p.unit}] is outside the allowed range {p.allowed()}")
+            raise ModelError(
+                f"model {model_id!r}: parameter {name!r} = {P[name]!r} "
+                f"[{p.unit}] is outside the allowed range {p.allowed()}"
+            )
     for ok, msg in d.checks:
         if not ok(P):
             vals = ", ".join(f"{k}={v:g}" for k, v in P.items())
@@ -556,10 +649,24 @@ def catalogue() -> list[dict]:
         for kind, p in zip(m.kinds, m.pars):
             name, names = el.KIND_NAMES[int(kind)], el.KINDS[el.KIND_NAMES[int(kind)]][1]
             elems.append(f"{name}(" + ", ".join(f"{a}={v:.6g}" for a, v in zip(names, p)) + ")")
-        out.append({
-            "id": mid, "family": d.family, "f_s": d.f_s, "f_d": d.f_d, "elements": elems,
-            "params": [{"name": p.name, "default": p.default, "unit": p.unit,
-                        "allowed": p.allowed(), "doc": p.doc} for p in d.params],
-            "note": d.note,
-        })
+        out.append(
+            {
+                "id": mid,
+                "family": d.family,
+                "f_s": d.f_s,
+                "f_d": d.f_d,
+                "elements": elems,
+                "params": [
+                    {
+                        "name": p.name,
+                        "default": p.default,
+                        "unit": p.unit,
+                        "allowed": p.allowed(),
+                        "doc": p.doc,
+                    }
+                    for p in d.params
+                ],
+                "note": d.note,
+            }
+        )
     return out

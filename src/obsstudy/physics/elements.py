@@ -348,8 +348,7 @@ def hysteretic_path(kinds, pars, u, z0):
                 if k == JENKINS:
                     z = jenkins_update(pars[e, 0], pars[e, 1], pars[e, 2], z, du, 0.0)
                 else:
-                    z = valanis_map(pars[e, 0], pars[e, 1], pars[e, 2], pars[e, 3],
-                                    u[i - 1], z, du)
+                    z = valanis_map(pars[e, 0], pars[e, 1], pars[e, 2], pars[e, 3], u[i - 1], z, du)
                 out[i] = z
             return out
     return out

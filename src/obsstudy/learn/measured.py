@@ -29,17 +29,17 @@ import math
 import numbers
 import os
 import re
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
+from ..physics.linearity import flag_jumps
+from ..physics.sweep import SweepSettings
 from . import classify as C
 from . import features as fx
-from .errors import InputError
-from .linearity import flag_jumps
-from .sweep import SweepSettings
 
 
 class MeasuredInputError(InputError):
@@ -47,9 +47,11 @@ class MeasuredInputError(InputError):
 
 
 #: required columns: name -> (unit, meaning)
-COLUMNS = {"p_amp": ("N", "force amplitude"),
-           "u_amp": ("m", "vibration amplitude"),
-           "f_res": ("Hz", "resonance frequency")}
+COLUMNS = {
+    "p_amp": ("N", "force amplitude"),
+    "u_amp": ("m", "vibration amplitude"),
+    "f_res": ("Hz", "resonance frequency"),
+}
 #: the optional column and its allowed values
 SWEEP_COLUMN = "sweep"
 SWEEPS = ("up", "down")
@@ -90,6 +92,7 @@ _NONFINITE = {"nan", "inf", "infinity"}
 # reading and validation
 # --------------------------------------------------------------------------
 
+
 def _allowed_columns() -> str:
     req = ", ".join(f"{c} [{u}]" for c, (u, _) in COLUMNS.items())
     return f"{req}, {SWEEP_COLUMN} (optional: {'|'.join(SWEEPS)})"
@@ -108,22 +111,21 @@ def _read_text(source) -> tuple[str, str]:
         except FileNotFoundError:
             raise MeasuredInputError(f"measured plot {name}: no such file") from None
         except IsADirectoryError:
-            raise MeasuredInputError(
-                f"measured plot {name}: is a directory, expected a CSV file") from None
+            raise MeasuredInputError(f"measured plot {name}: is a directory, expected a CSV file") from None
         except OSError as exc:
-            raise MeasuredInputError(
-                f"measured plot {name}: cannot be read ({exc.strerror})") from None
+            raise MeasuredInputError(f"measured plot {name}: cannot be read ({exc.strerror})") from None
     if isinstance(raw, bytes):
         if not raw:
             raise MeasuredInputError(
                 f"measured plot {name}: the file is empty (0 bytes); expected a header line "
-                f"'p_amp,u_amp,f_res[,sweep]' and one row per force level")
+                f"'p_amp,u_amp,f_res[,sweep]' and one row per force level"
+            )
         try:
             raw = raw.decode("utf-8-sig")
         except UnicodeDecodeError as exc:
             raise MeasuredInputError(
-                f"measured plot {name}: not UTF-8 text (byte {exc.start}); "
-                f"save the CSV as UTF-8") from None
+                f"measured plot {name}: not UTF-8 text (byte {exc.start}); save the CSV as UTF-8"
+            ) from None
     return name, raw.lstrip("\ufeff")
 
 
@@ -142,16 +144,19 @@ def _parse_csv(name: str, text: str) -> tuple[list[str], list[list[str]], list[i
                 raise MeasuredInputError(
                     f"measured plot {name}: line {reader.line_num} (data row {len(rows) + 1}) "
                     f"has {len(rec)} fields, the header has {len(header)} "
-                    f"({','.join(header)!r})")
+                    f"({','.join(header)!r})"
+                )
             rows.append(rec)
             lines.append(reader.line_num)
     except csv.Error as exc:
         raise MeasuredInputError(
-            f"measured plot {name}: line {reader.line_num}: not valid CSV ({exc})") from None
+            f"measured plot {name}: line {reader.line_num}: not valid CSV ({exc})"
+        ) from None
     if header is None:
         raise MeasuredInputError(
             f"measured plot {name}: no header line (the file holds only blank lines); expected "
-            f"'p_amp,u_amp,f_res[,sweep]' and one row per force level")
+            f"'p_amp,u_amp,f_res[,sweep]' and one row per force level"
+        )
     return header, rows, lines
 
 
@@ -162,13 +167,15 @@ def _check_columns(name: str, columns) -> list[str]:
         if c == "":
             raise MeasuredInputError(
                 f"measured plot {name}: column {i + 1} of the header has no name; "
-                f"allowed columns: {_allowed_columns()}")
+                f"allowed columns: {_allowed_columns()}"
+            )
     seen = set()
     for c in cols:
         if c in seen:
             raise MeasuredInputError(
                 f"measured plot {name}: column {c!r} appears twice in the header; "
-                f"allowed columns: {_allowed_columns()}")
+                f"allowed columns: {_allowed_columns()}"
+            )
         seen.add(c)
     unknown = [c for c in cols if c not in allowed]
     if unknown:
@@ -179,14 +186,16 @@ def _check_columns(name: str, columns) -> list[str]:
             parts.append(f"{c!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
         raise MeasuredInputError(
             f"measured plot {name}: unknown column{'s' if len(parts) > 1 else ''} "
-            f"{', '.join(parts)}; allowed columns: {_allowed_columns()}")
+            f"{', '.join(parts)}; allowed columns: {_allowed_columns()}"
+        )
     missing = [c for c in COLUMNS if c not in cols]
     if missing:
         c = missing[0]
         unit, meaning = COLUMNS[c]
         raise MeasuredInputError(
             f"measured plot {name}: missing column {c!r} ({meaning} [{unit}]); "
-            f"allowed columns: {_allowed_columns()}")
+            f"allowed columns: {_allowed_columns()}"
+        )
     return cols
 
 
@@ -203,8 +212,11 @@ def _number(name: str, col: str, where: str, cell) -> float:
         if not t:
             raise MeasuredInputError(f"{head} empty value; {allowed}")
         if not _NUMBER.fullmatch(t):
-            kind = "is not finite (NaN or infinite)" if t.lower().lstrip("+-") in _NONFINITE \
+            kind = (
+                "is not finite (NaN or infinite)"
+                if t.lower().lstrip("+-") in _NONFINITE
                 else "is not a number"
+            )
             raise MeasuredInputError(f"{head} {t!r} {kind}; {allowed}")
         x = float(t)
     elif isinstance(cell, numbers.Real) and not isinstance(cell, (bool, np.bool_)):
@@ -225,7 +237,8 @@ def _sweep_value(name: str, where: str, cell) -> str:
         raise MeasuredInputError(
             f"measured plot {name}: column {SWEEP_COLUMN!r}, {where}: {t!r} is not a sweep "
             f"direction; allowed: {', '.join(repr(s) for s in SWEEPS)} (or no {SWEEP_COLUMN} "
-            f"column for a single curve)")
+            f"column for a single curve)"
+        )
     return t
 
 
@@ -237,7 +250,8 @@ def _check_levels(name: str, out: pd.DataFrame, lines) -> None:
             raise MeasuredInputError(
                 f"measured plot {name}: {what} has {len(g)} force level"
                 f"{'s' if len(g) != 1 else ''}; at least {fx.MIN_LEVELS} are needed "
-                f"(one row per force level)")
+                f"(one row per force level)"
+            )
         dup = g["p_amp"].duplicated(keep=False)
         if dup.any():
             rows = list(g.index[dup])[:2]
@@ -245,7 +259,8 @@ def _check_levels(name: str, out: pd.DataFrame, lines) -> None:
             raise MeasuredInputError(
                 f"measured plot {name}: column 'p_amp': {rows_s} of {what} have the same force "
                 f"{g.loc[rows[0], 'p_amp']:g} N; allowed: one row per force level "
-                f"(distinct p_amp per sweep)")
+                f"(distinct p_amp per sweep)"
+            )
 
 
 def _validate(name: str, columns, cells, lines=None) -> pd.DataFrame:
@@ -254,14 +269,17 @@ def _validate(name: str, columns, cells, lines=None) -> pd.DataFrame:
     if not len(cells):
         raise MeasuredInputError(
             f"measured plot {name}: no data rows after the header; expected one row per "
-            f"force level (at least {fx.MIN_LEVELS})")
+            f"force level (at least {fx.MIN_LEVELS})"
+        )
     pos = {c: i for i, c in enumerate(cols)}
-    data = {c: [_number(name, c, _where(r, lines), row[pos[c]]) for r, row in enumerate(cells)]
-            for c in COLUMNS}
+    data = {
+        c: [_number(name, c, _where(r, lines), row[pos[c]]) for r, row in enumerate(cells)] for c in COLUMNS
+    }
     out = pd.DataFrame({c: np.asarray(v, np.float64) for c, v in data.items()})
     if SWEEP_COLUMN in pos:
-        out[SWEEP_COLUMN] = [_sweep_value(name, _where(r, lines), row[pos[SWEEP_COLUMN]])
-                             for r, row in enumerate(cells)]
+        out[SWEEP_COLUMN] = [
+            _sweep_value(name, _where(r, lines), row[pos[SWEEP_COLUMN]]) for r, row in enumerate(cells)
+        ]
     _check_levels(name, out, lines)
     return out
 
@@ -293,7 +311,8 @@ def read_measured(path_or_buffer) -> pd.DataFrame:
     if not text.strip():
         raise MeasuredInputError(
             f"measured plot {name}: the file holds no header line (only blank space); expected "
-            f"'p_amp,u_amp,f_res[,sweep]' and one row per force level")
+            f"'p_amp,u_amp,f_res[,sweep]' and one row per force level"
+        )
     header, rows, lines = _parse_csv(name, text)
     return _validate(name, header, rows, lines)
 
@@ -302,8 +321,8 @@ def validate_measured(df: pd.DataFrame, name: str = "<DataFrame>") -> pd.DataFra
     """The checks of ``read_measured`` on a DataFrame (rows = data rows, 1-based in messages)."""
     if not isinstance(df, pd.DataFrame):
         raise MeasuredInputError(
-            f"measured plot {name}: expected a pandas DataFrame or a CSV path, "
-            f"got {type(df).__name__}")
+            f"measured plot {name}: expected a pandas DataFrame or a CSV path, got {type(df).__name__}"
+        )
     cells = df.astype(object).to_numpy().tolist()
     return _validate(name, list(df.columns), cells)
 
@@ -318,12 +337,14 @@ def _as_measured(data) -> pd.DataFrame:
 # curves and features
 # --------------------------------------------------------------------------
 
+
 def _curves(df: pd.DataFrame) -> dict[str, pd.DataFrame]:
     """Curve name ('up', 'down' or 'curve') -> its rows sorted by force."""
     if SWEEP_COLUMN not in df:
         return {"curve": df.sort_values("p_amp").reset_index(drop=True)}
-    return {sw: g.sort_values("p_amp").reset_index(drop=True)
-            for sw, g in df.groupby(SWEEP_COLUMN, sort=False)}
+    return {
+        sw: g.sort_values("p_amp").reset_index(drop=True) for sw, g in df.groupby(SWEEP_COLUMN, sort=False)
+    }
 
 
 def pair_levels(p_a, p_b, tol: float = PAIR_TOL) -> np.ndarray:
@@ -351,11 +372,27 @@ def _jumps(up: pd.DataFrame, down: pd.DataFrame, pair: np.ndarray):
     > ``SweepSettings().jump_u_tol`` (``linearity.flag_jumps`` without the
     frequency criterion: it needs the damping ratio, unknown for a measured plot)."""
     iu = np.flatnonzero(pair >= 0)
-    tbl = pd.concat([
-        pd.DataFrame({"sweep": "up", "level": iu, "u_amp": up["u_amp"].to_numpy()[iu],
-                      "f_res": up["f_res"].to_numpy()[iu]}),
-        pd.DataFrame({"sweep": "down", "level": iu, "u_amp": down["u_amp"].to_numpy()[pair[iu]],
-                      "f_res": down["f_res"].to_numpy()[pair[iu]]})], ignore_index=True)
+    tbl = pd.concat(
+        [
+            pd.DataFrame(
+                {
+                    "sweep": "up",
+                    "level": iu,
+                    "u_amp": up["u_amp"].to_numpy()[iu],
+                    "f_res": up["f_res"].to_numpy()[iu],
+                }
+            ),
+            pd.DataFrame(
+                {
+                    "sweep": "down",
+                    "level": iu,
+                    "u_amp": down["u_amp"].to_numpy()[pair[iu]],
+                    "f_res": down["f_res"].to_numpy()[pair[iu]],
+                }
+            ),
+        ],
+        ignore_index=True,
+    )
     tbl["param_id"], tbl["_zeta"] = "measured", np.nan
     flagged = flag_jumps(tbl, SweepSettings().jump_u_tol, math.inf)
     ju = np.zeros(len(up), bool)
@@ -396,8 +433,7 @@ def measured_features(data, with_partner: bool = True) -> pd.DataFrame:
     names = list(cur)
     partner = with_partner and set(names) == set(SWEEPS)
     L = max(len(g) for g in cur.values())
-    P, U, F = ([_pad(g[c].to_numpy(), L, np.nan) for g in cur.values()]
-               for c in ("p_amp", "u_amp", "f_res"))
+    P, U, F = ([_pad(g[c].to_numpy(), L, np.nan) for g in cur.values()] for c in ("p_amp", "u_amp", "f_res"))
     P, U, F = np.vstack(P), np.vstack(U), np.vstack(F)
     kw, n_paired = {}, np.zeros(len(names), np.int64)
     if partner:
@@ -414,18 +450,21 @@ def measured_features(data, with_partner: bool = True) -> pd.DataFrame:
             ok = idx >= 0
             n_paired[k] = int(ok.sum())
             J.append(_pad(jump[sw], L, False))
-            PU.append(_pad(np.where(ok, other["u_amp"].to_numpy()[np.maximum(idx, 0)], np.nan),
-                           L, np.nan))
-            PF.append(_pad(np.where(ok, other["f_res"].to_numpy()[np.maximum(idx, 0)], np.nan),
-                           L, np.nan))
+            PU.append(_pad(np.where(ok, other["u_amp"].to_numpy()[np.maximum(idx, 0)], np.nan), L, np.nan))
+            PF.append(_pad(np.where(ok, other["f_res"].to_numpy()[np.maximum(idx, 0)], np.nan), L, np.nan))
             PJ.append(_pad(ok & oj[np.maximum(idx, 0)], L, False))
-        kw = dict(jump=np.vstack(J), partner_u=np.vstack(PU), partner_f=np.vstack(PF),
-                  partner_jump=np.vstack(PJ))
+        kw = dict(
+            jump=np.vstack(J), partner_u=np.vstack(PU), partner_f=np.vstack(PF), partner_jump=np.vstack(PJ)
+        )
     vals, _ = fx.features_from_arrays(P, U, F, **kw)
-    out = pd.DataFrame({"sweep": names,
-                        "n_levels": np.array([len(g) for g in cur.values()], np.int64),
-                        "n_paired": n_paired,
-                        "p_span": fx.force_span(P, U, F)})
+    out = pd.DataFrame(
+        {
+            "sweep": names,
+            "n_levels": np.array([len(g) for g in cur.values()], np.int64),
+            "n_paired": n_paired,
+            "p_span": fx.force_span(P, U, F),
+        }
+    )
     for k in fx.FEATURES:
         out[k] = vals[k]
     return out
@@ -435,11 +474,14 @@ def measured_features(data, with_partner: bool = True) -> pd.DataFrame:
 # classifier
 # --------------------------------------------------------------------------
 
+
 def load_classifier(model_dir=DEFAULT_MODEL_DIR) -> C.ClassifierBundle:
     """``classify.load_model`` with every unusable directory as a ``MeasuredInputError``."""
     d = Path(model_dir)
-    todo = ("train one with the study (snakemake -j2 results/model) "
-            "or pass --model-dir DIR of a trained classifier")
+    todo = (
+        "train one with the study (snakemake -j2 results/model) "
+        "or pass --model-dir DIR of a trained classifier"
+    )
     if not d.exists():
         raise MeasuredInputError(f"classifier directory {d} does not exist; {todo}")
     if not d.is_dir():
@@ -453,11 +495,12 @@ def load_classifier(model_dir=DEFAULT_MODEL_DIR) -> C.ClassifierBundle:
         raise MeasuredInputError(str(exc)) from None
     except json.JSONDecodeError as exc:
         raise MeasuredInputError(
-            f"classifier directory {d}: model.json is not valid JSON ({exc.msg}, line "
-            f"{exc.lineno}); {todo}") from None
+            f"classifier directory {d}: model.json is not valid JSON ({exc.msg}, line {exc.lineno}); {todo}"
+        ) from None
     except FileNotFoundError as exc:
         raise MeasuredInputError(
-            f"classifier directory {d} is incomplete: {exc.filename} is missing; {todo}") from None
+            f"classifier directory {d} is incomplete: {exc.filename} is missing; {todo}"
+        ) from None
 
 
 def family_probabilities(proba: Mapping[str, float]) -> tuple[dict, dict]:
@@ -488,19 +531,25 @@ def _warnings(feats: pd.DataFrame, mm: C.MethodModel, method: str, single: bool)
     levels = tr.get("n_levels") or []
     n = int(feats["n_levels"].min())
     if levels and n < min(levels):
-        out.append(f"The plot has {n} force levels, fewer than the classifier was trained on "
-                   f"(at least {min(levels)}; trained on {', '.join(map(str, levels))} levels): "
-                   f"the probabilities are less reliable.")
+        out.append(
+            f"The plot has {n} force levels, fewer than the classifier was trained on "
+            f"(at least {min(levels)}; trained on {', '.join(map(str, levels))} levels): "
+            f"the probabilities are less reliable."
+        )
     span = tr.get("p_span")
     if span:
-        bad = [(r.sweep, r.p_span) for r in feats.itertuples()
-               if not span["min"] <= r.p_span <= span["max"]]
+        bad = [(r.sweep, r.p_span) for r in feats.itertuples() if not span["min"] <= r.p_span <= span["max"]]
         if bad:
-            vals = ", ".join(f"{_curve_name(s)} {v:.2f}" for s, v in bad) if len(feats) > 1 \
+            vals = (
+                ", ".join(f"{_curve_name(s)} {v:.2f}" for s, v in bad)
+                if len(feats) > 1
                 else f"{bad[0][1]:.2f}"
-            out.append(f"The force span log10(p_max/p_min) of the plot ({vals} decades) is "
-                       f"outside the training range {span['min']:.2f} to {span['max']:.2f} "
-                       f"decades: test over a force range like the training designs.")
+            )
+            out.append(
+                f"The force span log10(p_max/p_min) of the plot ({vals} decades) is "
+                f"outside the training range {span['min']:.2f} to {span['max']:.2f} "
+                f"decades: test over a force range like the training designs."
+            )
     q = tr.get("quantiles") or C.TRAINING_QUANTILES
     for f, st in (tr.get("features") or {}).items():
         if f not in feats or st.get("q_lo") is None or st.get("q_hi") is None:
@@ -509,21 +558,33 @@ def _warnings(feats: pd.DataFrame, mm: C.MethodModel, method: str, single: bool)
         bad = np.flatnonzero((v < st["q_lo"]) | (v > st["q_hi"]))
         if not len(bad):
             continue
-        vals = (f"{f}: " + ", ".join(f"{_curve_name(feats['sweep'].iloc[i])} {v[i]:.3g}"
-                                     for i in bad)) if len(feats) > 1 else f"{f} = {v[bad[0]]:.3g}"
-        out.append(f"The {FEATURE_WORDS.get(f, f)} ({vals}) is outside the training "
-                   f"range {st['q_lo']:.3g} to {st['q_hi']:.3g} (the {100 * q[0]:g} % and "
-                   f"{100 * q[1]:g} % quantiles): the classifier extrapolates.")
+        vals = (
+            (f"{f}: " + ", ".join(f"{_curve_name(feats['sweep'].iloc[i])} {v[i]:.3g}" for i in bad))
+            if len(feats) > 1
+            else f"{f} = {v[bad[0]]:.3g}"
+        )
+        out.append(
+            f"The {FEATURE_WORDS.get(f, f)} ({vals}) is outside the training "
+            f"range {st['q_lo']:.3g} to {st['q_hi']:.3g} (the {100 * q[0]:g} % and "
+            f"{100 * q[1]:g} % quantiles): the classifier extrapolates."
+        )
     if method == "time" and single:
-        out.append("The plot has one sweep only; the swept-sine classifier was trained on up "
-                   "and down sweeps, so the up/down features are 0 here.")
+        out.append(
+            "The plot has one sweep only; the swept-sine classifier was trained on up "
+            "and down sweeps, so the up/down features are 0 here."
+        )
     paired = int(feats["n_paired"].min())
     if method == "time" and not single and paired < int(feats["n_levels"].max()):
-        what = (f"only {paired} force levels of the up and down sweeps pair up"
-                if paired else "no force level of the up sweep pairs with one of the down sweep")
-        out.append(f"{what[0].upper()}{what[1:]} (forces within {100 * PAIR_TOL:g} %): the "
-                   f"up/down comparison (jumps, up/down differences) uses "
-                   f"{'those levels only' if paired else 'no level and is 0'}.")
+        what = (
+            f"only {paired} force levels of the up and down sweeps pair up"
+            if paired
+            else "no force level of the up sweep pairs with one of the down sweep"
+        )
+        out.append(
+            f"{what[0].upper()}{what[1:]} (forces within {100 * PAIR_TOL:g} %): the "
+            f"up/down comparison (jumps, up/down differences) uses "
+            f"{'those levels only' if paired else 'no level and is 0'}."
+        )
     return out
 
 
@@ -535,8 +596,7 @@ def _check_options(top, method) -> int:
     return int(top)
 
 
-def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5,
-                      method: str = "auto") -> dict:
+def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5, method: str = "auto") -> dict:
     """Classify a measured linearity plot with a classifier saved by the study.
 
     Parameters
@@ -581,34 +641,44 @@ def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5,
         raise MeasuredInputError(
             f"classifier in {model_dir} has no {m!r} method (it has: {have}); "
             f"choose --method {' or '.join(sorted(bundle.methods))} or retrain it with "
-            f"methods [{m}]")
+            f"methods [{m}]"
+        )
     mm = bundle.methods[m]
     feats = measured_features(df, with_partner=(m == "time"))
     proba = mm.predict_proba(feats, int(bundle.cfg.get("threads", 1))).mean(axis=0)
     order = {l: i for i, l in enumerate(C.label_order(mm.labels))}
     ranked = sorted(proba.items(), key=lambda kv: (-kv[1], order[kv[0]]))
     stiff, damp = family_probabilities(proba)
-    return {"ranking": [{"model": l, "probability": float(p)} for l, p in ranked[:top]],
-            "stiffness": _verdict(stiff), "damping": _verdict(damp), "method": m,
-            "n_levels": int(feats["n_levels"].min()),
-            "warnings": _warnings(feats, mm, m, single=not both),
-            "model_dir": str(model_dir), "classifier": str(mm.chosen)}
+    return {
+        "ranking": [{"model": l, "probability": float(p)} for l, p in ranked[:top]],
+        "stiffness": _verdict(stiff),
+        "damping": _verdict(damp),
+        "method": m,
+        "n_levels": int(feats["n_levels"].min()),
+        "warnings": _warnings(feats, mm, m, single=not both),
+        "model_dir": str(model_dir),
+        "classifier": str(mm.chosen),
+    }
 
 
 def format_result(res: Mapping) -> str:
     """The readable report of ``classify_measured``'s result (the CLI's output)."""
-    lines = [f"classifier: {res['model_dir']} (method {res['method']}, {res['classifier']}); "
-             f"{res['n_levels']} force levels", "",
-             f"{'rank':>4}  {'model':<40} probability"]
+    lines = [
+        f"classifier: {res['model_dir']} (method {res['method']}, {res['classifier']}); "
+        f"{res['n_levels']} force levels",
+        "",
+        f"{'rank':>4}  {'model':<40} probability",
+    ]
     for i, r in enumerate(res["ranking"], 1):
         lines.append(f"{i:>4}  {r['model']:<40} {r['probability']:.3f}")
     lines.append("")
     for level in ("stiffness", "damping"):
         v, probs = res[level], res[level]["probabilities"]
-        others = [f"{k} {p:.3f}" for k, p in probs.items()
-                  if k != v["verdict"] and p >= 5e-4][:3]
-        lines.append(f"{level + ' family:':<18} {v['verdict']} ({probs[v['verdict']]:.3f})"
-                     + (f"; next: {', '.join(others)}" if others else ""))
+        others = [f"{k} {p:.3f}" for k, p in probs.items() if k != v["verdict"] and p >= 5e-4][:3]
+        lines.append(
+            f"{level + ' family:':<18} {v['verdict']} ({probs[v['verdict']]:.3f})"
+            + (f"; next: {', '.join(others)}" if others else "")
+        )
     lines.append("")
     if res["warnings"]:
         lines.append("warnings:")

@@ -44,13 +44,14 @@ import difflib
 import itertools
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from . import models as mdl
-from .errors import InputError
+from ..errors import InputError
+from ..physics import models as mdl
 
 METHODS = ("hb", "time")
 INHERIT = ("both", "stiffness", "damping", "none")
@@ -63,6 +64,7 @@ class ConfigError(InputError):
 # --------------------------------------------------------------------------
 # small helpers
 # --------------------------------------------------------------------------
+
 
 def model_ids(config: Mapping) -> list[str]:
     """The study's model ids in configuration order ("all": ``models.ALL_IDS``)."""
@@ -84,8 +86,10 @@ def methods(config: Mapping) -> list[str]:
 
 
 def _allowed_ids() -> str:
-    return (f"{', '.join(mdl.SINGLE)} or STIFFNESS+DAMPING with STIFFNESS in "
-            f"{{{', '.join(mdl.STIFFNESS_IDS)}}} and DAMPING in {{{', '.join(mdl.DAMPING_IDS)}}}")
+    return (
+        f"{', '.join(mdl.SINGLE)} or STIFFNESS+DAMPING with STIFFNESS in "
+        f"{{{', '.join(mdl.STIFFNESS_IDS)}}} and DAMPING in {{{', '.join(mdl.DAMPING_IDS)}}}"
+    )
 
 
 def _suggest(word: str, choices: Sequence[str]) -> str:
@@ -101,8 +105,10 @@ def check_model_id(key: str, model_id: Any) -> str:
             return model_id
         except mdl.ModelError:
             pass
-    raise ConfigError(f"config key {key}: unknown model id {model_id!r}"
-                      f"{_suggest(model_id, mdl.ALL_IDS)}; allowed: {_allowed_ids()}")
+    raise ConfigError(
+        f"config key {key}: unknown model id {model_id!r}"
+        f"{_suggest(model_id, mdl.ALL_IDS)}; allowed: {_allowed_ids()}"
+    )
 
 
 def _definition(config: Mapping, model_id: str) -> mdl.ModelDef:
@@ -119,8 +125,10 @@ def _entry(key: str, value: Any) -> tuple[str, tuple[float, ...]]:
     if isinstance(value, Mapping):
         kind, nums = next(iter(value.items())) if len(value) == 1 else (None, None)
         if kind not in ("scale", "values"):
-            raise ConfigError(f"config key {key}: expected a list of scale factors, "
-                              f"{{scale: [...]}} or {{values: [...]}}, got {value!r}")
+            raise ConfigError(
+                f"config key {key}: expected a list of scale factors, "
+                f"{{scale: [...]}} or {{values: [...]}}, got {value!r}"
+            )
         value = nums
     else:
         kind = "scale"
@@ -143,13 +151,14 @@ def _combination_rename(config: Mapping, model_id: str) -> dict[str, str]:
     sid, did = model_id.split("+")
     sdef, ddef = mdl.SINGLE[sid], mdl.SINGLE[did]
     names = [p.name for p in _definition(config, model_id).params]
-    added = names[len(sdef.params):]
+    added = names[len(sdef.params) :]
     return dict(zip(ddef.extra, added))
 
 
 # --------------------------------------------------------------------------
 # grid
 # --------------------------------------------------------------------------
+
 
 def grid_sources(config: Mapping, model_id: str) -> dict[str, tuple[str, Any]]:
     """Parameter -> (config key it came from, raw grid entry), in definition order."""
@@ -226,6 +235,7 @@ def grid_points(config: Mapping, model_id: str) -> list[GridPoint]:
 # forces
 # --------------------------------------------------------------------------
 
+
 def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
     """Design name -> (lo, hi) multiples of p_ref for ``model_id``."""
     f = config.get("forces") or {}
@@ -256,14 +266,16 @@ def _hb_bias(config: Mapping) -> bool:
 
 def reference_force(config: Mapping, model_id: str, params: Mapping[str, float] | None = None) -> float:
     """p_ref [N]: HB phase-resonance force at the model's u_ref (``params``: None = defaults)."""
-    from . import hb
+    from ..physics import hb
 
     model = mdl.get_model(model_id, params, scaling(config))
     pr = hb.phase_resonance(model, np.array([model.u_ref]), with_bias=_hb_bias(config))
     p = float(np.asarray(pr["p_amp"])[0])
     if not (math.isfinite(p) and p > 0):
-        raise ConfigError(f"model {model_id!r}: no phase resonance at u_ref = {model.u_ref:g} m "
-                          f"(p_ref = {p!r}); choose grid values where the model has a resonance")
+        raise ConfigError(
+            f"model {model_id!r}: no phase resonance at u_ref = {model.u_ref:g} m "
+            f"(p_ref = {p!r}); choose grid values where the model has a resonance"
+        )
     return p
 
 
@@ -299,6 +311,7 @@ class Batch:
 # jobs
 # --------------------------------------------------------------------------
 
+
 def chunk_size(config: Mapping, method: str) -> int:
     cs = config.get("chunk_size", 8)
     if isinstance(cs, Mapping):
@@ -315,8 +328,12 @@ def n_chunks(config: Mapping, model_id: str, method: str) -> int:
 
 def jobs(config: Mapping) -> list[tuple[str, str, int]]:
     """(model id, method, chunk) of every simulation job, in a stable order."""
-    return [(mid, meth, c) for mid in model_ids(config) for meth in methods(config)
-            for c in range(n_chunks(config, mid, meth))]
+    return [
+        (mid, meth, c)
+        for mid in model_ids(config)
+        for meth in methods(config)
+        for c in range(n_chunks(config, mid, meth))
+    ]
 
 
 def linearity_path(model_id: str, method: str, chunk: int, root: str = "results/linearity") -> str:
@@ -333,7 +350,7 @@ def batch(config: Mapping, model_id: str, method: str, chunk: int) -> Batch:
     n = max(1, math.ceil(len(pts) / cs))
     if not 0 <= chunk < n:
         raise ConfigError(f"model {model_id!r}, method {method!r}: chunk {chunk} out of range 0..{n - 1}")
-    sel = pts[chunk * cs:(chunk + 1) * cs]
+    sel = pts[chunk * cs : (chunk + 1) * cs]
     ref = (config.get("forces") or {}).get("reference", "default")
     if ref == "default":
         p0 = reference_force(config, model_id)
@@ -366,12 +383,19 @@ def model_config(config: Mapping, model_id: str) -> dict:
     return {
         "models": [model_id],
         "scaling": dict(config.get("scaling") or {}),
-        "grid": {"combinations": "none", "default": {}, "combination_default": {},
-                 "models": {model_id: {p: {k: list(v)} for p, (k, v) in spec.items()}}},
-        "forces": {"levels": int(f.get("levels", 10)), "spacing": f.get("spacing", "log"),
-                   "reference": f.get("reference", "default"),
-                   "designs": {k: list(v) for k, v in designs(config, model_id).items()},
-                   "models": {}},
+        "grid": {
+            "combinations": "none",
+            "default": {},
+            "combination_default": {},
+            "models": {model_id: {p: {k: list(v)} for p, (k, v) in spec.items()}},
+        },
+        "forces": {
+            "levels": int(f.get("levels", 10)),
+            "spacing": f.get("spacing", "log"),
+            "reference": f.get("reference", "default"),
+            "designs": {k: list(v) for k, v in designs(config, model_id).items()},
+            "models": {},
+        },
         "sweep": dict(config.get("sweep") or {}),
         "chunk_size": {m: chunk_size(config, m) for m in METHODS},
     }
@@ -380,6 +404,7 @@ def model_config(config: Mapping, model_id: str) -> dict:
 # --------------------------------------------------------------------------
 # validation (what the JSON schema cannot express)
 # --------------------------------------------------------------------------
+
 
 def _all_param_names(config: Mapping, ids: Sequence[str]) -> list[str]:
     names: dict[str, None] = {}
@@ -399,7 +424,9 @@ def validate_study(config: Mapping) -> None:
     m = config.get("models", "all")
     if m != "all":
         if isinstance(m, str) or not isinstance(m, Sequence) or not m:
-            raise ConfigError(f"config key models: expected 'all' or a non-empty list of model ids, got {m!r}")
+            raise ConfigError(
+                f"config key models: expected 'all' or a non-empty list of model ids, got {m!r}"
+            )
         for i, mid in enumerate(m):
             check_model_id(f"models[{i}]", mid)
     ids = model_ids(config)
@@ -418,19 +445,25 @@ def validate_study(config: Mapping) -> None:
     for key, allowed_names in (("default", known), ("combination_default", known_comb)):
         for p, v in (g.get(key) or {}).items():
             if p not in allowed_names:
-                raise ConfigError(f"config key grid.{key}: unknown parameter {p!r}"
-                                  f"{_suggest(p, allowed_names)}; allowed: {', '.join(allowed_names)}")
+                raise ConfigError(
+                    f"config key grid.{key}: unknown parameter {p!r}"
+                    f"{_suggest(p, allowed_names)}; allowed: {', '.join(allowed_names)}"
+                )
             _entry(f"grid.{key}.{p}", v)
     for mid, entry in (g.get("models") or {}).items():
         check_model_id(f"grid.models.{mid}", mid)
         allowed = [p.name for p in _definition(config, mid).params]
         if not isinstance(entry, Mapping) or not entry:
-            raise ConfigError(f"config key grid.models.{mid}: expected a non-empty mapping "
-                              f"parameter -> grid values, got {entry!r}; parameters: {', '.join(allowed)}")
+            raise ConfigError(
+                f"config key grid.models.{mid}: expected a non-empty mapping "
+                f"parameter -> grid values, got {entry!r}; parameters: {', '.join(allowed)}"
+            )
         for p, v in entry.items():
             if p not in allowed:
-                raise ConfigError(f"config key grid.models.{mid}: unknown parameter {p!r}"
-                                  f"{_suggest(p, allowed)}; allowed: {', '.join(allowed)}")
+                raise ConfigError(
+                    f"config key grid.models.{mid}: unknown parameter {p!r}"
+                    f"{_suggest(p, allowed)}; allowed: {', '.join(allowed)}"
+                )
             _entry(f"grid.models.{mid}.{p}", v)
 
     defaults_cache: dict[str, dict] = {}
@@ -440,8 +473,10 @@ def validate_study(config: Mapping) -> None:
         for p, (key, v) in src.items():
             kind, _ = _entry(key, v)
             if kind == "scale" and base[p] == 0:
-                raise ConfigError(f"config key {key}: scale factors of parameter {p!r} of model "
-                                  f"{mid!r} have no effect (its default is 0); use {{values: [...]}}")
+                raise ConfigError(
+                    f"config key {key}: scale factors of parameter {p!r} of model "
+                    f"{mid!r} have no effect (its default is 0); use {{values: [...]}}"
+                )
         try:
             pts = grid_points(config, mid)
         except mdl.ModelError as e:
@@ -450,18 +485,24 @@ def validate_study(config: Mapping) -> None:
         seen: dict[str, int] = {}
         for pt in pts:
             if pt.param_id in seen:
-                raise ConfigError(f"grid of model {mid!r}: points {seen[pt.param_id]} and {pt.index} "
-                                  f"give the same parameter set {pt.params}")
+                raise ConfigError(
+                    f"grid of model {mid!r}: points {seen[pt.param_id]} and {pt.index} "
+                    f"give the same parameter set {pt.params}"
+                )
             seen[pt.param_id] = pt.index
 
     f = config.get("forces") or {}
-    names = list((f.get("designs") or {}))
+    names = list(f.get("designs") or {})
     if not names:
         raise ConfigError("config key forces.designs: at least one force design NAME: [lo, hi] is needed")
 
     def _range(key, v):
-        if (isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) != 2
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
+        if (
+            isinstance(v, (str, bytes))
+            or not isinstance(v, Sequence)
+            or len(v) != 2
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)
+        ):
             raise ConfigError(f"config key {key}: expected [lo, hi] multiples of p_ref, got {v!r}")
         lo, hi = float(v[0]), float(v[1])
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
@@ -473,8 +514,10 @@ def validate_study(config: Mapping) -> None:
         check_model_id(f"forces.models.{mid}", mid)
         for k, v in (entry or {}).items():
             if k not in names:
-                raise ConfigError(f"config key forces.models.{mid}: unknown force design {k!r}"
-                                  f"{_suggest(k, names)}; allowed: {', '.join(names)}")
+                raise ConfigError(
+                    f"config key forces.models.{mid}: unknown force design {k!r}"
+                    f"{_suggest(k, names)}; allowed: {', '.join(names)}"
+                )
             _range(f"forces.models.{mid}.{k}", v)
 
     meths = methods(config)
@@ -482,7 +525,8 @@ def validate_study(config: Mapping) -> None:
         if mth not in METHODS:
             raise ConfigError(f"config key methods: unknown method {mth!r}; allowed: {', '.join(METHODS)}")
 
-    from .sweep import SweepError, SweepSettings
+    from ..physics.sweep import SweepError, SweepSettings
+
     sw = dict(config.get("sweep") or {})
     if "band" in sw and sw["band"] is not None:
         sw["band"] = tuple(sw["band"])
@@ -502,7 +546,7 @@ def validate_study(config: Mapping) -> None:
 
 def sweep_settings(config: Mapping, threads: int | None = None):
     """``SweepSettings`` from ``config.sweep`` (threads: engine threads of the job)."""
-    from .sweep import SweepSettings
+    from ..physics.sweep import SweepSettings
 
     sw = dict(config.get("sweep") or {})
     if sw.get("band") is not None:

@@ -78,8 +78,9 @@ import functools
 import math
 import warnings
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -88,9 +89,19 @@ from . import elements as el
 from .models import Model
 
 __all__ = [
-    "describing_function", "closed_form", "mean_force", "bias", "phase_resonance",
-    "amplitudes_at_force", "amplitudes_at_forces", "amplitude_range", "backbone", "loop",
-    "length_scales", "engagement", "clear_cache",
+    "describing_function",
+    "closed_form",
+    "mean_force",
+    "bias",
+    "phase_resonance",
+    "amplitudes_at_force",
+    "amplitudes_at_forces",
+    "amplitude_range",
+    "backbone",
+    "loop",
+    "length_scales",
+    "engagement",
+    "clear_cache",
     "CYCLE_TOL",
 ]
 
@@ -100,8 +111,8 @@ __all__ = [
 
 _N_GL = 10
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_N_GL)
-_LEVELS_UNIFORM = 2   # panels [0, 1/4, 1/2, 3/4, 1] of each smooth sub-interval
-_LEVELS_GRADED = 30   # smallest panel 2^-30 of the sub-interval (arctan, smooth hysteresis)
+_LEVELS_UNIFORM = 2  # panels [0, 1/4, 1/2, 3/4, 1] of each smooth sub-interval
+_LEVELS_GRADED = 30  # smallest panel 2^-30 of the sub-interval (arctan, smooth hysteresis)
 _CHUNK_NODES = 2_000_000  # nodes evaluated per numba call (memory bound)
 
 _TWO_PI = 2.0 * math.pi
@@ -138,6 +149,7 @@ def _broadcast(*arrays):
 # --------------------------------------------------------------------------
 # static (elastic) elements: sin component and mean
 # --------------------------------------------------------------------------
+
 
 def _static_breakpoints(model: Model) -> tuple[np.ndarray, bool]:
     """Displacements [m] where a static law is not smooth / varies fastest.
@@ -176,9 +188,9 @@ def _theta_breaks(u_pts: np.ndarray, A: np.ndarray, u0: np.ndarray) -> np.ndarra
 class _Part(NamedTuple):
     """Fourier moments of one force over a cycle (arrays over rows)."""
 
-    s1: np.ndarray    # (1/pi) int f sin th [N]  -> keq contribution s1 / A
-    c1: np.ndarray    # (1/pi) int f cos th [N]  -> W ceq contribution c1 / A
-    m0: np.ndarray    # (1/2pi) int f [N]        -> mean force
+    s1: np.ndarray  # (1/pi) int f sin th [N]  -> keq contribution s1 / A
+    c1: np.ndarray  # (1/pi) int f cos th [N]  -> W ceq contribution c1 / A
+    m0: np.ndarray  # (1/2pi) int f [N]        -> mean force
     mabs: np.ndarray  # (1/2pi) int |f| [N]      -> force scale (zero tests)
 
 
@@ -226,7 +238,7 @@ def _rate_ceq(model: Model, A: np.ndarray, W: np.ndarray) -> np.ndarray:
     step = max(1, _CHUNK_NODES // _RATE_TH.size)
     idx = np.nonzero(ok)[0]
     for i in range(0, idx.size, step):
-        j = idx[i:i + step]
+        j = idx[i : i + step]
         v = V[j, None] * cos[None, :]
         f = el.rate_force_array(model.kinds, model.pars, v.ravel()).reshape(v.shape)
         out[j] = (f * (_RATE_W * cos)).sum(axis=1) / (math.pi * V[j])
@@ -237,7 +249,7 @@ def _rate_ceq(model: Model, A: np.ndarray, W: np.ndarray) -> np.ndarray:
 # hysteretic (state) element: converged loop
 # --------------------------------------------------------------------------
 
-CYCLE_TOL = 1e-10      # max change between consecutive cycles / z_scale
+CYCLE_TOL = 1e-10  # max change between consecutive cycles / z_scale
 _FIXED_POINT_TOL = 1e-14
 _STEP_TOL = 1e-13
 _PROBE = 1e-4
@@ -252,9 +264,9 @@ class _State:
 
     kind: int
     p: tuple[float, float, float, float]
-    f_ref: float     # force scale [N]: Fs or sigma0
-    k_stick: float   # initial (stick) stiffness [N/m]
-    ell: float       # relaxation length for sub-stepping [m]; 0 = exact map
+    f_ref: float  # force scale [N]: Fs or sigma0
+    k_stick: float  # initial (stick) stiffness [N/m]
+    ell: float  # relaxation length for sub-stepping [m]; 0 = exact map
 
     @property
     def exact(self) -> bool:
@@ -287,10 +299,9 @@ def _substep_fractions(octave: int) -> np.ndarray:
     smooth function of A and u0 (at octave changes it jumps by the RK4 error,
     ~1e-10 relative).
     """
-    total = 2.0 ** octave
+    total = 2.0**octave
     d_cap = (_H_CAP - _H0) / _H_GROWTH
-    k = np.arange(int(math.log1p(_H_GROWTH * min(d_cap, total) / _H0)
-                      / math.log1p(_H_GROWTH)) + 2)
+    k = np.arange(int(math.log1p(_H_GROWTH * min(d_cap, total) / _H0) / math.log1p(_H_GROWTH)) + 2)
     d = _H0 / _H_GROWTH * np.expm1(k * math.log1p(_H_GROWTH))
     d = d[d < min(d_cap, total)]
     if total > d_cap:
@@ -315,23 +326,23 @@ def _merge(s: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         order = order[::-1]
     pos = np.empty(fine.size, dtype=np.int64)
     pos[order] = np.arange(fine.size)
-    return fine[order], pos[:s.size]
+    return fine[order], pos[: s.size]
 
 
 class _Layout(NamedTuple):
     """Quadrature nodes of one cycle and the displacement samples of its path."""
 
-    th: np.ndarray       # nodes [rad] in (-pi/2, 3pi/2)
-    w: np.ndarray        # weights [rad]
+    th: np.ndarray  # nodes [rad] in (-pi/2, 3pi/2)
+    w: np.ndarray  # weights [rad]
     samples: np.ndarray  # u [m] from u0 - A over u0 + A back to u0 - A
-    pos: np.ndarray      # index of each node in samples
+    pos: np.ndarray  # index of each node in samples
 
 
 class _Cycle(NamedTuple):
     th: np.ndarray
     w: np.ndarray
-    z: np.ndarray     # element force at the nodes [N]
-    z_end: float      # state at the end of the cycle [N]
+    z: np.ndarray  # element force at the nodes [N]
+    z_end: float  # state at the end of the cycle [N]
     layout: _Layout
 
 
@@ -364,8 +375,9 @@ def _smooth_pattern(octave: int | None) -> _Layout:
         xi_all.append(xi[1:])
         pos_all.append(n - 1 + pos[1:-1])
         n += xi.size - 1
-    out = _Layout(np.concatenate(th_all), np.concatenate(w_all),
-                  np.concatenate(xi_all), np.concatenate(pos_all))
+    out = _Layout(
+        np.concatenate(th_all), np.concatenate(w_all), np.concatenate(xi_all), np.concatenate(pos_all)
+    )
     for x in out:
         x.flags.writeable = False
     return out
@@ -404,8 +416,9 @@ def _path(model: Model, st: _State, s: np.ndarray, z0: float) -> float:
     return float(el.hysteretic_path(model.kinds, model.pars, s, z0)[-1])
 
 
-def _cycle(model: Model, st: _State, A: float, u0: float, z_b: float,
-           layout: _Layout | None = None) -> _Cycle:
+def _cycle(
+    model: Model, st: _State, A: float, u0: float, z_b: float, layout: _Layout | None = None
+) -> _Cycle:
     """One cycle from the lower reversal (u0 - A, state z_b) back to it."""
     if layout is None:
         layout = _layout(model, st, A, u0, z_b)
@@ -448,7 +461,7 @@ def _steady_loop(model: Model, st: _State, A: float, u0: float) -> _Cycle:
     z0 = _path(model, st, np.array([start, u0 - A]), 0.0)
     c0 = _cycle(model, st, A, u0, z0)
     jenkins = st.exact and st.kind == el.JENKINS
-    shared = None if jenkins else c0.layout            # layout independent of z
+    shared = None if jenkins else c0.layout  # layout independent of z
     f0 = c0.z_end - z0
     z1, c1, f1 = z0, c0, f0
     if abs(f0) > _FIXED_POINT_TOL * scale:
@@ -472,9 +485,12 @@ def _steady_loop(model: Model, st: _State, A: float, u0: float) -> _Cycle:
     nxt = _cycle(model, st, A, u0, c1.z_end, c1.layout)
     change = float(np.max(np.abs(nxt.z - c1.z)))
     if not change <= CYCLE_TOL * scale:
-        warnings.warn(f"hb: hysteresis loop of {model.id} at A={A:.17g} m, u0={u0:.17g} m not converged "
-                      f"(cycle change {change:.3g} N > {CYCLE_TOL:g} * {scale:.3g} N)",
-                      RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"hb: hysteresis loop of {model.id} at A={A:.17g} m, u0={u0:.17g} m not converged "
+            f"(cycle change {change:.3g} N > {CYCLE_TOL:g} * {scale:.3g} N)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         return c1._replace(z=np.full_like(c1.z, np.nan), z_end=math.nan)
     return c1
 
@@ -503,10 +519,11 @@ def _hysteretic_part(model: Model, A: np.ndarray, u0: np.ndarray) -> _Part:
 # describing function, mean force
 # --------------------------------------------------------------------------
 
+
 class _Restoring(NamedTuple):
-    keq: np.ndarray    # [N/m] static + hysteretic sin component
-    wc: np.ndarray     # [N/m] W * ceq of the hysteretic element
-    mean: np.ndarray   # [N] cycle mean of the restoring force
+    keq: np.ndarray  # [N/m] static + hysteretic sin component
+    wc: np.ndarray  # [N/m] W * ceq of the hysteretic element
+    mean: np.ndarray  # [N] cycle mean of the restoring force
     scale: np.ndarray  # [N] cycle mean of |static| + |hysteretic|
 
 
@@ -562,6 +579,7 @@ def mean_force(model: Model, A, u0) -> np.ndarray:
 # --------------------------------------------------------------------------
 # closed forms (per element, u0 = 0)
 # --------------------------------------------------------------------------
+
 
 def engagement(r):
     """One-sided engagement fraction H(r) [-] of the spec (section 3).
@@ -623,7 +641,8 @@ def closed_form(model: Model, A, W) -> tuple[np.ndarray, np.ndarray]:
             else:
                 raise NotImplementedError(
                     f"hb.closed_form: no closed form for element {el.KIND_NAMES[int(kind)]!r} "
-                    f"(parameters {tuple(p)}) of model {model.id!r}")
+                    f"(parameters {tuple(p)}) of model {model.id!r}"
+                )
     return keq.reshape(shape), ceq.reshape(shape)
 
 
@@ -631,9 +650,18 @@ def closed_form(model: Model, A, W) -> tuple[np.ndarray, np.ndarray]:
 # vectorised bracketed root finder (Chandrupatla 1997)
 # --------------------------------------------------------------------------
 
-def _bracketed_roots(f: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                     a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray,
-                     xatol, xrtol: float, fatol=0.0, maxiter: int = 100) -> np.ndarray:
+
+def _bracketed_roots(
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    a: np.ndarray,
+    b: np.ndarray,
+    fa: np.ndarray,
+    fb: np.ndarray,
+    xatol,
+    xrtol: float,
+    fatol=0.0,
+    maxiter: int = 100,
+) -> np.ndarray:
     """Roots of f in [a, b] for many problems at once (fa fb <= 0 required).
 
     ``f(x, idx)`` evaluates problem ``idx`` at ``x``. Chandrupatla's
@@ -682,8 +710,12 @@ def _bracketed_roots(f: Callable[[np.ndarray, np.ndarray], np.ndarray],
             ph = (f1[k] - f2[k]) / (f3[k] - f2[k])
             al = (x3[k] - x1[k]) / (x2[k] - x1[k])
             iqi = ((1.0 - np.sqrt(1.0 - xi)) < ph) & (ph < np.sqrt(xi))
-            tk = np.where(iqi, f1[k] / (f1[k] - f2[k]) * f3[k] / (f3[k] - f2[k])
-                          - al * f1[k] / (f3[k] - f1[k]) * f2[k] / (f2[k] - f3[k]), 0.5)
+            tk = np.where(
+                iqi,
+                f1[k] / (f1[k] - f2[k]) * f3[k] / (f3[k] - f2[k])
+                - al * f1[k] / (f3[k] - f1[k]) * f2[k] / (f2[k] - f3[k]),
+                0.5,
+            )
         tl = 0.5 * tol[~done] / dx[~done]
         t[k] = np.clip(np.where(np.isfinite(tk), tk, 0.5), tl, 1.0 - tl)
     return out
@@ -693,10 +725,10 @@ def _bracketed_roots(f: Callable[[np.ndarray, np.ndarray], np.ndarray],
 # bias (mean offset)
 # --------------------------------------------------------------------------
 
-_ZERO_TOL = 1e-13   # |mean force| <= _ZERO_TOL * mean|force| counts as zero
+_ZERO_TOL = 1e-13  # |mean force| <= _ZERO_TOL * mean|force| counts as zero
 _BRACKET_GROWTH, _BRACKET_TRIES = 4.0, 5
 _FLAT_PROBE = 1e-3
-_BIAS_FTOL = 1e-12   # bias solved to |mean force| <= _BIAS_FTOL * mean|force|
+_BIAS_FTOL = 1e-12  # bias solved to |mean force| <= _BIAS_FTOL * mean|force|
 
 
 def bias(model: Model, A) -> np.ndarray:
@@ -704,7 +736,8 @@ def bias(model: Model, A) -> np.ndarray:
 
     Zeros for symmetric models. Otherwise ``mean_force(A, u0) = 0`` is solved
     per amplitude (vectorised Chandrupatla/Brent-type bracketed solver, to
-    |mean force| <= 1e-12 mean|force| or a bracket < 1e-13 A). Bracket: the restoring forces of the catalogue are
+    |mean force| <= 1e-12 mean|force| or a bracket < 1e-13 A). Bracket: the
+    restoring forces of the catalogue are
     non-decreasing with f(u) u >= 0 (and the converged Jenkins loop has zero
     mean, the Valanis loop mean Et u0), so the mean force is non-decreasing
     in u0, <= 0 at u0 = -A (cycle in u <= 0) and >= 0 at u0 = +A: the root
@@ -732,7 +765,7 @@ def bias(model: Model, A) -> np.ndarray:
 
 
 def _solve_bias(model: Model, a: np.ndarray, m_at_0: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    side = -np.sign(m_at_0)           # the root lies on this side of 0
+    side = -np.sign(m_at_0)  # the root lies on this side of 0
     far = side * a
     f_far = _restoring(model, a, far).mean
     for _ in range(_BRACKET_TRIES):
@@ -745,11 +778,15 @@ def _solve_bias(model: Model, a: np.ndarray, m_at_0: np.ndarray, scale: np.ndarr
     def fun(x, i):
         return _restoring(model, a[i], x).mean
 
-    root = _bracketed_roots(fun, far, np.zeros_like(a), f_far, m_at_0,
-                            xatol=1e-13 * a, xrtol=0.0, fatol=_BIAS_FTOL * scale)
+    root = _bracketed_roots(
+        fun, far, np.zeros_like(a), f_far, m_at_0, xatol=1e-13 * a, xrtol=0.0, fatol=_BIAS_FTOL * scale
+    )
     if np.any(np.isnan(root)):
-        warnings.warn(f"hb.bias: no mean-force root for {model.id} at "
-                      f"{int(np.isnan(root).sum())} amplitude(s)", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"hb.bias: no mean-force root for {model.id} at {int(np.isnan(root).sum())} amplitude(s)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
     return _closest_zero(model, a, root)
 
 
@@ -765,8 +802,7 @@ def _closest_zero(model: Model, a: np.ndarray, root: np.ndarray) -> np.ndarray:
             return root
     probe = np.nan_to_num(root) * (1.0 - _FLAT_PROBE)
     r = _restoring(model, a, probe)
-    flat = np.nonzero(np.isfinite(root) & (root != 0)
-                      & (np.abs(r.mean) <= _ZERO_TOL * r.scale))[0]
+    flat = np.nonzero(np.isfinite(root) & (root != 0) & (np.abs(r.mean) <= _ZERO_TOL * r.scale))[0]
     if flat.size == 0:
         return root
     lo, hi = probe[flat], np.zeros(flat.size)  # lo: zero mean, hi = 0: not zero
@@ -787,6 +823,7 @@ def _closest_zero(model: Model, a: np.ndarray, root: np.ndarray) -> np.ndarray:
 # phase resonance
 # --------------------------------------------------------------------------
 
+
 def phase_resonance(model: Model, A, with_bias: bool = False) -> dict:
     """HB backbone at amplitudes A [m] (spec section 3, eqs. 5, 6, 8).
 
@@ -803,9 +840,16 @@ def phase_resonance(model: Model, A, with_bias: bool = False) -> dict:
     wr = _resonance_w(model, r.keq)
     with np.errstate(invalid="ignore", divide="ignore"):
         ceq = _rate_ceq(model, a, wr) + r.wc / wr
-        out = {"A": a, "u0": u0, "keq": r.keq, "ceq": ceq, "W_r": wr,
-               "f_res": wr / _TWO_PI, "zeta_eq": ceq / (2.0 * wr * model.m),
-               "p_amp": wr * ceq * a}
+        out = {
+            "A": a,
+            "u0": u0,
+            "keq": r.keq,
+            "ceq": ceq,
+            "W_r": wr,
+            "f_res": wr / _TWO_PI,
+            "zeta_eq": ceq / (2.0 * wr * model.m),
+            "p_amp": wr * ceq * a,
+        }
     return {k: np.array(v).reshape(A.shape) for k, v in out.items()}
 
 
@@ -814,9 +858,9 @@ def phase_resonance(model: Model, A, with_bias: bool = False) -> dict:
 # --------------------------------------------------------------------------
 
 _RANGE_BELOW, _RANGE_ABOVE = 1e-6, 1e3
-_DEFAULT_SCALE = 0.01       # [m] for models without a length scale (linear, bilinear)
-_PTS_PER_DECADE = 40         # static and rate elements only (cheap)
-_PTS_PER_DECADE_STATE = 24   # models with a hysteretic element (a loop per point)
+_DEFAULT_SCALE = 0.01  # [m] for models without a length scale (linear, bilinear)
+_PTS_PER_DECADE = 40  # static and rate elements only (cheap)
+_PTS_PER_DECADE_STATE = 24  # models with a hysteretic element (a loop per point)
 _CACHE_SIZE = 128
 _SCAN_CACHE: OrderedDict = OrderedDict()
 
@@ -935,11 +979,13 @@ def _extrema(model: Model, curve: dict, with_bias: bool) -> np.ndarray:
     i = np.nonzero(np.isfinite(d[:-1]) & np.isfinite(d[1:]) & (d[:-1] * d[1:] < 0))[0] + 1
     out = []
     for j in i:
-        sgn = -1.0 if d[j - 1] > 0 else 1.0   # maximise a maximum
-        res = minimize_scalar(lambda x: sgn * float(_p_amp(model, np.array([math.exp(x)]),
-                                                           with_bias)[0]),
-                              bounds=(math.log(grid[j - 1]), math.log(grid[j + 1])),
-                              method="bounded", options={"xatol": 1e-11})
+        sgn = -1.0 if d[j - 1] > 0 else 1.0  # maximise a maximum
+        res = minimize_scalar(
+            lambda x: sgn * float(_p_amp(model, np.array([math.exp(x)]), with_bias)[0]),
+            bounds=(math.log(grid[j - 1]), math.log(grid[j + 1])),
+            method="bounded",
+            options={"xatol": 1e-11},
+        )
         out.append(math.exp(res.x))
     return np.array(out)
 
@@ -983,8 +1029,9 @@ def amplitudes_at_forces(model: Model, forces, with_bias: bool = False) -> list[
         def fun(x, i):
             return _p_amp(model, x, with_bias) - target[i]
 
-        roots = _bracketed_roots(fun, grid[gi], grid[gi + 1], left[fi, gi], right[fi, gi],
-                                 xatol=0.0, xrtol=1e-12)
+        roots = _bracketed_roots(
+            fun, grid[gi], grid[gi + 1], left[fi, gi], right[fi, gi], xatol=0.0, xrtol=1e-12
+        )
         for f, r in zip(fi, roots):
             if np.isfinite(r):
                 out[f].append(float(r))

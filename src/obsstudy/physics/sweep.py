@@ -57,9 +57,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..errors import InputError
 from . import elements as el
 from . import hb
-from .errors import InputError
 from .models import Model
 
 
@@ -107,8 +107,18 @@ class SweepSettings:
     threads: int | None = None
 
     def __post_init__(self):
-        positive = ("points_per_cycle", "lag", "lag_rel", "margin_bandwidths", "settle_tau", "max_cycles",
-                    "zeta_floor", "jump_u_tol", "jump_f_tol", "u_limit_factor")
+        positive = (
+            "points_per_cycle",
+            "lag",
+            "lag_rel",
+            "margin_bandwidths",
+            "settle_tau",
+            "max_cycles",
+            "zeta_floor",
+            "jump_u_tol",
+            "jump_f_tol",
+            "u_limit_factor",
+        )
         for name in positive:
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
@@ -118,19 +128,21 @@ class SweepSettings:
         if not (0 <= self.margin_min < 1):
             raise SweepError(f"sweep setting 'margin_min' must be in [0, 1), got {self.margin_min!r}")
         if self.points_per_cycle < 8:
-            raise SweepError("sweep setting 'points_per_cycle' must be >= 8 "
-                             f"(RK4 accuracy), got {self.points_per_cycle!r}")
+            raise SweepError(
+                f"sweep setting 'points_per_cycle' must be >= 8 (RK4 accuracy), got {self.points_per_cycle!r}"
+            )
         if self.band is not None:
             lo, hi = self.band
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-                raise SweepError(f"sweep setting 'band' must be F_LO F_HI with 0 < F_LO < F_HI [Hz], "
-                                 f"got {self.band!r}")
+                raise SweepError(
+                    f"sweep setting 'band' must be F_LO F_HI with 0 < F_LO < F_HI [Hz], got {self.band!r}"
+                )
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise SweepError(f"sweep setting 'duration' must be > 0 [s], got {self.duration!r}")
         if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
             raise SweepError(f"sweep setting 'threads' must be a positive integer, got {self.threads!r}")
 
-    def with_(self, **kw) -> "SweepSettings":
+    def with_(self, **kw) -> SweepSettings:
         return replace(self, **kw)
 
 
@@ -245,13 +257,30 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         f_small = float(bb["f_res"][ok][0]) if ok.any() else 1.0
         zeta_small = float(bb["zeta_eq"][ok][0]) if ok.any() else s.zeta_floor
 
-    out = {k: np.full(n, np.nan) for k in ("f_lo", "f_hi", "f_peak", "zeta", "sigma", "A_top",
-                                           "rate", "duration", "dt", "t_settle", "u_limit",
-                                           "margin")}
+    out = {
+        k: np.full(n, np.nan)
+        for k in (
+            "f_lo",
+            "f_hi",
+            "f_peak",
+            "zeta",
+            "sigma",
+            "A_top",
+            "rate",
+            "duration",
+            "dt",
+            "t_settle",
+            "u_limit",
+            "margin",
+        )
+    }
     sigma_visc = model.c / (2 * model.m)
     for i in range(n):
-        up = [a for a, ok in zip(roots[i], rising_branch(model, np.asarray(roots[i]), s.hb_bias))
-              if ok] if roots[i] else []
+        up = (
+            [a for a, ok in zip(roots[i], rising_branch(model, np.asarray(roots[i]), s.hb_bias)) if ok]
+            if roots[i]
+            else []
+        )
         if up:
             a_top = max(up)
             top = hb.phase_resonance(model, np.array([a_top]), with_bias=s.hb_bias)
@@ -302,8 +331,7 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         out["margin"][i] = max(min(margin, lo - band_lo, band_hi - hi), 0.0)
 
     # equivalent linear system at small amplitude for the initial state
-    keq0, ceq0 = hb.describing_function(model, np.array([a_lo]),
-                                        W=2 * math.pi * np.array([f_small]))
+    keq0, ceq0 = hb.describing_function(model, np.array([a_lo]), W=2 * math.pi * np.array([f_small]))
     init = {}
     for sweep, f0 in (("up", out["f_lo"]), ("down", out["f_hi"])):
         if k0 > 0:

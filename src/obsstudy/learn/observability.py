@@ -30,28 +30,31 @@ possible').
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import pandas as pd
 
+from ..io import atomic_path
 from .classify import families, label_order
 from .features import CURVE_KEYS, select_levels
-from .io import atomic_path
 
 DEFAULT_CFG = {
-    "recall_lower": 0.5,     # Wilson lower bound of recall must reach this
-    "precision": 0.5,        # share of predictions of the id that are right
-    "detectability": 0.9,    # share of a nonlinear model's curves not called linear
-    "confidence": 0.95,      # of the Wilson interval
-    "noise": None,           # reference noise: None = lowest present, 'all' = pooled, or a value
-    "n_levels": None,        # reference n_levels: None = largest present, 'all', or a value
-    "design": "all",         # reference design: 'all' = pooled, or a design name
+    "recall_lower": 0.5,  # Wilson lower bound of recall must reach this
+    "precision": 0.5,  # share of predictions of the id that are right
+    "detectability": 0.9,  # share of a nonlinear model's curves not called linear
+    "confidence": 0.95,  # of the Wilson interval
+    "noise": None,  # reference noise: None = lowest present, 'all' = pooled, or a value
+    "n_levels": None,  # reference n_levels: None = largest present, 'all', or a value
+    "design": "all",  # reference design: 'all' = pooled, or a design name
 }
 
-_LEVEL_COLS = {"model": ("true", "pred"), "stiffness": ("stiffness", "pred_stiffness"),
-               "damping": ("damping", "pred_damping")}
+_LEVEL_COLS = {
+    "model": ("true", "pred"),
+    "stiffness": ("stiffness", "pred_stiffness"),
+    "damping": ("damping", "pred_damping"),
+}
 
 
 def _cfg(cfg: Mapping | None) -> dict:
@@ -64,6 +67,7 @@ def _cfg(cfg: Mapping | None) -> dict:
 
 def _z(confidence: float) -> float:
     from scipy.stats import norm
+
     return float(norm.ppf(0.5 + confidence / 2))
 
 
@@ -78,7 +82,7 @@ def wilson(k, n, confidence: float = 0.95):
         centre = (p + z * z / (2 * n)) / den
         half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
         lo, hi = centre - half, centre + half
-    lo = np.where(k <= 0, 0.0, lo)      # exact ends (no rounding at k = 0 or k = n)
+    lo = np.where(k <= 0, 0.0, lo)  # exact ends (no rounding at k = 0 or k = n)
     hi = np.where(k >= n, 1.0, hi)
     lo = np.where(n > 0, np.clip(lo, 0, 1), np.nan)
     hi = np.where(n > 0, np.clip(hi, 0, 1), np.nan)
@@ -100,7 +104,7 @@ def reference_condition(predictions_df: pd.DataFrame, cfg_verdict: Mapping | Non
         else:
             out[key] = v
         if hasattr(out[key], "item"):
-            out[key] = out[key].item()      # plain Python scalar (logs, JSON, CSV)
+            out[key] = out[key].item()  # plain Python scalar (logs, JSON, CSV)
     out["design"] = c["design"] if "design" in predictions_df else "all"
     return out
 
@@ -113,8 +117,11 @@ def _filter(pred: pd.DataFrame, cond: Mapping) -> pd.DataFrame:
         if key == "noise":
             m &= np.isclose(pred[key].to_numpy(float), float(v), rtol=0, atol=1e-12)
         else:
-            m &= (pred[key].astype(type(v)) == v).to_numpy() if not isinstance(v, str) \
+            m &= (
+                (pred[key].astype(type(v)) == v).to_numpy()
+                if not isinstance(v, str)
                 else (pred[key].astype(str) == v).to_numpy()
+            )
     return pred[m]
 
 
@@ -140,24 +147,40 @@ def model_stats(pred: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
             else:
                 cw, cs = "", 0.0
             dd = d[sel]
-            rows.append({
-                "method": method, "model": m,
-                "stiffness": dd["stiffness"].iloc[0] if "stiffness" in dd else "",
-                "damping": dd["damping"].iloc[0] if "damping" in dd else "",
-                "n_curves": n,
-                "n_param_sets": int(dd["param_id"].nunique()) if "param_id" in dd else n,
-                "detectability": float(np.mean(pm != "linear")),
-                "recall": k / n, "recall_lo": lo, "recall_hi": hi,
-                "precision": (float(np.sum(predl[predl == m] == true[predl == m])) / npred
-                              if npred else np.nan),
-                "recall_stiffness": float(np.mean(dd["pred_stiffness"].astype(str).to_numpy()
-                                                  == dd["stiffness"].astype(str).to_numpy()))
-                if "pred_stiffness" in dd and "stiffness" in dd else np.nan,
-                "recall_damping": float(np.mean(dd["pred_damping"].astype(str).to_numpy()
-                                                == dd["damping"].astype(str).to_numpy()))
-                if "pred_damping" in dd and "damping" in dd else np.nan,
-                "confused_with": cw, "confused_share": cs,
-            })
+            rows.append(
+                {
+                    "method": method,
+                    "model": m,
+                    "stiffness": dd["stiffness"].iloc[0] if "stiffness" in dd else "",
+                    "damping": dd["damping"].iloc[0] if "damping" in dd else "",
+                    "n_curves": n,
+                    "n_param_sets": int(dd["param_id"].nunique()) if "param_id" in dd else n,
+                    "detectability": float(np.mean(pm != "linear")),
+                    "recall": k / n,
+                    "recall_lo": lo,
+                    "recall_hi": hi,
+                    "precision": (
+                        float(np.sum(predl[predl == m] == true[predl == m])) / npred if npred else np.nan
+                    ),
+                    "recall_stiffness": float(
+                        np.mean(
+                            dd["pred_stiffness"].astype(str).to_numpy()
+                            == dd["stiffness"].astype(str).to_numpy()
+                        )
+                    )
+                    if "pred_stiffness" in dd and "stiffness" in dd
+                    else np.nan,
+                    "recall_damping": float(
+                        np.mean(
+                            dd["pred_damping"].astype(str).to_numpy() == dd["damping"].astype(str).to_numpy()
+                        )
+                    )
+                    if "pred_damping" in dd and "damping" in dd
+                    else np.nan,
+                    "confused_with": cw,
+                    "confused_share": cs,
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -192,15 +215,20 @@ def read_paper(paper_csv) -> pd.DataFrame:
 
 #: simulation flags (linearity ``status``), most severe first: the order that
 #: breaks ties when several flags made a curve's points unusable
-FLAG_ORDER = ("diverged", "non_finite", "no_hb_solution", "band_edge", "no_motion",
-              "falling_branch")
+FLAG_ORDER = ("diverged", "non_finite", "no_hb_solution", "band_edge", "no_motion", "falling_branch")
 #: cause of a point with a row of status 'ok' but a non-finite or non-positive value
 BAD_VALUE_FLAG = "non_finite"
 #: cause of a level of a curve that has no row at all
 MISSING_FLAG = "missing"
 #: columns added to the observability table (see :func:`exclusion_table`)
-EXCLUSION_COLUMNS = ("n_excluded", "excluded_reasons", "n_excluded_all",
-                     "excluded_reasons_all", "n_flagged_points", "flagged_points")
+EXCLUSION_COLUMNS = (
+    "n_excluded",
+    "excluded_reasons",
+    "n_excluded_all",
+    "excluded_reasons_all",
+    "n_flagged_points",
+    "flagged_points",
+)
 
 
 def _flag_rank(flag: str) -> int:
@@ -233,14 +261,26 @@ def point_flags(linearity_df: pd.DataFrame) -> pd.DataFrame:
     ``'missing'``. Returns columns ``CURVE_KEYS``, ``level`` (int), ``flag``
     and ``L`` (levels of the curve); key columns as str.
     """
-    need = {"model", "stiffness", "damping", "param_id", "method", "sweep", "level", "status",
-            "p_amp", "u_amp", "f_res"}
+    need = {
+        "model",
+        "stiffness",
+        "damping",
+        "param_id",
+        "method",
+        "sweep",
+        "level",
+        "status",
+        "p_amp",
+        "u_amp",
+        "f_res",
+    }
     missing = sorted(need - set(linearity_df))
     if missing:
         raise KeyError(f"linearity table lacks columns {missing}")
     df = linearity_df
     if "design" not in df:
         from .features import DEFAULT_DESIGN
+
         df = df.assign(design=DEFAULT_DESIGN)
     keys = list(CURVE_KEYS)
     d = _str_keys(df[keys + ["level", "status", "p_amp", "u_amp", "f_res"]], keys)
@@ -258,8 +298,11 @@ def point_flags(linearity_df: pd.DataFrame) -> pd.DataFrame:
     L = d.groupby(keys, sort=False)["level"].transform("max") + 1
     d["L"] = L.astype(np.int64)
     # per point: usable if any row is; else the most severe flag
-    d = d.sort_values(keys + ["level", "_usable", "_rank"], ascending=[True] * (len(keys) + 1)
-                      + [False, True], kind="mergesort")
+    d = d.sort_values(
+        keys + ["level", "_usable", "_rank"],
+        ascending=[True] * (len(keys) + 1) + [False, True],
+        kind="mergesort",
+    )
     first = d.drop_duplicates(keys + ["level"], keep="first")
     bad = first[~first["_usable"]][keys + ["level", "flag", "L"]]
     # levels without any row
@@ -272,15 +315,17 @@ def point_flags(linearity_df: pd.DataFrame) -> pd.DataFrame:
             for lv in range(int(row["L"])):
                 if tuple(key) + (lv,) not in present:
                     extra.append(dict(zip(keys, key), level=lv, flag=MISSING_FLAG, L=int(row["L"])))
-    out = pd.concat([bad, pd.DataFrame(extra, columns=keys + ["level", "flag", "L"])],
-                    ignore_index=True) if extra else bad.reset_index(drop=True)
+    out = (
+        pd.concat([bad, pd.DataFrame(extra, columns=keys + ["level", "flag", "L"])], ignore_index=True)
+        if extra
+        else bad.reset_index(drop=True)
+    )
     out["level"] = out["level"].astype(np.int64)
     out["L"] = out["L"].astype(np.int64)
     return out
 
 
-def exclusion_causes(features_df: pd.DataFrame,
-                     linearity_df: pd.DataFrame | None = None) -> pd.DataFrame:
+def exclusion_causes(features_df: pd.DataFrame, linearity_df: pd.DataFrame | None = None) -> pd.DataFrame:
     """The excluded feature rows (``exclude_reason`` != '') with the ``cause`` of each.
 
     ``cause``: for ``exclude_reason == 'too_few_valid_levels'`` the most
@@ -300,20 +345,22 @@ def exclusion_causes(features_df: pd.DataFrame,
     keys = list(CURVE_KEYS)
     if "design" not in ex:
         from .features import DEFAULT_DESIGN
+
         ex = ex.assign(design=DEFAULT_DESIGN)
     flags = point_flags(linearity_df)
     if flags.empty:
         return ex
     ex["_row"] = np.arange(len(ex))
-    few = _str_keys(ex[ex["exclude_reason"] == "too_few_valid_levels"][keys + ["n_levels", "_row"]],
-                    keys)
+    few = _str_keys(ex[ex["exclude_reason"] == "too_few_valid_levels"][keys + ["n_levels", "_row"]], keys)
     Ls = flags.drop_duplicates(keys)[keys + ["L"]]
     few = few.merge(Ls, on=keys, how="inner")
     if few.empty:
         return ex.drop(columns="_row")
     # selected levels of each (L, n_levels), exploded
-    sel = {(L, n): select_levels(int(L), int(n)) if 0 < int(n) <= int(L) else np.zeros(0, np.int64)
-           for L, n in set(zip(few["L"], few["n_levels"]))}
+    sel = {
+        (L, n): select_levels(int(L), int(n)) if 0 < int(n) <= int(L) else np.zeros(0, np.int64)
+        for L, n in set(zip(few["L"], few["n_levels"]))
+    }
     few["level"] = [sel[(L, n)].tolist() for L, n in zip(few["L"], few["n_levels"])]
     pts = few.explode("level").dropna(subset=["level"])
     pts["level"] = pts["level"].astype(np.int64)
@@ -322,8 +369,9 @@ def exclusion_causes(features_df: pd.DataFrame,
         return ex.drop(columns="_row")
     pts["_rank"] = [_flag_rank(f) for f in pts["flag"]]
     cnt = pts.groupby(["_row", "flag"], sort=False).agg(n=("level", "size"), r=("_rank", "first"))
-    cnt = cnt.reset_index().sort_values(["_row", "n", "r", "flag"],
-                                        ascending=[True, False, True, True], kind="mergesort")
+    cnt = cnt.reset_index().sort_values(
+        ["_row", "n", "r", "flag"], ascending=[True, False, True, True], kind="mergesort"
+    )
     top = cnt.drop_duplicates("_row").set_index("_row")["flag"]
     cause = ex["cause"].to_numpy(dtype=object)
     cause[top.index.to_numpy(np.int64)] = top.to_numpy(dtype=object)
@@ -331,8 +379,9 @@ def exclusion_causes(features_df: pd.DataFrame,
     return ex.drop(columns="_row")
 
 
-def exclusion_table(features_df: pd.DataFrame, linearity_df: pd.DataFrame | None = None,
-                    cond: Mapping | None = None) -> pd.DataFrame:
+def exclusion_table(
+    features_df: pd.DataFrame, linearity_df: pd.DataFrame | None = None, cond: Mapping | None = None
+) -> pd.DataFrame:
     """Curves excluded from classification, per (method, model).
 
     Columns (``EXCLUSION_COLUMNS``):
@@ -379,8 +428,7 @@ def exclusion_table(features_df: pd.DataFrame, linearity_df: pd.DataFrame | None
     return out[keys + list(EXCLUSION_COLUMNS)]
 
 
-def _excluded_only_rows(st: pd.DataFrame, features_df: pd.DataFrame,
-                        cond: Mapping) -> pd.DataFrame:
+def _excluded_only_rows(st: pd.DataFrame, features_df: pd.DataFrame, cond: Mapping) -> pd.DataFrame:
     """Rows for (method, model) pairs with feature rows at ``cond`` but no prediction."""
     sub = _filter(features_df, cond)
     pairs = sub[["method", "model"]].astype(str).drop_duplicates()
@@ -391,30 +439,48 @@ def _excluded_only_rows(st: pd.DataFrame, features_df: pd.DataFrame,
             continue
         d = sub[(sub["method"].astype(str) == method) & (sub["model"].astype(str) == model)]
         s, dmp = families(model)
-        rows.append({"method": method, "model": model,
-                     "stiffness": str(d["stiffness"].iloc[0]) if "stiffness" in d else s,
-                     "damping": str(d["damping"].iloc[0]) if "damping" in d else dmp,
-                     "n_curves": 0,
-                     "n_param_sets": int(d["param_id"].nunique()) if "param_id" in d else 0,
-                     "detectability": np.nan, "recall": np.nan, "recall_lo": np.nan,
-                     "recall_hi": np.nan, "precision": np.nan, "recall_stiffness": np.nan,
-                     "recall_damping": np.nan, "confused_with": "", "confused_share": np.nan})
+        rows.append(
+            {
+                "method": method,
+                "model": model,
+                "stiffness": str(d["stiffness"].iloc[0]) if "stiffness" in d else s,
+                "damping": str(d["damping"].iloc[0]) if "damping" in d else dmp,
+                "n_curves": 0,
+                "n_param_sets": int(d["param_id"].nunique()) if "param_id" in d else 0,
+                "detectability": np.nan,
+                "recall": np.nan,
+                "recall_lo": np.nan,
+                "recall_hi": np.nan,
+                "precision": np.nan,
+                "recall_stiffness": np.nan,
+                "recall_damping": np.nan,
+                "confused_with": "",
+                "confused_share": np.nan,
+            }
+        )
     return pd.DataFrame(rows)
 
 
 def _sort_table(st: pd.DataFrame) -> pd.DataFrame:
     """Rows by method, then models in family order (``classify.label_order``)."""
     parts = []
-    for method, d in st.groupby("method", sort=True):
+    for _method, d in st.groupby("method", sort=True):
         order = {m: i for i, m in enumerate(label_order(d["model"].astype(str).unique()))}
-        parts.append(d.assign(_o=d["model"].astype(str).map(order)).sort_values("_o", kind="mergesort")
-                     .drop(columns="_o"))
+        parts.append(
+            d.assign(_o=d["model"].astype(str).map(order))
+            .sort_values("_o", kind="mergesort")
+            .drop(columns="_o")
+        )
     return pd.concat(parts, ignore_index=True) if parts else st
 
 
-def build_table(predictions_df: pd.DataFrame, paper_csv=None,
-                cfg_verdict: Mapping | None = None, features_df: pd.DataFrame | None = None,
-                linearity_df: pd.DataFrame | None = None) -> pd.DataFrame:
+def build_table(
+    predictions_df: pd.DataFrame,
+    paper_csv=None,
+    cfg_verdict: Mapping | None = None,
+    features_df: pd.DataFrame | None = None,
+    linearity_df: pd.DataFrame | None = None,
+) -> pd.DataFrame:
     """One row per (method, model id) at the reference condition.
 
     Columns: method, model, stiffness, damping, noise, n_levels, design (the
@@ -464,8 +530,8 @@ def build_table(predictions_df: pd.DataFrame, paper_csv=None,
             per.append(s2[["method", "model", "design", "v"]])
         per = pd.concat(per)
         txt = per.groupby(["method", "model"]).apply(
-            lambda g: "; ".join(f"{a}: {b}" for a, b in zip(g["design"], g["v"])),
-            include_groups=False)
+            lambda g: "; ".join(f"{a}: {b}" for a, b in zip(g["design"], g["v"])), include_groups=False
+        )
         st["verdict_by_design"] = [txt.get((a, b), "") for a, b in zip(st["method"], st["model"])]
     st["noise"] = cond["noise"]
     st["n_levels"] = cond["n_levels"]
@@ -488,20 +554,43 @@ def build_table(predictions_df: pd.DataFrame, paper_csv=None,
         st["paper_verdict"] = np.nan
         st["paper_note"] = np.nan
     st["paper_verdict"] = st["paper_verdict"].replace("", np.nan)
-    agree = pd.array([pd.NA if pd.isna(p) else (v == p)
-                      for v, p in zip(st["verdict"], st["paper_verdict"])], dtype="boolean")
+    agree = pd.array(
+        [pd.NA if pd.isna(p) else (v == p) for v, p in zip(st["verdict"], st["paper_verdict"])],
+        dtype="boolean",
+    )
     st["agreement"] = agree
-    cols = ["method", "model", "stiffness", "damping", "noise", "n_levels", "design",
-            "n_curves", "n_param_sets", *EXCLUSION_COLUMNS,
-            "detectability", "recall", "recall_lo", "recall_hi",
-            "precision", "recall_stiffness", "recall_damping", "confused_with",
-            "confused_share", "verdict", "verdict_by_design", "paper_verdict", "paper_note",
-            "agreement"]
+    cols = [
+        "method",
+        "model",
+        "stiffness",
+        "damping",
+        "noise",
+        "n_levels",
+        "design",
+        "n_curves",
+        "n_param_sets",
+        *EXCLUSION_COLUMNS,
+        "detectability",
+        "recall",
+        "recall_lo",
+        "recall_hi",
+        "precision",
+        "recall_stiffness",
+        "recall_damping",
+        "confused_with",
+        "confused_share",
+        "verdict",
+        "verdict_by_design",
+        "paper_verdict",
+        "paper_note",
+        "agreement",
+    ]
     return st[cols].reset_index(drop=True)
 
 
-def trend_table(predictions_df: pd.DataFrame, cfg_verdict: Mapping | None = None,
-                by: str = "noise") -> pd.DataFrame:
+def trend_table(
+    predictions_df: pd.DataFrame, cfg_verdict: Mapping | None = None, by: str = "noise"
+) -> pd.DataFrame:
     """Recall, detectability and verdict per (method, model, value of ``by``).
 
     ``by`` in {'noise', 'n_levels', 'design'}; the other conditions are held
@@ -522,13 +611,26 @@ def trend_table(predictions_df: pd.DataFrame, cfg_verdict: Mapping | None = None
     if not out:
         return pd.DataFrame()
     t = pd.concat(out, ignore_index=True)
-    cols = ["method", "model", by, "n_curves", "detectability", "recall", "recall_lo",
-            "recall_hi", "precision", "recall_stiffness", "recall_damping", "verdict"]
+    cols = [
+        "method",
+        "model",
+        by,
+        "n_curves",
+        "detectability",
+        "recall",
+        "recall_lo",
+        "recall_hi",
+        "precision",
+        "recall_stiffness",
+        "recall_damping",
+        "verdict",
+    ]
     return t[cols]
 
 
-def confusion(predictions_df: pd.DataFrame, level: str = "model",
-              method: str | None = None, noise: float | None = None) -> pd.DataFrame:
+def confusion(
+    predictions_df: pd.DataFrame, level: str = "model", method: str | None = None, noise: float | None = None
+) -> pd.DataFrame:
     """Row-normalised confusion matrix (index: true, columns: predicted).
 
     ``level``: 'model' (full id), 'stiffness' or 'damping' (family of the
@@ -559,6 +661,7 @@ def confusion(predictions_df: pd.DataFrame, level: str = "model",
 # writers
 # --------------------------------------------------------------------------
 
+
 def _atomic_text(path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` via a temporary file and ``os.replace``."""
     with atomic_path(path) as tmp:
@@ -581,22 +684,37 @@ def _exclusion_section(df: pd.DataFrame) -> list[str]:
     """Markdown lines: per method and model, the curves never classified and the flags."""
     if "n_excluded_all" not in df or df["n_excluded_all"].isna().all():
         return []
-    lines = ["## Curves excluded from classification", "",
-             "Feature rows (curve x noise x number of levels x replicate) with too few valid "
-             "force levels get no prediction; the cause is the simulation flag of most of "
-             "their unusable levels. Flagged points: simulation points (curve x force level) "
-             "without a usable result, over all curves of the model.", ""]
+    lines = [
+        "## Curves excluded from classification",
+        "",
+        "Feature rows (curve x noise x number of levels x replicate) with too few valid "
+        "force levels get no prediction; the cause is the simulation flag of most of "
+        "their unusable levels. Flagged points: simulation points (curve x force level) "
+        "without a usable result, over all curves of the model.",
+        "",
+    ]
     d = df[(df["n_excluded_all"].fillna(0) > 0) | (df["n_flagged_points"].fillna(0) > 0)]
     if d.empty:
         return lines + ["None: every curve was classified and every simulation point is usable.", ""]
-    header = ["method", "model", "classified at reference", "excluded at reference",
-              "excluded (all conditions)", "flagged points"]
-    rows = [[r["method"], r["model"], r["n_curves"], _excluded_cell(r),
-             f"{int(r['n_excluded_all'])} ({r['excluded_reasons_all']})" if r["n_excluded_all"]
-             else "0",
-             f"{int(r['n_flagged_points'])} ({r['flagged_points']})" if r["n_flagged_points"]
-             else "0"]
-            for _, r in d.iterrows()]
+    header = [
+        "method",
+        "model",
+        "classified at reference",
+        "excluded at reference",
+        "excluded (all conditions)",
+        "flagged points",
+    ]
+    rows = [
+        [
+            r["method"],
+            r["model"],
+            r["n_curves"],
+            _excluded_cell(r),
+            f"{int(r['n_excluded_all'])} ({r['excluded_reasons_all']})" if r["n_excluded_all"] else "0",
+            f"{int(r['n_flagged_points'])} ({r['flagged_points']})" if r["n_flagged_points"] else "0",
+        ]
+        for _, r in d.iterrows()
+    ]
     return lines + [_md_table(header, rows), ""]
 
 
@@ -611,26 +729,57 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
     lines = ["# Observability of nonlinearities in linearity plots", ""]
     if len(df):
         r0 = df.iloc[0]
-        lines += [f"Reference condition: noise = {r0['noise']}, n_levels = {r0['n_levels']}, "
-                  f"design = {r0['design']}. Verdict rule: see docs/analysis.md.", ""]
+        lines += [
+            f"Reference condition: noise = {r0['noise']}, n_levels = {r0['n_levels']}, "
+            f"design = {r0['design']}. Verdict rule: see docs/analysis.md.",
+            "",
+        ]
     for method, d in df.groupby("method", sort=True):
         agree = d["agreement"].dropna()
-        lines += [f"## method: {method}", "",
-                  f"Agreement with the paper: {int(agree.sum())} of {len(agree)} rows "
-                  "that Table 2 covers.", ""]
-        header = ["model", "curves", "excluded", "detectability", "recall [95 % CI]",
-                  "precision", "most confused with", "measured", "by design", "paper", "agree"]
+        lines += [
+            f"## method: {method}",
+            "",
+            f"Agreement with the paper: {int(agree.sum())} of {len(agree)} rows that Table 2 covers.",
+            "",
+        ]
+        header = [
+            "model",
+            "curves",
+            "excluded",
+            "detectability",
+            "recall [95 % CI]",
+            "precision",
+            "most confused with",
+            "measured",
+            "by design",
+            "paper",
+            "agree",
+        ]
         rows = []
         for _, r in d.iterrows():
             ag = "" if pd.isna(r["agreement"]) else ("yes" if r["agreement"] else "**no**")
             det = _pct(r["detectability"]) + (" (false alarm)" if r["model"] == "linear" else "")
             cw = f"{r['confused_with']} ({_pct(r['confused_share'])})" if r["confused_with"] else ""
             paper = "" if pd.isna(r["paper_verdict"]) else r["paper_verdict"]
-            rows.append([r["model"], r["n_curves"], _excluded_cell(r), det,
-                         (f"{_pct(r['recall'])} [{_pct(r['recall_lo'])}, {_pct(r['recall_hi'])}]"
-                          if r["n_curves"] else "(no curve classified)"),
-                         _pct(r["precision"]), cw, r["verdict"], r["verdict_by_design"],
-                         paper, ag])
+            rows.append(
+                [
+                    r["model"],
+                    r["n_curves"],
+                    _excluded_cell(r),
+                    det,
+                    (
+                        f"{_pct(r['recall'])} [{_pct(r['recall_lo'])}, {_pct(r['recall_hi'])}]"
+                        if r["n_curves"]
+                        else "(no curve classified)"
+                    ),
+                    _pct(r["precision"]),
+                    cw,
+                    r["verdict"],
+                    r["verdict_by_design"],
+                    paper,
+                    ag,
+                ]
+            )
         lines += [_md_table(header, rows), ""]
     lines += _exclusion_section(df)
     for by, t in (trends or {}).items():
@@ -646,8 +795,9 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
     return "\n".join(lines)
 
 
-def write_table(df: pd.DataFrame, csv_path, md_path=None,
-                trends: Mapping[str, pd.DataFrame] | None = None) -> None:
+def write_table(
+    df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
+) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
     _atomic_text(csv_path, df.to_csv(index=False))
     if md_path is not None:

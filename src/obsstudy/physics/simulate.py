@@ -10,19 +10,18 @@ an exception for the batch; invalid models or parameters raise
 
 from __future__ import annotations
 
-import math
 import sys
 import time
-from typing import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
 from . import elements as el
 from . import engine, hb
-from .errors import InputError
 from .linearity import flag_jumps, time_status
-from .models import DEFAULT_SCALING, HysteresisScaling, Model, ModelError, get_model
+from .models import DEFAULT_SCALING, HysteresisScaling, Model, get_model
 from .sweep import SweepSettings, design, rising_branch
 
 METHODS = ("hb", "time")
@@ -44,8 +43,14 @@ def _forces_matrix(forces, n_sets: int) -> np.ndarray:
 
 
 def _base_row(model: Model, method: str) -> dict:
-    return {"model": model.id, "stiffness": model.stiffness, "damping": model.damping,
-            "params": model.params_json, "param_id": model.param_id, "method": method}
+    return {
+        "model": model.id,
+        "stiffness": model.stiffness,
+        "damping": model.damping,
+        "params": model.params_json,
+        "param_id": model.param_id,
+        "method": method,
+    }
 
 
 def hb_rows(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> list[dict]:
@@ -54,19 +59,46 @@ def hb_rows(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> list[di
     base = _base_row(model, "hb")
     roots = hb.amplitudes_at_forces(model, p_amp, with_bias=settings.hb_bias)
     for level, (p, amps) in enumerate(zip(p_amp, roots)):
-        common = dict(base, sweep="phase_resonance", level=level, p_amp=float(p),
-                      f_start=np.nan, f_end=np.nan, duration=np.nan, dt=np.nan)
+        common = dict(
+            base,
+            sweep="phase_resonance",
+            level=level,
+            p_amp=float(p),
+            f_start=np.nan,
+            f_end=np.nan,
+            duration=np.nan,
+            dt=np.nan,
+        )
         if not amps:
-            rows.append(dict(common, branch=0, u_amp=np.nan, f_res=np.nan, zeta_eq=np.nan,
-                             u_mean=np.nan, jump=False, status="no_hb_solution"))
+            rows.append(
+                dict(
+                    common,
+                    branch=0,
+                    u_amp=np.nan,
+                    f_res=np.nan,
+                    zeta_eq=np.nan,
+                    u_mean=np.nan,
+                    jump=False,
+                    status="no_hb_solution",
+                )
+            )
             continue
         a = np.asarray(amps, dtype=float)
         pr = hb.phase_resonance(model, a, with_bias=settings.hb_bias)
         rising = rising_branch(model, a, settings.hb_bias)
         for j in range(a.size):
-            rows.append(dict(common, branch=j, u_amp=float(a[j]), f_res=float(pr["f_res"][j]),
-                             zeta_eq=float(pr["zeta_eq"][j]), u_mean=float(pr["u0"][j]),
-                             jump=a.size > 1, status="ok" if rising[j] else "falling_branch"))
+            rows.append(
+                dict(
+                    common,
+                    branch=j,
+                    u_amp=float(a[j]),
+                    f_res=float(pr["f_res"][j]),
+                    zeta_eq=float(pr["zeta_eq"][j]),
+                    u_mean=float(pr["u0"][j]),
+                    jump=a.size > 1,
+                    status="ok" if rising[j] else "falling_branch",
+                )
+            )
     return rows
 
 
@@ -78,13 +110,19 @@ def _z_init(model: Model, u0: np.ndarray) -> np.ndarray:
         if kind == el.VALANIS:
             # virgin loading from rest at 0 (E0 u0 lies beyond the slip lines
             # once |u0| exceeds a few relaxation lengths: eq. 30 is singular there)
-            return np.array([el.valanis_map(p[0], p[1], p[2], p[3], 0.0, 0.0, float(u))
-                             for u in np.ravel(u0)]).reshape(np.shape(u0))
+            return np.array(
+                [el.valanis_map(p[0], p[1], p[2], p[3], 0.0, 0.0, float(u)) for u in np.ravel(u0)]
+            ).reshape(np.shape(u0))
     return np.zeros_like(u0)
 
 
-def time_rows(models: Sequence[Model], forces: np.ndarray, sweeps: Sequence[str],
-              settings: SweepSettings, progress: bool = False) -> list[dict]:
+def time_rows(
+    models: Sequence[Model],
+    forces: np.ndarray,
+    sweeps: Sequence[str],
+    settings: SweepSettings,
+    progress: bool = False,
+) -> list[dict]:
     """Swept-sine rows for models sharing one element structure, all in batches."""
     plans = []  # (model index, level, sweep, design, f_start, f_end, u0, v0)
     systems = {k: [] for k in ("pars", "m", "p", "f0", "f1", "T", "dt", "ts", "u0", "v0", "z0", "ul")}
@@ -117,36 +155,76 @@ def time_rows(models: Sequence[Model], forces: np.ndarray, sweeps: Sequence[str]
     t0 = time.perf_counter()
     for a in range(0, n, ENGINE_CHUNK):
         b = min(a + ENGINE_CHUNK, n)
-        r = engine.run_sweeps(kinds, arr["pars"][a:b], arr["m"][a:b], arr["p"][a:b],
-                              arr["f0"][a:b], arr["f1"][a:b], arr["T"][a:b], arr["dt"][a:b],
-                              arr["ts"][a:b], u_init=arr["u0"][a:b], v_init=arr["v0"][a:b],
-                              z_init=arr["z0"][a:b], u_limit=arr["ul"][a:b],
-                              threads=settings.threads)
+        r = engine.run_sweeps(
+            kinds,
+            arr["pars"][a:b],
+            arr["m"][a:b],
+            arr["p"][a:b],
+            arr["f0"][a:b],
+            arr["f1"][a:b],
+            arr["T"][a:b],
+            arr["dt"][a:b],
+            arr["ts"][a:b],
+            u_init=arr["u0"][a:b],
+            v_init=arr["v0"][a:b],
+            z_init=arr["z0"][a:b],
+            u_limit=arr["ul"][a:b],
+            threads=settings.threads,
+        )
         res["u_amp"][a:b], res["u_mean"][a:b], res["f_res"][a:b] = r.u_amp, r.u_mean, r.f_res
         status[a:b] = r.status
         if progress and time.perf_counter() - t0 > 2.0:
-            print(f"obsstudy: time simulations {b}/{n} ({time.perf_counter() - t0:.1f} s)",
-                  file=sys.stderr, flush=True)
+            print(
+                f"obsstudy: time simulations {b}/{n} ({time.perf_counter() - t0:.1f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
     rows = []
     for k, (mi, level, sw) in enumerate(plans):
         d = designs[mi]
-        st = time_status(int(status[k]), res["f_res"][k], res["u_amp"][k],
-                         d.f_lo[level], d.f_hi[level], d.margin[level], models[mi].u_ref)
+        st = time_status(
+            int(status[k]),
+            res["f_res"][k],
+            res["u_amp"][k],
+            d.f_lo[level],
+            d.f_hi[level],
+            d.margin[level],
+            models[mi].u_ref,
+        )
         f0, f1 = arr["f0"][k], arr["f1"][k]
-        rows.append(dict(_base_row(models[mi], "time"), sweep=sw, branch=0, level=level,
-                         p_amp=float(forces[mi, level]), u_amp=float(res["u_amp"][k]),
-                         f_res=float(res["f_res"][k]), zeta_eq=np.nan,
-                         u_mean=float(res["u_mean"][k]), jump=False, status=st,
-                         f_start=float(f0), f_end=float(f1), duration=float(arr["T"][k]),
-                         dt=float(arr["dt"][k]), _zeta=float(d.zeta[level])))
+        rows.append(
+            dict(
+                _base_row(models[mi], "time"),
+                sweep=sw,
+                branch=0,
+                level=level,
+                p_amp=float(forces[mi, level]),
+                u_amp=float(res["u_amp"][k]),
+                f_res=float(res["f_res"][k]),
+                zeta_eq=np.nan,
+                u_mean=float(res["u_mean"][k]),
+                jump=False,
+                status=st,
+                f_start=float(f0),
+                f_end=float(f1),
+                duration=float(arr["T"][k]),
+                dt=float(arr["dt"][k]),
+                _zeta=float(d.zeta[level]),
+            )
+        )
     return rows
 
 
-def simulate_batch(model_id: str, param_sets: Iterable[Mapping[str, float]] | None, forces,
-                   method: str, sweeps: Sequence[str] = SWEEPS,
-                   settings: SweepSettings | None = None,
-                   scaling: HysteresisScaling = DEFAULT_SCALING,
-                   progress: bool = False) -> pd.DataFrame:
+def simulate_batch(
+    model_id: str,
+    param_sets: Iterable[Mapping[str, float]] | None,
+    forces,
+    method: str,
+    sweeps: Sequence[str] = SWEEPS,
+    settings: SweepSettings | None = None,
+    scaling: HysteresisScaling = DEFAULT_SCALING,
+    progress: bool = False,
+) -> pd.DataFrame:
     """Linearity-plot rows for ``model_id`` at each parameter set and force level.
 
     param_sets: parameter overrides, one mapping per set (None: defaults).
@@ -171,6 +249,7 @@ def simulate_batch(model_id: str, param_sets: Iterable[Mapping[str, float]] | No
     else:
         df = pd.DataFrame(time_rows(models, F, sweeps, settings, progress))
         df = flag_jumps(df, settings.jump_u_tol, settings.jump_f_tol).drop(columns="_zeta")
-    from .io import COLUMNS
+    from ..io import COLUMNS
+
     df = df[list(COLUMNS)]
     return df.astype({"branch": "int16", "level": "int32", "jump": "bool"}).reset_index(drop=True)

@@ -28,15 +28,15 @@ import pandas as pd
 ENGINE_STATUS = {0: "ok", 1: "diverged", 2: "non_finite"}
 
 
-def time_status(code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float,
-                margin: float, u_ref: float) -> str:
+def time_status(
+    code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float, margin: float, u_ref: float
+) -> str:
     """Status string of one swept-sine simulation (see module doc)."""
     if code != 0:
         return ENGINE_STATUS.get(code, "non_finite")
     # stuck throughout (f_res is NaN): at rest, or held where the start-up
     # transient left it (u_amp is then that offset, far below u_ref)
-    if math.isfinite(u_amp) and (u_amp < 1e-9 * u_ref
-                                 or (not math.isfinite(f_res) and u_amp < 1e-6 * u_ref)):
+    if math.isfinite(u_amp) and (u_amp < 1e-9 * u_ref or (not math.isfinite(f_res) and u_amp < 1e-6 * u_ref)):
         return "no_motion"
     if not (math.isfinite(f_res) and math.isfinite(u_amp)):
         return "non_finite"

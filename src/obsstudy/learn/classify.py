@@ -26,16 +26,16 @@ import json
 import platform
 import time
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import pandas as pd
 
-from . import __version__
+from .. import __version__
+from ..physics import models as M
 from . import features as fx
-from . import models as M
 
 #: bump when the meaning of a saved bundle changes
 #: (2: per-method training summary, ``MethodModel.training``)
@@ -56,13 +56,23 @@ DEFAULT_CFG = {
     # separable classes (without it the 60-class fit diverges)
     # class_weight='balanced': single models have fewer grid points than
     # combinations; balancing serves the selection metric (balanced accuracy)
-    "hgb": {"max_iter": 60, "learning_rate": 0.1, "max_leaf_nodes": 15,
-            "min_samples_leaf": 20, "l2_regularization": 1.0, "n_iter_no_change": 8,
-            "class_weight": "balanced"},
+    "hgb": {
+        "max_iter": 60,
+        "learning_rate": 0.1,
+        "max_leaf_nodes": 15,
+        "min_samples_leaf": 20,
+        "l2_regularization": 1.0,
+        "n_iter_no_change": 8,
+        "class_weight": "balanced",
+    },
     "logreg": {"C": 1.0, "max_iter": 150, "class_weight": "balanced"},
     # max_leaf_nodes bounds memory: every node stores one value per class
-    "extra_trees": {"n_estimators": 100, "min_samples_leaf": 2, "max_leaf_nodes": 1000,
-                    "class_weight": "balanced"},
+    "extra_trees": {
+        "n_estimators": 100,
+        "min_samples_leaf": 2,
+        "max_leaf_nodes": 1000,
+        "class_weight": "balanced",
+    },
 }
 
 
@@ -73,6 +83,7 @@ class ModelCompatibilityError(RuntimeError):
 # --------------------------------------------------------------------------
 # labels
 # --------------------------------------------------------------------------
+
 
 def families(model_id: str) -> tuple[str, str]:
     """(stiffness family, damping family) of a model id ('linear'/'viscous' if none)."""
@@ -107,6 +118,7 @@ def label_order(labels, level: str = "model") -> list[str]:
 # estimators
 # --------------------------------------------------------------------------
 
+
 def _cfg(cfg: Mapping | None) -> dict:
     c = {k: (dict(v) if isinstance(v, dict) else v) for k, v in DEFAULT_CFG.items()}
     for k, v in (cfg or {}).items():
@@ -135,13 +147,22 @@ def _cfg(cfg: Mapping | None) -> dict:
 def _make_hgb(p, seed, y):
     from sklearn.ensemble import HistGradientBoostingClassifier
     from sklearn.pipeline import Pipeline
+
     p = dict(p)
     counts = pd.Series(y).value_counts()
     # early stopping holds out a stratified 10 %: only where every class can spare rows
     es = len(y) > 10000 and counts.min() >= 20
     p.setdefault("n_iter_no_change", 10)
-    return Pipeline([("clf", HistGradientBoostingClassifier(
-        early_stopping=es, validation_fraction=0.1, random_state=seed, **p))])
+    return Pipeline(
+        [
+            (
+                "clf",
+                HistGradientBoostingClassifier(
+                    early_stopping=es, validation_fraction=0.1, random_state=seed, **p
+                ),
+            )
+        ]
+    )
 
 
 def _make_logreg(p, seed, y):
@@ -149,17 +170,24 @@ def _make_logreg(p, seed, y):
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import Pipeline
     from sklearn.preprocessing import StandardScaler
-    return Pipeline([("impute", SimpleImputer(strategy="median")),
-                     ("scale", StandardScaler()),
-                     ("clf", LogisticRegression(random_state=seed, **p))])
+
+    return Pipeline(
+        [
+            ("impute", SimpleImputer(strategy="median")),
+            ("scale", StandardScaler()),
+            ("clf", LogisticRegression(random_state=seed, **p)),
+        ]
+    )
 
 
 def _make_extra_trees(p, seed, y):
     from sklearn.ensemble import ExtraTreesClassifier
     from sklearn.impute import SimpleImputer
     from sklearn.pipeline import Pipeline
-    return Pipeline([("impute", SimpleImputer(strategy="median")),
-                     ("clf", ExtraTreesClassifier(random_state=seed, **p))])
+
+    return Pipeline(
+        [("impute", SimpleImputer(strategy="median")), ("clf", ExtraTreesClassifier(random_state=seed, **p))]
+    )
 
 
 _MAKERS = {"hgb": _make_hgb, "logreg": _make_logreg, "extra_trees": _make_extra_trees}
@@ -175,6 +203,7 @@ def make_pipeline(name: str, cfg_classifier: Mapping | None = None, seed: int = 
 # cross-validation
 # --------------------------------------------------------------------------
 
+
 def group_folds(y, groups, n_splits: int, seed: int) -> np.ndarray:
     """Fold index per row from ``StratifiedGroupKFold`` (shuffled, seeded).
 
@@ -182,6 +211,7 @@ def group_folds(y, groups, n_splits: int, seed: int) -> np.ndarray:
     number of groups.
     """
     from sklearn.model_selection import StratifiedGroupKFold
+
     y = np.asarray(y)
     groups = np.asarray(groups)
     ng = len(np.unique(groups))
@@ -215,6 +245,7 @@ def _proba_full(est, X, labels) -> np.ndarray:
 
 def _fit(est, X, y, threads: int):
     from threadpoolctl import threadpool_limits
+
     with threadpool_limits(limits=threads), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         est.fit(X, y)
@@ -223,12 +254,14 @@ def _fit(est, X, y, threads: int):
 
 def _predict_proba(est, X, labels, threads: int):
     from threadpoolctl import threadpool_limits
+
     with threadpool_limits(limits=threads):
         return _proba_full(est, X, labels)
 
 
 def _balanced_accuracy(y, pred) -> float:
     from sklearn.metrics import balanced_accuracy_score
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return float(balanced_accuracy_score(y, pred))
@@ -286,10 +319,16 @@ class ClassifierBundle:
 
 def _versions() -> dict:
     import sklearn
-    return {"obsstudy": __version__, "scikit-learn": sklearn.__version__,
-            "numpy": np.__version__, "pandas": pd.__version__,
-            "python": platform.python_version(), "format": FORMAT_VERSION,
-            "feature_version": fx.FEATURE_VERSION}
+
+    return {
+        "obsstudy": __version__,
+        "scikit-learn": sklearn.__version__,
+        "numpy": np.__version__,
+        "pandas": pd.__version__,
+        "python": platform.python_version(),
+        "format": FORMAT_VERSION,
+        "feature_version": fx.FEATURE_VERSION,
+    }
 
 
 def _finite_or_none(x) -> float | None:
@@ -310,22 +349,31 @@ def training_summary(d: pd.DataFrame, feats: list[str]) -> dict:
     X = d[feats].to_numpy(np.float64)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN feature
-        q = np.nanquantile(X, TRAINING_QUANTILES, axis=0) if len(X) else \
-            np.full((2, len(feats)), np.nan)
+        q = np.nanquantile(X, TRAINING_QUANTILES, axis=0) if len(X) else np.full((2, len(feats)), np.nan)
         lo, hi = (np.nanmin(X, axis=0), np.nanmax(X, axis=0)) if len(X) else q
-    fsum = {f: {"q_lo": _finite_or_none(q[0, i]), "q_hi": _finite_or_none(q[1, i]),
-                "min": _finite_or_none(lo[i]), "max": _finite_or_none(hi[i])}
-            for i, f in enumerate(feats)}
+    fsum = {
+        f: {
+            "q_lo": _finite_or_none(q[0, i]),
+            "q_hi": _finite_or_none(q[1, i]),
+            "min": _finite_or_none(lo[i]),
+            "max": _finite_or_none(hi[i]),
+        }
+        for i, f in enumerate(feats)
+    }
     span = None
     if "p_span" in d:
         ps = pd.to_numeric(d["p_span"], errors="coerce").to_numpy(np.float64)
         ps = ps[np.isfinite(ps)]
         if len(ps):
             span = {"min": float(ps.min()), "max": float(ps.max())}
-    return {"quantiles": list(TRAINING_QUANTILES), "features": fsum,
-            "n_levels": sorted(int(v) for v in pd.unique(d["n_levels"])) if "n_levels" in d else [],
-            "noise": sorted(float(v) for v in pd.unique(d["noise"])) if "noise" in d else [],
-            "p_span": span, "n_rows": int(len(d))}
+    return {
+        "quantiles": list(TRAINING_QUANTILES),
+        "features": fsum,
+        "n_levels": sorted(int(v) for v in pd.unique(d["n_levels"])) if "n_levels" in d else [],
+        "noise": sorted(float(v) for v in pd.unique(d["noise"])) if "noise" in d else [],
+        "p_span": span,
+        "n_rows": int(len(d)),
+    }
 
 
 def _prediction_frame(part: pd.DataFrame, labels, proba, fold, chosen) -> pd.DataFrame:
@@ -348,15 +396,16 @@ def _prediction_frame(part: pd.DataFrame, labels, proba, fold, chosen) -> pd.Dat
 def _concat_predictions(parts) -> pd.DataFrame:
     out = pd.concat(parts, ignore_index=True)
     pcols = [c for c in out if c.startswith(PROBA_PREFIX)]
-    order = label_order([c[len(PROBA_PREFIX):] for c in pcols])
+    order = label_order([c[len(PROBA_PREFIX) :] for c in pcols])
     pc = [PROBA_PREFIX + l for l in order]
     out[pc] = out[pc].fillna(0.0).astype(np.float32)
     other = [c for c in out if not c.startswith(PROBA_PREFIX)]
     return out[other + pc]
 
 
-def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = None,
-                 seed: int = 0) -> tuple[pd.DataFrame, ClassifierBundle]:
+def fit_evaluate(
+    features_df: pd.DataFrame, cfg_classifier: Mapping | None = None, seed: int = 0
+) -> tuple[pd.DataFrame, ClassifierBundle]:
     """Grouped-CV model selection, out-of-fold predictions and final fit, per method.
 
     Returns ``(predictions_df, bundle)``. ``predictions_df``: the key columns
@@ -393,29 +442,41 @@ def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = Non
                 train = np.flatnonzero(fold != k)
                 rng = np.random.default_rng([seed, k, 7])
                 train = _subsample(train, cfg["max_train_rows"], rng)
-                est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train],
-                           cfg["threads"])
+                est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train], cfg["threads"])
                 proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
-                fold_ba.append(_balanced_accuracy(y[test], np.asarray(labels)[
-                    np.argmax(proba[test], axis=1)]))
+                fold_ba.append(
+                    _balanced_accuracy(y[test], np.asarray(labels)[np.argmax(proba[test], axis=1)])
+                )
             pred = np.asarray(labels)[np.argmax(proba, axis=1)]
-            scores[name] = {"balanced_accuracy": _balanced_accuracy(y, pred),
-                            "accuracy": float(np.mean(pred == y)),
-                            "fold_balanced_accuracy": fold_ba,
-                            "seconds": round(time.perf_counter() - t0, 3),
-                            "cpu_seconds": round(time.process_time() - c0, 3)}
+            scores[name] = {
+                "balanced_accuracy": _balanced_accuracy(y, pred),
+                "accuracy": float(np.mean(pred == y)),
+                "fold_balanced_accuracy": fold_ba,
+                "seconds": round(time.perf_counter() - t0, 3),
+                "cpu_seconds": round(time.process_time() - c0, 3),
+            }
             probas[name] = proba
-        best = max(cfg["candidates"], key=lambda n: (scores[n]["balanced_accuracy"],
-                                                      -cfg["candidates"].index(n)))
+        best = max(
+            cfg["candidates"], key=lambda n: (scores[n]["balanced_accuracy"], -cfg["candidates"].index(n))
+        )
         rng = np.random.default_rng([seed, 99, 7])
         allrows = _subsample(np.arange(len(y)), cfg["max_train_rows"], rng)
-        est = _fit(_MAKERS[best](cfg[best], seed, y[allrows]), X[allrows], y[allrows],
-                   cfg["threads"])
-        mms[method] = MethodModel(method, est, feats, labels, best,
-                                  {"chosen": best, "folds": int(fold.max() + 1),
-                                   "n_rows": int(len(y)), "n_groups": int(len(np.unique(groups))),
-                                   "candidates": scores},
-                                  training_summary(d, feats))
+        est = _fit(_MAKERS[best](cfg[best], seed, y[allrows]), X[allrows], y[allrows], cfg["threads"])
+        mms[method] = MethodModel(
+            method,
+            est,
+            feats,
+            labels,
+            best,
+            {
+                "chosen": best,
+                "folds": int(fold.max() + 1),
+                "n_rows": int(len(y)),
+                "n_groups": int(len(np.unique(groups))),
+                "candidates": scores,
+            },
+            training_summary(d, feats),
+        )
         parts.append(_prediction_frame(d, labels, probas[best], fold, best))
     bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
     return _concat_predictions(parts), bundle
@@ -425,9 +486,11 @@ def fit_evaluate(features_df: pd.DataFrame, cfg_classifier: Mapping | None = Non
 # persistence
 # --------------------------------------------------------------------------
 
+
 def _atomic_bytes(path: Path, write):
     """Write ``path`` atomically (``io.atomic_path``): write(fh) on a temp file."""
-    from .io import atomic_path
+    from ..io import atomic_path
+
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         write(fh)
 
@@ -440,15 +503,26 @@ def save_model(bundle: ClassifierBundle, directory) -> Path:
     configuration and package versions.
     """
     import joblib
+
     d = Path(directory)
-    meta = {"format": FORMAT_VERSION, "versions": bundle.versions, "seed": bundle.seed,
-            "cfg": bundle.cfg, "methods": {}}
+    meta = {
+        "format": FORMAT_VERSION,
+        "versions": bundle.versions,
+        "seed": bundle.seed,
+        "cfg": bundle.cfg,
+        "methods": {},
+    }
     for method, mm in bundle.methods.items():
         fname = f"{method}.joblib"
         _atomic_bytes(d / fname, lambda fh, e=mm.estimator: joblib.dump(e, fh))
-        meta["methods"][method] = {"file": fname, "features": mm.features, "labels": mm.labels,
-                                   "chosen": mm.chosen, "cv_scores": mm.cv_scores,
-                                   "training": mm.training}
+        meta["methods"][method] = {
+            "file": fname,
+            "features": mm.features,
+            "labels": mm.labels,
+            "chosen": mm.chosen,
+            "cv_scores": mm.cv_scores,
+            "training": mm.training,
+        }
     blob = json.dumps(meta, indent=2, sort_keys=True).encode()
     _atomic_bytes(d / "model.json", lambda fh: fh.write(blob))
     return d
@@ -468,30 +542,42 @@ def load_model(directory) -> ClassifierBundle:
     """
     import joblib
     import sklearn
+
     d = Path(directory)
     mf = d / "model.json"
     if not mf.exists():
         raise FileNotFoundError(f"no classifier at {d}: {mf} is missing")
     meta = json.loads(mf.read_text())
     if not isinstance(meta, dict):
-        raise ModelCompatibilityError(f"{mf} does not describe a classifier (a JSON object "
-                                      f"written by save_model); retrain it")
+        raise ModelCompatibilityError(
+            f"{mf} does not describe a classifier (a JSON object written by save_model); retrain it"
+        )
     v = meta.get("versions", {})
     problems = []
     if meta.get("format") != FORMAT_VERSION:
         problems.append(f"bundle format {meta.get('format')} (this obsstudy reads {FORMAT_VERSION})")
     if v.get("feature_version") != fx.FEATURE_VERSION:
-        problems.append(f"feature definitions version {v.get('feature_version')} "
-                        f"(installed {fx.FEATURE_VERSION})")
+        problems.append(
+            f"feature definitions version {v.get('feature_version')} (installed {fx.FEATURE_VERSION})"
+        )
     if _minor(v.get("scikit-learn", "?")) != _minor(sklearn.__version__):
         problems.append(f"scikit-learn {v.get('scikit-learn')} (installed {sklearn.__version__})")
     if problems:
         raise ModelCompatibilityError(
-            f"classifier in {d} was saved with " + "; ".join(problems)
-            + ". Retrain it (rerun the classify step of the study) with the installed packages.")
+            f"classifier in {d} was saved with "
+            + "; ".join(problems)
+            + ". Retrain it (rerun the classify step of the study) with the installed packages."
+        )
     mms = {}
     for method, m in meta["methods"].items():
         est = joblib.load(d / m["file"])
-        mms[method] = MethodModel(method, est, list(m["features"]), list(m["labels"]),
-                                  m["chosen"], m.get("cv_scores", {}), m.get("training", {}))
+        mms[method] = MethodModel(
+            method,
+            est,
+            list(m["features"]),
+            list(m["labels"]),
+            m["chosen"],
+            m.get("cv_scores", {}),
+            m.get("training", {}),
+        )
     return ClassifierBundle(mms, int(meta.get("seed", 0)), meta.get("cfg", {}), v)

@@ -1,0 +1,2 @@
+"""The study: configuration -> grid -> simulation jobs -> Parquet, and the
+entry points the workflow's rules call."""
