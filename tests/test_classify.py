@@ -8,6 +8,7 @@ import pytest
 
 from obsstudy.learn import classify as C
 from obsstudy.learn import features as F
+from synthetic import synthetic_linearity
 
 IDS = [
     "linear",
@@ -29,7 +30,7 @@ CFG = {
 
 @pytest.fixture(scope="module")
 def feats():
-    lin = F.synthetic_linearity(IDS, n_params=5, levels=8, seed=1)
+    lin = synthetic_linearity(IDS, n_params=5, levels=8, seed=1)
     return F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4, 8], "replicates": 2}, seed=2)
 
 

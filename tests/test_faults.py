@@ -39,6 +39,7 @@ from obsstudy import io
 from obsstudy.learn import features as F
 from obsstudy.learn import observability
 from obsstudy.study import grid, jobs
+from synthetic import synthetic_linearity
 
 PAPER = ROOT / "workflow" / "resources" / "paper_table2.csv"
 
@@ -180,7 +181,7 @@ def test_failing_model_save_leaves_no_partial_file(tmp_path, monkeypatch):
 
     from obsstudy.learn import classify
 
-    lin = F.synthetic_linearity(["linear", "cubic_hardening"], n_params=4, levels=6, seed=1)
+    lin = synthetic_linearity(["linear", "cubic_hardening"], n_params=4, levels=6, seed=1)
     feats = F.build_features(lin, {"noise": [0.0], "n_levels": [6]}, seed=1)
     _, bundle = classify.fit_evaluate(feats, {"candidates": ["logreg"], "folds": 2}, seed=1)
     d = tmp_path / "model"

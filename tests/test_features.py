@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from obsstudy.learn import features as F
+from synthetic import synthetic_linearity
 
 CFG = {"noise": [0.0], "n_levels": [3, 4, 7, 10], "replicates": 1}
 
@@ -20,7 +21,7 @@ def synth():
         "piecewise_linear",
         "clearance",
     ]
-    return F.synthetic_linearity(ids, n_params=3, levels=10, seed=3)
+    return synthetic_linearity(ids, n_params=3, levels=10, seed=3)
 
 
 def _linear_table(k=6e3, m=1.5, c=0.8, levels=10, methods=("hb", "time")):

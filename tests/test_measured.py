@@ -20,6 +20,7 @@ from obsstudy.learn import classify as C
 from obsstudy.learn import features as F
 from obsstudy.learn import measured as Mz
 from obsstudy.physics import models as M
+from synthetic import synthetic_linearity
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "measured_cubic_hardening.csv"
@@ -43,7 +44,7 @@ KEYS = {"ranking", "stiffness", "damping", "method", "n_levels", "warnings", "mo
 
 def train_bundle(methods=("hb", "time")) -> C.ClassifierBundle:
     """A small classifier from closed-form linearity tables (no simulation, ~1 s)."""
-    lin = F.synthetic_linearity(IDS, n_params=5, levels=10, seed=1, methods=methods)
+    lin = synthetic_linearity(IDS, n_params=5, levels=10, seed=1, methods=methods)
     fe = F.build_features(lin, {"noise": [0.0, 0.01], "n_levels": TRAIN_LEVELS, "replicates": 1}, seed=2)
     return C.fit_evaluate(fe, CFG, seed=3)[1]
 
@@ -55,7 +56,7 @@ def model_dir(tmp_path_factory):
 
 def plot_of(model_id, method="time", levels=7, design="low") -> pd.DataFrame:
     """The default-parameter curve(s) of a synthetic table as a measured plot."""
-    lin = F.synthetic_linearity([model_id], n_params=1, levels=levels, seed=0, methods=(method,))
+    lin = synthetic_linearity([model_id], n_params=1, levels=levels, seed=0, methods=(method,))
     pts = F.curve_points(lin[lin["design"] == design])
     cols = ["p_amp", "u_amp", "f_res"] + (["sweep"] if method == "time" else [])
     return pts[cols].reset_index(drop=True)
@@ -273,7 +274,7 @@ def test_dataframe_input_is_validated(model_dir):
     ],
 )
 def test_features_equal_build_features(model_id, method):
-    lin = F.synthetic_linearity([model_id], n_params=1, levels=8, seed=0, methods=(method,))
+    lin = synthetic_linearity([model_id], n_params=1, levels=8, seed=0, methods=(method,))
     lin = lin[lin["design"] == "low"]
     ref = F.build_features(lin, {"noise": [0.0], "n_levels": [8]}, seed=0)
     plot = plot_of(model_id, method, levels=8)
@@ -289,7 +290,7 @@ def test_features_equal_build_features(model_id, method):
 
 
 def test_build_features_p_span_is_not_a_feature():
-    lin = F.synthetic_linearity(["linear", "coulomb_friction"], n_params=1, levels=10, seed=0)
+    lin = synthetic_linearity(["linear", "coulomb_friction"], n_params=1, levels=10, seed=0)
     fe = F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4, 10]}, seed=0)
     assert "p_span" in fe and "p_span" not in F.feature_columns(fe)
     lin_rows = F.usable(fe[(fe["model"] == "linear") & (fe["noise"] == 0)])

@@ -60,7 +60,7 @@ def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
         raise ValueError(f"no linearity rows for model {model_id!r}")
     pts = fx.curve_points(d)
     # designs ordered by force range (low forces first)
-    dd = fx._with_design(d).assign(design=lambda t: t["design"].astype(str))
+    dd = fx.with_design(d).assign(design=lambda t: t["design"].astype(str))
     lp = np.log(pd.to_numeric(dd["p_amp"], errors="coerce").where(lambda v: v > 0))
     designs = list(lp.groupby(dd["design"]).median().sort_values(na_position="last").index)
     nc = len(designs)
@@ -145,7 +145,7 @@ def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
 
 
 def _family_group(label: str) -> str:
-    if label in ("linear", "viscous"):
+    if label in (M.LINEAR_STIFFNESS, M.LINEAR_DAMPING):
         return "base"
     if label in M.STIFFNESS_IDS:
         return "stiffness"

@@ -35,6 +35,7 @@ import pandas as pd
 
 from .. import __version__
 from ..physics import models as M
+from ..physics.models import families
 from . import features as fx
 
 #: bump when the meaning of a saved bundle changes
@@ -85,28 +86,15 @@ class ModelCompatibilityError(RuntimeError):
 # --------------------------------------------------------------------------
 
 
-def families(model_id: str) -> tuple[str, str]:
-    """(stiffness family, damping family) of a model id ('linear'/'viscous' if none)."""
-    d = M.definition(model_id)
-    if d.family == "combination":
-        s, _, dd = model_id.partition("+")
-        return s, dd
-    if d.family == "stiffness":
-        return model_id, "viscous"
-    if d.family == "damping":
-        return "linear", model_id
-    return "linear", "viscous"
-
-
 def label_order(labels, level: str = "model") -> list[str]:
     """Labels ordered by family: linear, stiffness ids, damping ids, combinations
     (by stiffness then damping); unknown labels last, sorted."""
     if level == "model":
         ref = list(M.ALL_IDS)
     elif level == "stiffness":
-        ref = ["linear"] + list(M.STIFFNESS_IDS)
+        ref = list(M.STIFFNESS_FAMILIES)
     elif level == "damping":
-        ref = ["viscous"] + list(M.DAMPING_IDS)
+        ref = list(M.DAMPING_FAMILIES)
     else:
         raise ValueError(f"level must be 'model', 'stiffness' or 'damping', got {level!r}")
     pos = {k: i for i, k in enumerate(ref)}

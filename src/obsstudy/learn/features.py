@@ -113,7 +113,7 @@ def curve_points(linearity_df: pd.DataFrame) -> pd.DataFrame:
     f_res; per (curve, level) the largest-amplitude one (hb: upper branch).
     Adds ``design`` = ``DEFAULT_DESIGN`` if the table has none.
     """
-    df = _with_design(linearity_df)
+    df = with_design(linearity_df)
     ok = df["status"].astype(str) == "ok"
     for c in ("p_amp", "u_amp", "f_res"):
         v = pd.to_numeric(df[c], errors="coerce")
@@ -123,7 +123,11 @@ def curve_points(linearity_df: pd.DataFrame) -> pd.DataFrame:
     return d.drop_duplicates(list(CURVE_KEYS) + ["level"], keep="last").reset_index(drop=True)
 
 
-def _with_design(df: pd.DataFrame) -> pd.DataFrame:
+def with_design(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with a ``design`` column (``DEFAULT_DESIGN`` if it has none).
+
+    Raises ``KeyError`` naming the columns of a linearity table that ``df`` lacks.
+    """
     missing = [
         c
         for c in (
@@ -163,7 +167,7 @@ class _Curves:
     """Curves of a linearity table as padded arrays (n_curves, L_max)."""
 
     def __init__(self, linearity_df: pd.DataFrame):
-        df = _with_design(linearity_df)
+        df = with_design(linearity_df)
         keys = list(CURVE_KEYS)
         allc = df[keys + ["level"]].copy()
         for k in keys:
@@ -600,217 +604,3 @@ def feature_columns(df: pd.DataFrame) -> list[str]:
     """Feature columns of a feature table, in ``FEATURES`` order then others."""
     cols = [c for c in FEATURES if c in df]
     return cols + sorted(c for c in df if c.startswith("feat_") and c not in cols)
-
-
-# --------------------------------------------------------------------------
-# synthetic linearity tables (development and tests; the study uses simulate_batch)
-# --------------------------------------------------------------------------
-
-
-def _H(r):
-    r = np.asarray(r, float)
-    rc = np.clip(r, -1, 1)
-    h = (np.pi / 2 - np.arcsin(rc) - rc * np.sqrt(1 - rc**2)) / np.pi
-    return np.where(r >= 1, 0.0, np.where(r <= -1, 1.0, h))
-
-
-def _jenkins(A, k1, fs, W):
-    """keq, ceq extra of a Jenkins element (k1 in series with slider fs)."""
-    a_s = fs / k1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        phi = np.arccos(np.clip(1 - 2 * fs / (k1 * A), -1, 1))
-        kj = np.where(A <= a_s, k1, k1 / np.pi * (phi - np.sin(2 * phi) / 2))
-        cj = np.where(A <= a_s, 0.0, 4 * fs / (np.pi * W * A) * (1 - fs / (k1 * A)))
-    return kj, cj
-
-
-def closed_form_keq_ceq(model_id: str, P: Mapping[str, float], A, W=None):
-    """First-order HB keq(A), ceq(A, W) from the closed forms of models.md section 3.
-
-    Development helper. valanis is approximated by a Jenkins element
-    (E0, sigma0) in parallel with k0 (no closed form exists).
-    """
-    A = np.asarray(A, float)
-    sid, _, did = model_id.partition("+")
-    if not did and sid in ("quadratic_damping", "coulomb_friction", "elasto_slip", "valanis"):
-        sid, did = "linear", sid
-    # stiffness
-    if sid == "linear":
-        k = P.get("k", P.get("k0", 0.0))
-        keq = np.full_like(A, k)
-    elif sid in ("piecewise_linear", "saturation"):
-        keq = P["k1"] + (P["k2"] - P["k1"]) * 2 * _H(P["b"] / A)
-    elif sid == "preloaded_piecewise_linear":
-        keq = P["k1"] + (P["k2"] - P["k1"]) * _H(P["b"] / A) + (P["k3"] - P["k2"]) * _H(P["g"] / A)
-    elif sid == "bilinear":
-        keq = np.full_like(A, 0.5 * (P["k1"] + P["k2"]))
-    elif sid == "bilinear_offset":
-        keq = P["k1"] + (P["k2"] - P["k1"]) * _H(P["b"] / A)
-    elif sid == "clearance":
-        keq = P["k2"] * 2 * _H(P["b"] / A)
-    elif sid == "offcenter_clearance":
-        keq = P["k2"] * (_H(P["g"] / A) + _H(P["b"] / A))
-    elif sid in ("cubic_softening", "cubic_hardening"):
-        keq = P["k"] + 0.75 * P["knl"] * A**2
-    elif sid in ("arctan_pos", "arctan_neg"):
-        keq = P["k"] + 2 * P["alpha"] / (P["beta"] * A**2) * (np.sqrt(1 + (P["beta"] * A) ** 2) - 1)
-    else:
-        raise NotImplementedError(model_id)
-    if W is None:
-        W = np.sqrt(np.maximum(keq, 0) / P["m"])
-    W = np.asarray(W, float)
-    ceq = np.full_like(A, P["c"])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if did == "quadratic_damping":
-            ceq = ceq + 8 / (3 * np.pi) * P["cnl"] * W * A
-        elif did == "coulomb_friction":
-            ceq = ceq + 4 * P["Fc"] / (np.pi * W * A)
-        elif did == "elasto_slip":
-            k1 = P["k1_es"] if "k1_es" in P else P["k1"]
-            kj, cj = _jenkins(A, k1, P["mu"] * P["Nf"], W)
-            keq = keq + kj
-            Wn = np.sqrt(np.maximum(keq, 0) / P["m"])
-            kj, cj = _jenkins(A, k1, P["mu"] * P["Nf"], Wn)
-            ceq = ceq + cj
-        elif did == "valanis":
-            kj, _ = _jenkins(A, P["E0"] - P["Et"], P["sigma0"], W)
-            keq = keq + kj + P["Et"]
-            Wn = np.sqrt(np.maximum(keq, 0) / P["m"])
-            _, cj = _jenkins(A, P["E0"] - P["Et"], P["sigma0"], Wn)
-            ceq = ceq + cj
-        elif did:
-            raise NotImplementedError(model_id)
-    return keq, ceq
-
-
-def synthetic_linearity(
-    model_ids: Iterable[str],
-    n_params: int = 3,
-    levels: int = 10,
-    designs: Mapping[str, tuple[float, float]] | None = None,
-    spread: float = 0.3,
-    seed: int = 0,
-    methods: Iterable[str] = ("hb", "time"),
-) -> pd.DataFrame:
-    """A linearity table in the simulate_batch schema from HB closed forms.
-
-    Development helper, not physics of record: parameter sets are the
-    defaults (first set) and random log-uniform scale factors within
-    ``1 +/- spread`` of the other parameters; forces are log-spaced multiples
-    ``designs[name] = (lo, hi)`` of p_ref = p(u_ref). ``hb`` rows give every
-    root of p(A) = p_amp (branch 0 = smallest); ``time`` rows are an
-    idealisation: the up sweep records the largest root for a hardening
-    backbone (the smallest for a softening one), the down sweep the other
-    end, ``jump`` where several roots exist.
-    """
-    from ..physics import models as M
-
-    designs = dict(designs or {"low": (0.2, 2.0), "high": (1.0, 20.0)})
-    rng = np.random.default_rng(seed)
-    rows = []
-    for mid in model_ids:
-        base = M.defaults(mid)
-        names = [k for k in base if k not in ("m", "c", "s") and base[k] != 0]
-        sets, tries = [dict()], 0
-        while len(sets) < n_params and tries < 50 * n_params:
-            tries += 1
-            ov = {k: base[k] * math.exp(rng.uniform(-1, 1) * math.log1p(spread)) for k in names}
-            try:
-                M.get_model(mid, ov)
-            except M.ModelError:
-                continue
-            sets.append(ov)
-        for gp, ov in enumerate(sets):
-            model = M.get_model(mid, ov)
-            P = model.params
-            uref = model.u_ref
-            A = np.geomspace(uref * 1e-3, uref * 1e2, 4000)
-            keq, ceq = closed_form_keq_ceq(mid, P, A)
-            with np.errstate(invalid="ignore"):
-                W = np.sqrt(np.where(keq > 0, keq, np.nan) / P["m"])
-            pA = W * ceq * A
-            pref = float(np.interp(np.log(uref), np.log(A), pA))
-            for dname, (lo, hi) in designs.items():
-                forces = pref * np.geomspace(lo, hi, levels)
-                for lev, p in enumerate(forces):
-                    d = pA - p
-                    ok = np.isfinite(d[:-1]) & np.isfinite(d[1:])
-                    idx = np.flatnonzero(ok & (np.sign(d[:-1]) != np.sign(d[1:])))
-                    roots = [A[i] - d[i] * (A[i + 1] - A[i]) / (d[i + 1] - d[i]) for i in idx]
-                    fr = [float(np.interp(a, A, W)) / (2 * np.pi) for a in roots]
-                    base_row = dict(
-                        model=mid,
-                        stiffness=model.stiffness,
-                        damping=model.damping,
-                        params=model.params_json,
-                        param_id=model.param_id,
-                        design=dname,
-                        grid_point=gp,
-                        level=lev,
-                        p_amp=p,
-                        zeta_eq=np.nan,
-                        u_mean=0.0,
-                    )
-                    if "hb" in methods:
-                        if not roots:
-                            rows.append(
-                                dict(
-                                    base_row,
-                                    method="hb",
-                                    sweep="phase_resonance",
-                                    branch=0,
-                                    u_amp=np.nan,
-                                    f_res=np.nan,
-                                    jump=False,
-                                    status="no_hb_solution",
-                                )
-                            )
-                        for b, (a, f) in enumerate(zip(roots, fr)):
-                            rows.append(
-                                dict(
-                                    base_row,
-                                    method="hb",
-                                    sweep="phase_resonance",
-                                    branch=b,
-                                    u_amp=a,
-                                    f_res=f,
-                                    jump=len(roots) > 1,
-                                    status="ok",
-                                )
-                            )
-                    if "time" in methods:
-                        if not roots:
-                            for sw in ("up", "down"):
-                                rows.append(
-                                    dict(
-                                        base_row,
-                                        method="time",
-                                        sweep=sw,
-                                        branch=0,
-                                        u_amp=np.nan,
-                                        f_res=np.nan,
-                                        jump=False,
-                                        status="band_edge",
-                                    )
-                                )
-                            continue
-                        hard = fr[-1] >= fr[0]
-                        big, small = (roots[-1], fr[-1]), (roots[0], fr[0])
-                        up, down = (big, small) if hard else (small, big)
-                        for sw, (a, f) in (("up", up), ("down", down)):
-                            rows.append(
-                                dict(
-                                    base_row,
-                                    method="time",
-                                    sweep=sw,
-                                    branch=0,
-                                    u_amp=a,
-                                    f_res=f,
-                                    jump=len(roots) > 1,
-                                    status="ok",
-                                )
-                            )
-    df = pd.DataFrame(rows)
-    df["level"] = df["level"].astype(np.int32)
-    df["branch"] = df["branch"].astype(np.int16)
-    return df

@@ -25,6 +25,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from ..jumps import up_down_jump
+
 ENGINE_STATUS = {0: "ok", 1: "diverged", 2: "non_finite"}
 
 
@@ -49,8 +51,8 @@ def time_status(
 def flag_jumps(df: pd.DataFrame, jump_u_tol: float, jump_f_tol: float) -> pd.DataFrame:
     """Set ``jump`` on time rows whose up and down sweeps disagree.
 
-    Needs the helper column ``_zeta`` (HB damping ratio at the top amplitude,
-    NaN where unknown: then 1e-3 is used).
+    The criterion is ``jumps.up_down_jump``. Needs the helper column
+    ``_zeta`` (HB damping ratio at the top amplitude, NaN where unknown).
     """
     df = df.copy()
     df["jump"] = False
@@ -60,15 +62,15 @@ def flag_jumps(df: pd.DataFrame, jump_u_tol: float, jump_f_tol: float) -> pd.Dat
     both = up.index.intersection(down.index)
     if len(both) == 0:
         return df
-    u1, u2 = up.loc[both, "u_amp"].to_numpy(), down.loc[both, "u_amp"].to_numpy()
-    f1, f2 = up.loc[both, "f_res"].to_numpy(), down.loc[both, "f_res"].to_numpy()
-    z = np.nan_to_num(up.loc[both, "_zeta"].to_numpy(), nan=1e-3)
-    z = np.maximum(z, 1e-4)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        du = np.abs(u1 - u2) / np.maximum(u1, u2)
-        df_ = np.abs(f1 - f2) / (z * 0.5 * (f1 + f2))
-    jump = (du > jump_u_tol) | (df_ > jump_f_tol)
-    jump &= np.isfinite(du) & np.isfinite(df_)
+    jump = up_down_jump(
+        up.loc[both, "u_amp"].to_numpy(),
+        down.loc[both, "u_amp"].to_numpy(),
+        jump_u_tol,
+        up.loc[both, "f_res"].to_numpy(),
+        down.loc[both, "f_res"].to_numpy(),
+        up.loc[both, "_zeta"].to_numpy(),
+        jump_f_tol,
+    )
     flagged = set(map(tuple, np.asarray(both.to_frame().to_numpy()[jump], dtype=object)))
     mask = [(p, lv) in flagged for p, lv in zip(df["param_id"], df["level"])]
     df.loc[mask, "jump"] = True

@@ -389,6 +389,14 @@ DAMPING_IDS = tuple(d.id for d in _SINGLE if d.family == "damping")
 COMBINATION_IDS = tuple(f"{s}+{d}" for s in STIFFNESS_IDS for d in DAMPING_IDS)
 ALL_IDS = tuple(SINGLE) + COMBINATION_IDS
 
+#: stiffness family of a model without a stiffness nonlinearity
+LINEAR_STIFFNESS = "linear"
+#: damping family of a model without a damping nonlinearity (viscous c only)
+LINEAR_DAMPING = "viscous"
+#: the stiffness and damping family vocabularies, in catalogue order
+STIFFNESS_FAMILIES = (LINEAR_STIFFNESS,) + STIFFNESS_IDS
+DAMPING_FAMILIES = (LINEAR_DAMPING,) + DAMPING_IDS
+
 
 # --------------------------------------------------------------------------
 # combinations
@@ -499,6 +507,26 @@ def definition(model_id: str, scaling: HysteresisScaling = DEFAULT_SCALING) -> M
     )
 
 
+def families(model_id: str) -> tuple[str, str]:
+    """(stiffness family, damping family) of a model id.
+
+    A stiffness model is its own stiffness family with damping
+    ``LINEAR_DAMPING``, a damping model ``LINEAR_STIFFNESS`` with its own
+    damping family, a combination ``STIFFNESS+DAMPING`` both parts, the
+    linear model ``(LINEAR_STIFFNESS, LINEAR_DAMPING)``. Raises
+    ``ModelError`` for an unknown id.
+    """
+    d = definition(model_id)
+    if d.family == "combination":
+        s, _, dd = model_id.partition("+")
+        return s, dd
+    if d.family == "stiffness":
+        return model_id, LINEAR_DAMPING
+    if d.family == "damping":
+        return LINEAR_STIFFNESS, model_id
+    return LINEAR_STIFFNESS, LINEAR_DAMPING
+
+
 # --------------------------------------------------------------------------
 # resolved models
 # --------------------------------------------------------------------------
@@ -520,17 +548,13 @@ class Model:
 
     @property
     def stiffness(self) -> str:
-        d = definition(self.id)
-        if d.family == "combination":
-            return self.id.split("+")[0]
-        return self.id if d.family in ("stiffness",) else "linear"
+        """Stiffness family (``families``)."""
+        return families(self.id)[0]
 
     @property
     def damping(self) -> str:
-        d = definition(self.id)
-        if d.family == "combination":
-            return self.id.split("+")[1]
-        return self.id if d.family == "damping" else "viscous"
+        """Damping family (``families``)."""
+        return families(self.id)[1]
 
     @property
     def param_id(self) -> str:

@@ -58,6 +58,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import InputError
+from ..jumps import JUMP_F_TOL, JUMP_U_TOL
 from . import elements as el
 from . import hb
 from .models import Model
@@ -100,8 +101,8 @@ class SweepSettings:
     band: tuple[float, float] | None = None
     duration: float | None = None
     zeta_floor: float = 1e-4
-    jump_u_tol: float = 0.05
-    jump_f_tol: float = 1.0
+    jump_u_tol: float = JUMP_U_TOL
+    jump_f_tol: float = JUMP_F_TOL
     hb_bias: bool = True
     u_limit_factor: float = 50.0
     threads: int | None = None
