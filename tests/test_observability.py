@@ -4,11 +4,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import ROOT
 from obsstudy import plots
 from obsstudy.learn import classify as C
+from obsstudy.learn import exclusions as X
 from obsstudy.learn import observability as O
+from obsstudy.learn import report_md
 
-PAPER = "/work/shared/spec/paper_table2.csv"
+PAPER = ROOT / "workflow" / "resources" / "paper_table2.csv"
 
 
 def _pred(spec, method="hb", noise=0.0, n_levels=10, design="d"):
@@ -193,7 +196,7 @@ def test_write_table_and_figures(tmp_path):
     p = pd.concat([_pred(SPEC, noise=0.0), _pred(SPEC, noise=0.02)], ignore_index=True)
     t = O.build_table(p, PAPER, {})
     trends = {"noise": O.trend_table(p, {}, "noise")}
-    O.write_table(t, tmp_path / "a" / "obs.csv", tmp_path / "a" / "obs.md", trends)
+    report_md.write_table(t, tmp_path / "a" / "obs.csv", tmp_path / "a" / "obs.md", trends)
     back = pd.read_csv(tmp_path / "a" / "obs.csv")
     assert len(back) == len(t) and "paper_verdict" in back
     md = (tmp_path / "a" / "obs.md").read_text()
@@ -304,7 +307,7 @@ def _excl_case():
 
 def test_point_flags_and_causes():
     lin, feats, _ = _excl_case()
-    pf = O.point_flags(lin)
+    pf = X.point_flags(lin)
     got = pf.groupby(["method", "model", "param_id", "sweep"])["flag"].apply(list).to_dict()
     assert got == {
         ("time", "coulomb_friction", "C1", "up"): ["diverged"] * 3 + ["band_edge"],
@@ -312,7 +315,7 @@ def test_point_flags_and_causes():
         ("hb", "cubic_hardening", "H0", "phase_resonance"): ["no_hb_solution"] * 4 + ["non_finite"],
     }  # hb linear: the falling root does not flag a level that has an ok root
     assert (pf["L"] == 5).all()
-    ex = O.exclusion_causes(feats, lin).set_index(["model", "param_id", "sweep", "n_levels"])
+    ex = X.exclusion_causes(feats, lin).set_index(["model", "param_id", "sweep", "n_levels"])
     assert ex.loc[("coulomb_friction", "C1", "up", 5), "cause"] == "diverged"  # 3 of 4
     assert ex.loc[("coulomb_friction", "C1", "down", 5), "cause"] == "band_edge"  # 2 of 3
     # 3 levels [0, 2, 4]: up 0, 2 diverged; down band_edge vs non_finite 1:1 -> more severe
@@ -321,14 +324,14 @@ def test_point_flags_and_causes():
     assert ex.loc[("cubic_hardening", "H0", "phase_resonance", 5), "cause"] == "no_hb_solution"
     assert (ex.xs(7, level="n_levels")["cause"] == "n_levels_gt_levels").all()
     # without the linearity table the cause is the feature table's reason
-    assert set(O.exclusion_causes(feats)["cause"]) == {"too_few_valid_levels", "n_levels_gt_levels"}
+    assert set(X.exclusion_causes(feats)["cause"]) == {"too_few_valid_levels", "n_levels_gt_levels"}
 
 
 def test_table_counts_excluded_curves():
     lin, feats, pred = _excl_case()
     t = O.build_table(pred, PAPER, {}, features_df=feats, linearity_df=lin)
     t = t.set_index(["method", "model"])
-    assert list(t.columns[7:13]) == list(O.EXCLUSION_COLUMNS)
+    assert list(t.columns[7:13]) == list(X.EXCLUSION_COLUMNS)
     assert t["n_levels"].unique().tolist() == [5]  # largest n_levels with predictions
     c = t.loc[("time", "coulomb_friction")]
     assert (c["n_curves"], c["n_excluded"]) == (2, 2)
@@ -363,7 +366,7 @@ def test_table_counts_excluded_curves():
 def test_excluded_curves_in_csv_and_markdown(tmp_path):
     lin, feats, pred = _excl_case()
     t = O.build_table(pred, PAPER, {}, features_df=feats, linearity_df=lin)
-    O.write_table(t, tmp_path / "obs.csv", tmp_path / "obs.md")
+    report_md.write_table(t, tmp_path / "obs.csv", tmp_path / "obs.md")
     back = pd.read_csv(tmp_path / "obs.csv", keep_default_na=False)
     assert list(back.columns) == list(t.columns)
     r = back[(back["method"] == "time") & (back["model"] == "coulomb_friction")].iloc[0]
@@ -379,6 +382,6 @@ def test_excluded_curves_in_csv_and_markdown(tmp_path):
     # n_levels 7 > 5 levels: excluded at that condition only, no flagged point
     assert "| time | linear | 4 | 0 | 4 (n_levels_gt_levels: 4) | 0 |" in sec
     t2 = O.build_table(pred, PAPER, {}, features_df=feats[feats["n_levels"] < 7], linearity_df=lin)
-    sec2 = O.to_markdown(t2).split("## Curves excluded from classification")[1]
+    sec2 = report_md.to_markdown(t2).split("## Curves excluded from classification")[1]
     assert "| linear |" not in sec2 and "| coulomb_friction |" in sec2
     assert "(no curve classified)" in md

@@ -604,3 +604,25 @@ def feature_columns(df: pd.DataFrame) -> list[str]:
     """Feature columns of a feature table, in ``FEATURES`` order then others."""
     cols = [c for c in FEATURES if c in df]
     return cols + sorted(c for c in df if c.startswith("feat_") and c not in cols)
+
+
+def at_condition(pred: pd.DataFrame, cond: Mapping) -> pd.DataFrame:
+    """Rows of a feature or prediction table at a measurement condition.
+
+    ``cond``: column -> value (e.g. ``noise``, ``n_levels``, ``design``); a
+    value of None or 'all', or a column the table lacks, does not filter;
+    ``noise`` matches to 1e-12.
+    """
+    m = np.ones(len(pred), bool)
+    for key, v in cond.items():
+        if v is None or (isinstance(v, str) and v == "all") or key not in pred:
+            continue
+        if key == "noise":
+            m &= np.isclose(pred[key].to_numpy(float), float(v), rtol=0, atol=1e-12)
+        else:
+            m &= (
+                (pred[key].astype(type(v)) == v).to_numpy()
+                if not isinstance(v, str)
+                else (pred[key].astype(str) == v).to_numpy()
+            )
+    return pred[m]

@@ -17,28 +17,28 @@ rule), ``precision`` the share of the curves predicted as the id that truly
 are it: it keeps a "sink" class that absorbs curves indistinguishable from
 it (HB: bilinear vs linear) from looking observable through recall alone.
 
-Curves the classifier never saw are counted too (:func:`exclusion_table`):
+Curves the classifier never saw are counted too (``exclusions.exclusion_table``):
 a simulation that diverges or is flagged (``status`` != 'ok') is a missing
 point of its curve, a curve with too few valid points has a feature row
 with a non-empty ``exclude_reason`` and no prediction. The table reports,
 per method and model, how many curves were excluded and the simulation flag
 that made them so (``n_excluded``, ``excluded_reasons``, ...), and a model
 all of whose curves were excluded still gets its row (verdict 'not
-possible').
+possible'). The writers (CSV, markdown) are in ``report_md``.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ..io import atomic_path
-from .classify import families, label_order
-from .features import CURVE_KEYS, select_levels
+from ..physics.models import families
+from . import features as fx
+from .classify import label_order
+from .exclusions import EXCLUSION_COLUMNS, exclusion_table
+from .report_md import write_table  # noqa: F401  (the study's writer, kept as observability.write_table)
 
 DEFAULT_CFG = {
     "recall_lower": 0.5,  # Wilson lower bound of recall must reach this
@@ -107,22 +107,6 @@ def reference_condition(predictions_df: pd.DataFrame, cfg_verdict: Mapping | Non
             out[key] = out[key].item()  # plain Python scalar (logs, JSON, CSV)
     out["design"] = c["design"] if "design" in predictions_df else "all"
     return out
-
-
-def _filter(pred: pd.DataFrame, cond: Mapping) -> pd.DataFrame:
-    m = np.ones(len(pred), bool)
-    for key, v in cond.items():
-        if v is None or (isinstance(v, str) and v == "all") or key not in pred:
-            continue
-        if key == "noise":
-            m &= np.isclose(pred[key].to_numpy(float), float(v), rtol=0, atol=1e-12)
-        else:
-            m &= (
-                (pred[key].astype(type(v)) == v).to_numpy()
-                if not isinstance(v, str)
-                else (pred[key].astype(str) == v).to_numpy()
-            )
-    return pred[m]
 
 
 def model_stats(pred: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
@@ -209,228 +193,9 @@ def read_paper(paper_csv) -> pd.DataFrame:
     return p[["model", "paper_verdict", "note"]].rename(columns={"note": "paper_note"})
 
 
-# --------------------------------------------------------------------------
-# curves excluded from classification
-# --------------------------------------------------------------------------
-
-#: simulation flags (linearity ``status``), most severe first: the order that
-#: breaks ties when several flags made a curve's points unusable
-FLAG_ORDER = ("diverged", "non_finite", "no_hb_solution", "band_edge", "no_motion", "falling_branch")
-#: cause of a point with a row of status 'ok' but a non-finite or non-positive value
-BAD_VALUE_FLAG = "non_finite"
-#: cause of a level of a curve that has no row at all
-MISSING_FLAG = "missing"
-#: columns added to the observability table (see :func:`exclusion_table`)
-EXCLUSION_COLUMNS = (
-    "n_excluded",
-    "excluded_reasons",
-    "n_excluded_all",
-    "excluded_reasons_all",
-    "n_flagged_points",
-    "flagged_points",
-)
-
-
-def _flag_rank(flag: str) -> int:
-    return FLAG_ORDER.index(flag) if flag in FLAG_ORDER else len(FLAG_ORDER)
-
-
-def _count_text(values) -> str:
-    """'a: 3; b: 2' (most frequent first, ties in ``FLAG_ORDER`` then name order)."""
-    vc = pd.Series(list(values), dtype=object).value_counts()
-    items = sorted(vc.items(), key=lambda kv: (-int(kv[1]), _flag_rank(kv[0]), kv[0]))
-    return "; ".join(f"{k}: {int(n)}" for k, n in items)
-
-
-def _str_keys(df: pd.DataFrame, keys) -> pd.DataFrame:
-    df = df.copy()
-    for k in keys:
-        df[k] = df[k].astype(str)
-    return df
-
-
-def point_flags(linearity_df: pd.DataFrame) -> pd.DataFrame:
-    """The unusable points of every curve: one row per (curve, level) without a usable row.
-
-    A point (curve ``features.CURVE_KEYS`` x ``level``) is usable when one of
-    its rows has ``status == 'ok'`` and finite, positive ``p_amp``, ``u_amp``
-    and ``f_res`` (what ``features.curve_points`` keeps). An unusable point's
-    ``flag`` is the most severe status among its rows (``FLAG_ORDER``;
-    ``'non_finite'`` for an 'ok' row with a non-finite or non-positive
-    value); a level below the curve's highest one with no row at all is
-    ``'missing'``. Returns columns ``CURVE_KEYS``, ``level`` (int), ``flag``
-    and ``L`` (levels of the curve); key columns as str.
-    """
-    need = {
-        "model",
-        "stiffness",
-        "damping",
-        "param_id",
-        "method",
-        "sweep",
-        "level",
-        "status",
-        "p_amp",
-        "u_amp",
-        "f_res",
-    }
-    missing = sorted(need - set(linearity_df))
-    if missing:
-        raise KeyError(f"linearity table lacks columns {missing}")
-    df = linearity_df
-    if "design" not in df:
-        from .features import DEFAULT_DESIGN
-
-        df = df.assign(design=DEFAULT_DESIGN)
-    keys = list(CURVE_KEYS)
-    d = _str_keys(df[keys + ["level", "status", "p_amp", "u_amp", "f_res"]], keys)
-    d["level"] = d["level"].astype(np.int64)
-    status = d["status"].astype(str).to_numpy(dtype=object)
-    good_val = np.ones(len(d), bool)
-    for c in ("p_amp", "u_amp", "f_res"):
-        v = pd.to_numeric(d[c], errors="coerce").to_numpy(float)
-        good_val &= np.isfinite(v) & (v > 0)
-    usable = (status == "ok") & good_val
-    flag = np.where(status == "ok", BAD_VALUE_FLAG, status)
-    d["_usable"] = usable
-    d["_rank"] = [_flag_rank(f) for f in flag]
-    d["flag"] = flag
-    L = d.groupby(keys, sort=False)["level"].transform("max") + 1
-    d["L"] = L.astype(np.int64)
-    # per point: usable if any row is; else the most severe flag
-    d = d.sort_values(
-        keys + ["level", "_usable", "_rank"],
-        ascending=[True] * (len(keys) + 1) + [False, True],
-        kind="mergesort",
-    )
-    first = d.drop_duplicates(keys + ["level"], keep="first")
-    bad = first[~first["_usable"]][keys + ["level", "flag", "L"]]
-    # levels without any row
-    have = first.groupby(keys, sort=False).agg(L=("L", "first"), n=("level", "nunique"))
-    gaps = have[have["n"] < have["L"]]
-    extra = []
-    if len(gaps):
-        present = set(map(tuple, first[keys + ["level"]].to_numpy(dtype=object)))
-        for key, row in gaps.iterrows():
-            for lv in range(int(row["L"])):
-                if tuple(key) + (lv,) not in present:
-                    extra.append(dict(zip(keys, key), level=lv, flag=MISSING_FLAG, L=int(row["L"])))
-    out = (
-        pd.concat([bad, pd.DataFrame(extra, columns=keys + ["level", "flag", "L"])], ignore_index=True)
-        if extra
-        else bad.reset_index(drop=True)
-    )
-    out["level"] = out["level"].astype(np.int64)
-    out["L"] = out["L"].astype(np.int64)
-    return out
-
-
-def exclusion_causes(features_df: pd.DataFrame, linearity_df: pd.DataFrame | None = None) -> pd.DataFrame:
-    """The excluded feature rows (``exclude_reason`` != '') with the ``cause`` of each.
-
-    ``cause``: for ``exclude_reason == 'too_few_valid_levels'`` the most
-    frequent flag (:func:`point_flags`) among the curve's unusable selected
-    levels (``features.select_levels(L, n_levels)``; ties: ``FLAG_ORDER``),
-    e.g. 'diverged'; otherwise, or without ``linearity_df``, the
-    ``exclude_reason`` itself (e.g. 'n_levels_gt_levels').
-    """
-    if "exclude_reason" not in features_df:
-        raise KeyError("features table lacks column 'exclude_reason'")
-    reason = features_df["exclude_reason"].fillna("").astype(str)
-    ex = features_df[reason != ""].copy()
-    ex["exclude_reason"] = reason[reason != ""]
-    ex["cause"] = ex["exclude_reason"].to_numpy(dtype=object)
-    if linearity_df is None or ex.empty:
-        return ex
-    keys = list(CURVE_KEYS)
-    if "design" not in ex:
-        from .features import DEFAULT_DESIGN
-
-        ex = ex.assign(design=DEFAULT_DESIGN)
-    flags = point_flags(linearity_df)
-    if flags.empty:
-        return ex
-    ex["_row"] = np.arange(len(ex))
-    few = _str_keys(ex[ex["exclude_reason"] == "too_few_valid_levels"][keys + ["n_levels", "_row"]], keys)
-    Ls = flags.drop_duplicates(keys)[keys + ["L"]]
-    few = few.merge(Ls, on=keys, how="inner")
-    if few.empty:
-        return ex.drop(columns="_row")
-    # selected levels of each (L, n_levels), exploded
-    sel = {
-        (L, n): select_levels(int(L), int(n)) if 0 < int(n) <= int(L) else np.zeros(0, np.int64)
-        for L, n in set(zip(few["L"], few["n_levels"]))
-    }
-    few["level"] = [sel[(L, n)].tolist() for L, n in zip(few["L"], few["n_levels"])]
-    pts = few.explode("level").dropna(subset=["level"])
-    pts["level"] = pts["level"].astype(np.int64)
-    pts = pts.merge(flags[keys + ["level", "flag"]], on=keys + ["level"], how="inner")
-    if pts.empty:
-        return ex.drop(columns="_row")
-    pts["_rank"] = [_flag_rank(f) for f in pts["flag"]]
-    cnt = pts.groupby(["_row", "flag"], sort=False).agg(n=("level", "size"), r=("_rank", "first"))
-    cnt = cnt.reset_index().sort_values(
-        ["_row", "n", "r", "flag"], ascending=[True, False, True, True], kind="mergesort"
-    )
-    top = cnt.drop_duplicates("_row").set_index("_row")["flag"]
-    cause = ex["cause"].to_numpy(dtype=object)
-    cause[top.index.to_numpy(np.int64)] = top.to_numpy(dtype=object)
-    ex["cause"] = cause
-    return ex.drop(columns="_row")
-
-
-def exclusion_table(
-    features_df: pd.DataFrame, linearity_df: pd.DataFrame | None = None, cond: Mapping | None = None
-) -> pd.DataFrame:
-    """Curves excluded from classification, per (method, model).
-
-    Columns (``EXCLUSION_COLUMNS``):
-
-    * ``n_excluded``, ``excluded_reasons``: excluded feature rows (curves x
-      replicates) at the condition ``cond`` (the observability table's
-      reference condition; None: all) and their causes
-      (:func:`exclusion_causes`) as 'diverged: 3; band_edge: 2' (counts sum
-      to ``n_excluded``);
-    * ``n_excluded_all``, ``excluded_reasons_all``: the same over every
-      noise level, number of levels, design and replicate (all the rows the
-      classifier never saw);
-    * ``n_flagged_points``, ``flagged_points``: unusable simulation points
-      (curve x force level, :func:`point_flags`) of the model and method over
-      all its curves and levels, by flag (also points of curves that kept
-      enough levels to be classified); 0 and '' without ``linearity_df``.
-
-    Rows: every (method, model) of ``features_df`` (and of ``linearity_df``).
-    """
-    keys = ["method", "model"]
-    allrows = features_df[keys].astype(str).drop_duplicates()
-    if linearity_df is not None and len(linearity_df):
-        allrows = pd.concat([allrows, linearity_df[keys].astype(str).drop_duplicates()])
-    out = allrows.drop_duplicates().reset_index(drop=True)
-    causes = exclusion_causes(features_df, linearity_df)
-    causes = causes.assign(method=causes["method"].astype(str), model=causes["model"].astype(str))
-
-    def summary(ex: pd.DataFrame, n_col: str, txt_col: str) -> None:
-        g = ex.groupby(keys, sort=False)["cause"]
-        n = g.size()
-        txt = g.agg(_count_text)
-        idx = pd.MultiIndex.from_frame(out[keys])
-        out[n_col] = n.reindex(idx).fillna(0).astype(np.int64).to_numpy()
-        out[txt_col] = txt.reindex(idx).fillna("").astype(str).to_numpy()
-
-    summary(_filter(causes, cond) if cond else causes, "n_excluded", "excluded_reasons")
-    summary(causes, "n_excluded_all", "excluded_reasons_all")
-    if linearity_df is not None and len(linearity_df):
-        pf = point_flags(linearity_df).rename(columns={"flag": "cause"})
-        summary(pf, "n_flagged_points", "flagged_points")
-    else:
-        out["n_flagged_points"] = 0
-        out["flagged_points"] = ""
-    return out[keys + list(EXCLUSION_COLUMNS)]
-
-
 def _excluded_only_rows(st: pd.DataFrame, features_df: pd.DataFrame, cond: Mapping) -> pd.DataFrame:
     """Rows for (method, model) pairs with feature rows at ``cond`` but no prediction."""
-    sub = _filter(features_df, cond)
+    sub = fx.at_condition(features_df, cond)
     pairs = sub[["method", "model"]].astype(str).drop_duplicates()
     have = set(zip(st["method"].astype(str), st["model"].astype(str))) if len(st) else set()
     rows = []
@@ -509,7 +274,7 @@ def build_table(
         cond = reference_condition(features_df, c)
     else:
         cond = reference_condition(predictions_df, c)
-    sub = _filter(predictions_df, cond) if len(predictions_df) else predictions_df
+    sub = fx.at_condition(predictions_df, cond) if len(predictions_df) else predictions_df
     st = model_stats(sub, float(c["confidence"])) if len(sub) else pd.DataFrame()
     if features_df is not None:
         extra = _excluded_only_rows(st, features_df, cond)
@@ -601,7 +366,7 @@ def trend_table(
     c = _cfg(cfg_verdict)
     cond = reference_condition(predictions_df, c)
     cond[by] = "all"
-    sub = _filter(predictions_df, cond)
+    sub = fx.at_condition(predictions_df, cond)
     out = []
     for v, d in sub.groupby(by, sort=True):
         st = model_stats(d, float(c["confidence"]))
@@ -655,150 +420,3 @@ def confusion(
     cm.index.name = "true"
     cm.columns.name = "pred"
     return cm
-
-
-# --------------------------------------------------------------------------
-# writers
-# --------------------------------------------------------------------------
-
-
-def _atomic_text(path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` via a temporary file and ``os.replace``."""
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(text, encoding="utf-8")
-
-
-def _pct(x):
-    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f} %"
-
-
-def _excluded_cell(r) -> str:
-    """'3 (diverged: 3)' at the reference condition; '' without exclusion data."""
-    n = r.get("n_excluded", pd.NA)
-    if pd.isna(n):
-        return ""
-    return f"{int(n)} ({r['excluded_reasons']})" if int(n) else "0"
-
-
-def _exclusion_section(df: pd.DataFrame) -> list[str]:
-    """Markdown lines: per method and model, the curves never classified and the flags."""
-    if "n_excluded_all" not in df or df["n_excluded_all"].isna().all():
-        return []
-    lines = [
-        "## Curves excluded from classification",
-        "",
-        "Feature rows (curve x noise x number of levels x replicate) with too few valid "
-        "force levels get no prediction; the cause is the simulation flag of most of "
-        "their unusable levels. Flagged points: simulation points (curve x force level) "
-        "without a usable result, over all curves of the model.",
-        "",
-    ]
-    d = df[(df["n_excluded_all"].fillna(0) > 0) | (df["n_flagged_points"].fillna(0) > 0)]
-    if d.empty:
-        return lines + ["None: every curve was classified and every simulation point is usable.", ""]
-    header = [
-        "method",
-        "model",
-        "classified at reference",
-        "excluded at reference",
-        "excluded (all conditions)",
-        "flagged points",
-    ]
-    rows = [
-        [
-            r["method"],
-            r["model"],
-            r["n_curves"],
-            _excluded_cell(r),
-            f"{int(r['n_excluded_all'])} ({r['excluded_reasons_all']})" if r["n_excluded_all"] else "0",
-            f"{int(r['n_flagged_points'])} ({r['flagged_points']})" if r["n_flagged_points"] else "0",
-        ]
-        for _, r in d.iterrows()
-    ]
-    return lines + [_md_table(header, rows), ""]
-
-
-def _md_table(header, rows) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None) -> str:
-    """Markdown of an observability table, the paper's verdict beside the measured one."""
-    lines = ["# Observability of nonlinearities in linearity plots", ""]
-    if len(df):
-        r0 = df.iloc[0]
-        lines += [
-            f"Reference condition: noise = {r0['noise']}, n_levels = {r0['n_levels']}, "
-            f"design = {r0['design']}. Verdict rule: see docs/analysis.md.",
-            "",
-        ]
-    for method, d in df.groupby("method", sort=True):
-        agree = d["agreement"].dropna()
-        lines += [
-            f"## method: {method}",
-            "",
-            f"Agreement with the paper: {int(agree.sum())} of {len(agree)} rows that Table 2 covers.",
-            "",
-        ]
-        header = [
-            "model",
-            "curves",
-            "excluded",
-            "detectability",
-            "recall [95 % CI]",
-            "precision",
-            "most confused with",
-            "measured",
-            "by design",
-            "paper",
-            "agree",
-        ]
-        rows = []
-        for _, r in d.iterrows():
-            ag = "" if pd.isna(r["agreement"]) else ("yes" if r["agreement"] else "**no**")
-            det = _pct(r["detectability"]) + (" (false alarm)" if r["model"] == "linear" else "")
-            cw = f"{r['confused_with']} ({_pct(r['confused_share'])})" if r["confused_with"] else ""
-            paper = "" if pd.isna(r["paper_verdict"]) else r["paper_verdict"]
-            rows.append(
-                [
-                    r["model"],
-                    r["n_curves"],
-                    _excluded_cell(r),
-                    det,
-                    (
-                        f"{_pct(r['recall'])} [{_pct(r['recall_lo'])}, {_pct(r['recall_hi'])}]"
-                        if r["n_curves"]
-                        else "(no curve classified)"
-                    ),
-                    _pct(r["precision"]),
-                    cw,
-                    r["verdict"],
-                    r["verdict_by_design"],
-                    paper,
-                    ag,
-                ]
-            )
-        lines += [_md_table(header, rows), ""]
-    lines += _exclusion_section(df)
-    for by, t in (trends or {}).items():
-        if t is None or t.empty:
-            continue
-        lines += [f"## Recall against {by}", ""]
-        for method, d in t.groupby("method", sort=True):
-            pv = d.pivot_table(index="model", columns=by, values="recall", aggfunc="first")
-            pv = pv.reindex(label_order(pv.index))
-            header = ["model"] + [f"{by}={v}" for v in pv.columns]
-            rows = [[m] + [_pct(x) for x in pv.loc[m]] for m in pv.index]
-            lines += [f"### method: {method}", "", _md_table(header, rows), ""]
-    return "\n".join(lines)
-
-
-def write_table(
-    df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
-) -> None:
-    """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
-    _atomic_text(csv_path, df.to_csv(index=False))
-    if md_path is not None:
-        _atomic_text(md_path, to_markdown(df, trends))

@@ -1,0 +1,160 @@
+"""Writers of the observability table: CSV (all columns) and markdown (paper verdict beside).
+
+:func:`to_markdown` renders the table of ``observability.build_table`` (per
+method: the measured verdict, its evidence and the paper's Table 2), the
+curves excluded from classification (``exclusions``) and the trend tables;
+:func:`write_table` writes both files atomically (``io.atomic_path``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+
+import pandas as pd
+
+from ..io import atomic_path
+from .classify import label_order
+
+
+def _atomic_text(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` via a temporary file and ``os.replace``."""
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(text, encoding="utf-8")
+
+
+def _pct(x):
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f} %"
+
+
+def _excluded_cell(r) -> str:
+    """'3 (diverged: 3)' at the reference condition; '' without exclusion data."""
+    n = r.get("n_excluded", pd.NA)
+    if pd.isna(n):
+        return ""
+    return f"{int(n)} ({r['excluded_reasons']})" if int(n) else "0"
+
+
+def _exclusion_section(df: pd.DataFrame) -> list[str]:
+    """Markdown lines: per method and model, the curves never classified and the flags."""
+    if "n_excluded_all" not in df or df["n_excluded_all"].isna().all():
+        return []
+    lines = [
+        "## Curves excluded from classification",
+        "",
+        "Feature rows (curve x noise x number of levels x replicate) with too few valid "
+        "force levels get no prediction; the cause is the simulation flag of most of "
+        "their unusable levels. Flagged points: simulation points (curve x force level) "
+        "without a usable result, over all curves of the model.",
+        "",
+    ]
+    d = df[(df["n_excluded_all"].fillna(0) > 0) | (df["n_flagged_points"].fillna(0) > 0)]
+    if d.empty:
+        return lines + ["None: every curve was classified and every simulation point is usable.", ""]
+    header = [
+        "method",
+        "model",
+        "classified at reference",
+        "excluded at reference",
+        "excluded (all conditions)",
+        "flagged points",
+    ]
+    rows = [
+        [
+            r["method"],
+            r["model"],
+            r["n_curves"],
+            _excluded_cell(r),
+            f"{int(r['n_excluded_all'])} ({r['excluded_reasons_all']})" if r["n_excluded_all"] else "0",
+            f"{int(r['n_flagged_points'])} ({r['flagged_points']})" if r["n_flagged_points"] else "0",
+        ]
+        for _, r in d.iterrows()
+    ]
+    return lines + [_md_table(header, rows), ""]
+
+
+def _md_table(header, rows) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None) -> str:
+    """Markdown of an observability table, the paper's verdict beside the measured one."""
+    lines = ["# Observability of nonlinearities in linearity plots", ""]
+    if len(df):
+        r0 = df.iloc[0]
+        lines += [
+            f"Reference condition: noise = {r0['noise']}, n_levels = {r0['n_levels']}, "
+            f"design = {r0['design']}. Verdict rule: see docs/analysis.md.",
+            "",
+        ]
+    for method, d in df.groupby("method", sort=True):
+        agree = d["agreement"].dropna()
+        lines += [
+            f"## method: {method}",
+            "",
+            f"Agreement with the paper: {int(agree.sum())} of {len(agree)} rows that Table 2 covers.",
+            "",
+        ]
+        header = [
+            "model",
+            "curves",
+            "excluded",
+            "detectability",
+            "recall [95 % CI]",
+            "precision",
+            "most confused with",
+            "measured",
+            "by design",
+            "paper",
+            "agree",
+        ]
+        rows = []
+        for _, r in d.iterrows():
+            ag = "" if pd.isna(r["agreement"]) else ("yes" if r["agreement"] else "**no**")
+            det = _pct(r["detectability"]) + (" (false alarm)" if r["model"] == "linear" else "")
+            cw = f"{r['confused_with']} ({_pct(r['confused_share'])})" if r["confused_with"] else ""
+            paper = "" if pd.isna(r["paper_verdict"]) else r["paper_verdict"]
+            rows.append(
+                [
+                    r["model"],
+                    r["n_curves"],
+                    _excluded_cell(r),
+                    det,
+                    (
+                        f"{_pct(r['recall'])} [{_pct(r['recall_lo'])}, {_pct(r['recall_hi'])}]"
+                        if r["n_curves"]
+                        else "(no curve classified)"
+                    ),
+                    _pct(r["precision"]),
+                    cw,
+                    r["verdict"],
+                    r["verdict_by_design"],
+                    paper,
+                    ag,
+                ]
+            )
+        lines += [_md_table(header, rows), ""]
+    lines += _exclusion_section(df)
+    for by, t in (trends or {}).items():
+        if t is None or t.empty:
+            continue
+        lines += [f"## Recall against {by}", ""]
+        for method, d in t.groupby("method", sort=True):
+            pv = d.pivot_table(index="model", columns=by, values="recall", aggfunc="first")
+            pv = pv.reindex(label_order(pv.index))
+            header = ["model"] + [f"{by}={v}" for v in pv.columns]
+            rows = [[m] + [_pct(x) for x in pv.loc[m]] for m in pv.index]
+            lines += [f"### method: {method}", "", _md_table(header, rows), ""]
+    return "\n".join(lines)
+
+
+def write_table(
+    df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
+) -> None:
+    """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
+    _atomic_text(csv_path, df.to_csv(index=False))
+    if md_path is not None:
+        _atomic_text(md_path, to_markdown(df, trends))
