@@ -301,6 +301,23 @@ def test_build_features_p_span_is_not_a_feature():
     assert np.isnan(F.force_span([1.0, 10.0], [1, 1], [1, 1])[0])
 
 
+def test_jump_criterion_amplitude_and_frequency():
+    """jumps.up_down_jump, the one criterion of simulated (flag_jumps) and measured plots."""
+    from obsstudy.jumps import JUMP_U_TOL, ZETA_UNKNOWN, up_down_jump
+
+    assert JUMP_U_TOL == 0.05
+    # |du| / max(u): 0, 4 %, 6 %, NaN (missing level: never a jump)
+    got = up_down_jump([1.0, 1.0, 1.0, np.nan], [1.0, 0.96, 0.94, 1.0], JUMP_U_TOL)
+    assert got.tolist() == [False, False, True, False]
+    # frequency: |df| / (zeta f_mean) = 0.05/(0.01*10.025) = 0.50 and 0.2/(0.01*10.1) = 1.98 against 1
+    u = np.ones(2)
+    assert up_down_jump(u, u, 0.05, [10.0, 10.0], [10.05, 10.2], [0.01, 0.01], 1.0).tolist() == [False, True]
+    # unknown zeta: ZETA_UNKNOWN = 1e-3, so 0.005/(1e-3*10.0025) = 0.50 and 0.011/(1e-3*10.0055) = 1.10
+    assert ZETA_UNKNOWN == 1e-3
+    got = up_down_jump(u, u, 0.05, [10.0, 10.0], [10.005, 10.011], [np.nan, np.nan], 1.0)
+    assert got.tolist() == [False, True]
+
+
 def test_up_down_pairing_and_jump_flags():
     p = np.array([1.0, 2.0, 4.0, 8.0])
     assert Mz.pair_levels(p, p[::-1] * 1.02).tolist() == [3, 2, 1, 0]

@@ -181,12 +181,6 @@ def _make_extra_trees(p, seed, y):
 _MAKERS = {"hgb": _make_hgb, "logreg": _make_logreg, "extra_trees": _make_extra_trees}
 
 
-def make_pipeline(name: str, cfg_classifier: Mapping | None = None, seed: int = 0, y=None):
-    """An unfitted Pipeline of candidate ``name`` with the configured hyperparameters."""
-    c = _cfg(cfg_classifier)
-    return _MAKERS[name](c.get(name, {}), seed, [] if y is None else y)
-
-
 # --------------------------------------------------------------------------
 # cross-validation
 # --------------------------------------------------------------------------

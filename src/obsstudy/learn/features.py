@@ -255,6 +255,7 @@ def _last(a, nv):
 
 
 def _lsq_slope(x, y, w):
+    """Least-squares slope of y on x per row over the levels w (NaN where x does not vary)."""
     n = w.sum(axis=1)
     xb = np.where(w, x, 0).sum(axis=1) / n
     yb = np.where(w, y, 0).sum(axis=1) / n
@@ -264,7 +265,7 @@ def _lsq_slope(x, y, w):
     sxy = (dx * dy).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         s = sxy / sxx
-    return np.where(sxx > 1e-300, s, np.nan), xb, np.sqrt(sxx / n)
+    return np.where(sxx > 1e-300, s, np.nan)
 
 
 def _lsq_quad(x, y, w, standardise: bool):
@@ -305,7 +306,7 @@ def _tv(a):
     return np.nansum(d, axis=1)
 
 
-def _freq_features(x, y, g):
+def _freq_features(y, g):
     """Features of f/f_max (g) against u/u_max (y); rows valid-first after sort."""
     (ys, gs), nv = _sorted_by(y, g)
     w = np.isfinite(ys)
@@ -316,11 +317,11 @@ def _freq_features(x, y, g):
     out["feat_f_range"] = 1.0 - gmin
     net = _last(gs, nv) - gs[:, 0]
     out["feat_f_net"] = net
-    s, _, _ = _lsq_slope(ys, gs, w)
+    s = _lsq_slope(ys, gs, w)
     out["feat_f_slope"] = _nanfill(s, 0.0)
     out["feat_f_curv"] = _nanfill(_lsq_quad(ys, gs, w, standardise=True), 0.0)
     ly = np.log10(np.where(w, ys, 1.0))
-    s, _, _ = _lsq_slope(ly, gs, w)
+    s = _lsq_slope(ly, gs, w)
     out["feat_f_logslope"] = _nanfill(s, 0.0)
     tv = _tv(gs)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -358,7 +359,7 @@ def _amp_features(x, y):
     out = {}
     lx = np.log(np.where(w, xs, 1.0))
     lyy = np.log(np.where(w, ys, 1.0))
-    s, _, _ = _lsq_slope(lx, lyy, w)
+    s = _lsq_slope(lx, lyy, w)
     out["feat_u_logslope"] = _nanfill(s, 1.0)
     out["feat_u_logcurv"] = _nanfill(_lsq_quad(lx, lyy, w, standardise=False), 0.0)
     out["feat_u_gain"] = np.log(ys[:, 0] / xs[:, 0])
@@ -445,7 +446,7 @@ def features_from_arrays(p, u, f, jump=None, partner_u=None, partner_f=None, par
             x = P / np.nanmax(P, axis=1, keepdims=True)
             y = U / np.nanmax(U, axis=1, keepdims=True)
             g = F / np.nanmax(F, axis=1, keepdims=True)
-            vals = _freq_features(x, y, g)
+            vals = _freq_features(y, g)
             vals.update(_amp_features(x, y))
             if jump is None:
                 j = np.zeros_like(valid[ok])

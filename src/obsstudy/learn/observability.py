@@ -37,7 +37,11 @@ import pandas as pd
 from ..physics.models import families
 from . import features as fx
 from .classify import label_order
-from .exclusions import EXCLUSION_COLUMNS, exclusion_table
+from .exclusions import (
+    EXCLUSION_COLUMNS,
+    exclusion_table,
+    point_flags,  # noqa: F401  (docs/CONTRACTS.md names observability.point_flags)
+)
 from .report_md import write_table  # noqa: F401  (the study's writer, kept as observability.write_table)
 
 DEFAULT_CFG = {
