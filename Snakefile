@@ -25,6 +25,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/features.smk"
 include: "workflow/rules/classify.smk"
+include: "workflow/rules/convergence.smk"
 include: "workflow/rules/report.smk"
 
 

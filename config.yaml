@@ -91,6 +91,12 @@ sweep:
   points_per_cycle: 24          # RK4 steps per period of the fastest motion (default 40)
   max_cycles: 100000            # cap on excitation cycles per simulation (default 4e5)
 
+# convergence gate (results/convergence*.csv; obsstudy.study.convergence): per model the
+# most nonlinear and the median grid point, the top 3 levels of each design, both sweeps,
+# rerun with a 4x finer step and a 3x slower rate; tolerances and sample size (defaults
+# used here): workflow/schemas/config.schema.yaml, section convergence
+convergence: {}
+
 # parameter sets per simulation job
 chunk_size: {hb: 64, time: 9}
 

@@ -125,3 +125,61 @@ def test_bad_input_one_line_error_exit_2(tmp_path, args, needle):
     assert needle in r.stderr
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "o.parquet").exists()
+
+
+ALLOWED_SETTINGS = "allowed: points_per_cycle, lag, lag_rel, margin_bandwidths"
+
+
+@pytest.mark.parametrize(
+    "sets, needle",
+    [
+        (
+            ["--set", "pointspercycle=48"],
+            "--set: unknown sweep setting 'pointspercycle'; " + ALLOWED_SETTINGS,
+        ),
+        (["--set", "lag"], "--set expects NAME=VALUE, got 'lag'; names: points_per_cycle, lag"),
+        (["--set", "lag=fast"], "--set lag: expected a number, got 'fast'"),
+        (["--set", "hb_bias=maybe"], "--set hb_bias: expected true or false, got 'maybe'"),
+        (["--set", "threads=2.5"], "--set threads: expected an integer or none, got '2.5'"),
+        (["--set", "band=9"], "--set band: expected two numbers F_LO,F_HI or none, got '9'"),
+        (["--set", "lag_rel=-1"], "sweep setting 'lag_rel' must be a positive number, got -1.0"),
+        (["--set", "points_per_cycle=4"], "'points_per_cycle' must be >= 8"),
+        (["--set", "duration=5", "--duration", "5"], "--set duration and --duration given"),
+    ],
+)
+def test_set_bad_name_or_value_one_line_exit_2(tmp_path, capsys, sets, needle):
+    out = tmp_path / "o.parquet"
+    argv = ["simulate", "--model", "linear", "--method", "time", "--force", "1", "--out", str(out)]
+    assert main(argv + sets) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("obsstudy: error: ") and needle in err, err
+    assert not out.exists()
+
+
+def test_set_changes_the_sweep(tmp_path):
+    """--set points_per_cycle refines the step (dt x 1/2) and moves the result; --set values
+    are parsed by the setting's type (band, none, bool) and recorded in the provenance."""
+    common = ["simulate", "--model", "cubic_hardening", "--method", "time", "--force", "2", "--sweep", "up"]
+    common += [
+        "--set",
+        "band=9.5,12",
+        "--set",
+        "duration=60",
+        "--set",
+        "hb_bias=true",
+        "--set",
+        "threads=none",
+    ]
+    a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    assert main(common + ["--set", "points_per_cycle=20", "--out", str(a)]) == 0
+    assert main(common + ["--set", "points_per_cycle=40", "--out", str(b)]) == 0
+    da, db = pd.read_parquet(a), pd.read_parquet(b)
+    assert (da["f_start"] == 9.5).all() and (da["f_end"] == 12.0).all() and (da["duration"] == 60).all()
+    assert db["dt"].iloc[0] / da["dt"].iloc[0] == pytest.approx(0.5, rel=1e-12)
+    assert db["u_amp"].iloc[0] != da["u_amp"].iloc[0]
+    assert db["u_amp"].iloc[0] == pytest.approx(
+        da["u_amp"].iloc[0], rel=0.02
+    )  # a refinement, not a new answer
+    meta = io.read_metadata(b)
+    assert "points_per_cycle=40" in meta["command"]
+    assert '"points_per_cycle": 40.0' in meta["settings"]

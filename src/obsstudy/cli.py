@@ -44,6 +44,59 @@ def _positive(text: str) -> float:
     return x
 
 
+def _setting_value(name: str, text: str, hint: str):
+    """``text`` parsed by the type ``hint`` of the sweep setting ``name`` (InputError if bad)."""
+    t = text.strip()
+    optional = "None" in hint
+    if optional and t.lower() in ("none", "null"):
+        return None
+    base = hint.replace("| None", "").strip()
+    try:
+        if base == "bool":
+            flags = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+            if t.lower() not in flags:
+                raise ValueError
+            return flags[t.lower()]
+        if base == "int":
+            return int(t)
+        if base == "float":
+            return float(t)
+        if base.startswith("tuple"):
+            lo, hi = (float(x) for x in t.split(","))
+            return (lo, hi)
+    except ValueError:
+        pass
+    want = {
+        "bool": "true or false",
+        "int": "an integer",
+        "float": "a number",
+    }.get(base, "two numbers F_LO,F_HI")
+    raise InputError(f"--set {name}: expected {want}{' or none' if optional else ''}, got {text!r}")
+
+
+def sweep_overrides(items) -> dict:
+    """``--set NAME=VALUE`` items -> {setting: value} for ``SweepSettings`` (InputError if bad)."""
+    import dataclasses
+
+    from .physics.sweep import SweepSettings
+
+    hints = {
+        f.name: f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+        for f in dataclasses.fields(SweepSettings)
+    }
+    allowed = ", ".join(hints)
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set expects NAME=VALUE, got {item!r}; names: {allowed}")
+        if name not in hints:
+            raise InputError(f"--set: unknown sweep setting {name!r}; allowed: {allowed}")
+        out[name] = _setting_value(name, value, hints[name])
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="obsstudy", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"obsstudy {__version__}")
@@ -90,6 +143,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="time method: sweep duration [s] instead of the automatic one",
     )
     s.add_argument("--threads", type=int, default=None, help="engine threads (default: all cores)")
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        dest="settings",
+        help="sweep setting (obsstudy.physics.sweep.SweepSettings), repeatable, e.g. "
+        "points_per_cycle=96 or lag=0.01; band=F_LO,F_HI; none for optional ones",
+    )
     s.add_argument("--out", required=True, metavar="FILE.parquet", help="output Parquet file")
 
     c = sub.add_parser("classify", help="classify a measured linearity plot (CSV, docs/measured.md)")
@@ -175,9 +237,11 @@ def _cmd_simulate(args) -> int:
     if not args.out.endswith(".parquet"):
         raise InputError(f"--out must name a .parquet file, got {args.out!r}")
     params = dict(args.param)
-    settings = SweepSettings(
-        band=tuple(args.band) if args.band else None, duration=args.duration, threads=args.threads
-    )
+    kw = {"band": tuple(args.band) if args.band else None, "duration": args.duration, "threads": args.threads}
+    over = sweep_overrides(args.settings)
+    for name in over.keys() & {k for k, v in kw.items() if v is not None}:
+        raise InputError(f"--set {name} and --{name} given: use one")
+    settings = SweepSettings(**(kw | over))
     sweeps = ("up", "down") if args.sweep == "both" else (args.sweep,)
     df = simulate_batch(
         args.model, [params], np.array(args.force), args.method, sweeps, settings, progress=True

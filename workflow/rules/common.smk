@@ -68,4 +68,6 @@ def all_outputs():
         + confusion_files("csv")
         + confusion_files("png")
         + expand("results/figures/linearity/{model}.png", model=MODELS)
+        # convergence gate (workflow/rules/convergence.smk)
+        + convergence_outputs()
     )

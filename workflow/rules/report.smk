@@ -8,6 +8,8 @@ rule observability:
         features="results/features.parquet",
         linearity=linearity_files(),
         paper=config["paper_table"],
+        # per-model convergence figures and `converged` (empty list: gate disabled)
+        convergence=convergence_outputs()[1:],
     output:
         csv=report(
             "results/observability.csv",

@@ -182,6 +182,39 @@ properties:
       hb_bias: {type: boolean}
       u_limit_factor: {$ref: "#/$defs/positive"}
 
+  convergence:
+    description: >
+      convergence gate of the swept sines (obsstudy.study.convergence): per model,
+      the most nonlinear and the median grid point, the top levels of each force
+      design, both sweeps, rerun with the step refined (points_per_cycle x
+      step_factor) and with the rate refined (rate_factor x slower over the same
+      band); tolerances on the relative deviations of u_amp and f_res
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      enabled: {type: boolean, default: true}
+      points: {description: grid points per model, type: integer, minimum: 1, default: 2}
+      top_levels: {description: largest force levels per design, type: integer, minimum: 1, default: 3}
+      step_factor: {description: points_per_cycle multiplier, type: number, exclusiveMinimum: 1, default: 4}
+      rate_factor: {description: sweep duration multiplier, type: number, exclusiveMinimum: 1, default: 3}
+      tol_step:
+        description: step refinement, at every level (jumps included)
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          u: {$ref: "#/$defs/positive", default: 0.005}
+          f: {$ref: "#/$defs/positive", default: 0.001}
+      tol_rate:
+        description: rate refinement, away from jumps (at jumps recorded, not gated)
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          u: {$ref: "#/$defs/positive", default: 0.01}
+          f: {$ref: "#/$defs/positive", default: 0.003}
+
   chunk_size:
     description: parameter sets per simulation job (one number, or per method)
     default: {hb: 64, time: 8}

@@ -11,5 +11,6 @@ jobs.run_observability(
     {"noise": snakemake.output.noise, "levels": snakemake.output.levels},
     features_path=snakemake.input.features,
     linearity_paths=list(snakemake.input.linearity),
+    convergence_path=(list(snakemake.input.convergence) or [None])[0],
     log_path=snakemake.log[0],
 )

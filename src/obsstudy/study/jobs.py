@@ -352,6 +352,61 @@ def read_linearity(paths: Iterable[str | os.PathLike]) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------
+# convergence gate
+# --------------------------------------------------------------------------
+
+
+def run_convergence(
+    cfg_convergence: Mapping, grid_path, linearity_paths: Sequence, out_csv, *, log_path=None, threads=None
+) -> None:
+    """``results/convergence/ID.csv``: the model's sample rerun with a finer step and a slower
+    rate, compared with its study rows (``obsstudy.study.convergence``)."""
+    from . import convergence
+
+    with job_log(log_path):
+        clear_stale_temp(out_csv)
+        table = json.loads(Path(grid_path).read_text())
+        rows = read_linearity(linearity_paths)
+        t0 = time.perf_counter()
+        out = convergence.check_model(table, rows, dict(cfg_convergence), threads)
+        s = convergence.summarize(out).iloc[0]
+        log.info(
+            "%s: %d rows; step: %d of %d gated rows failed; rate: %d of %d; converged %s; in %.1f s",
+            table["model"],
+            s["n_rows"],
+            s["step_n_failed"],
+            s["step_n_gated"],
+            s["rate_n_failed"],
+            s["rate_n_gated"],
+            s["converged"],
+            time.perf_counter() - t0,
+        )
+        _write_text(out_csv, out.to_csv(index=False))
+
+
+def run_convergence_summary(model_csvs: Sequence, out_csv, out_summary, *, log_path=None) -> None:
+    """``results/convergence.csv`` (all models' rows) and ``results/convergence_summary.csv``."""
+    from . import convergence
+
+    with job_log(log_path):
+        clear_stale_temp(out_csv, out_summary)
+        rows = pd.concat([pd.read_csv(p) for p in model_csvs], ignore_index=True)
+        summ = convergence.summarize(rows)
+        for r in summ.itertuples(index=False):
+            log.info(
+                "%s: converged %s (failed: step %d of %d, rate %d of %d)",
+                r.model,
+                r.converged,
+                r.step_n_failed,
+                r.step_n_gated,
+                r.rate_n_failed,
+                r.rate_n_gated,
+            )
+        _write_text(out_csv, rows.to_csv(index=False))
+        _write_text(out_summary, summ.to_csv(index=False))
+
+
+# --------------------------------------------------------------------------
 # features and classifier
 # --------------------------------------------------------------------------
 
@@ -433,6 +488,7 @@ def run_observability(
     *,
     features_path=None,
     linearity_paths: Sequence | None = None,
+    convergence_path=None,
     log_path=None,
 ) -> None:
     """``results/observability.{csv,md}`` (reference condition, per method and model)
@@ -441,7 +497,9 @@ def run_observability(
     ``features_path`` (``results/features.parquet``) and ``linearity_paths``
     (the partition files) give the table its counts of curves excluded from
     classification and the simulation flags behind them
-    (``observability.exclusion_table``)."""
+    (``observability.exclusion_table``). ``convergence_path``
+    (``results/convergence_summary.csv``) adds the convergence gate's
+    per-model figures and ``converged`` (``convergence.join``)."""
     from ..io import atomic_path
     from ..learn import observability
 
@@ -454,6 +512,10 @@ def run_observability(
         cond = observability.reference_condition(pred, cfg)
         log.info("reference condition %s", cond)
         table = observability.build_table(pred, paper_csv, cfg, features_df=feats, linearity_df=lin)
+        if convergence_path is not None:
+            from . import convergence
+
+            table = convergence.join(table, convergence.summary(convergence_path))
         if feats is not None:
             for r in table[table["n_excluded_all"] > 0].itertuples(index=False):
                 log.info(

@@ -1,0 +1,339 @@
+"""Convergence gate: re-run a sample of the study's swept sines with a finer step and a slower rate.
+
+The study's linearity plots (method ``time``) come from swept sines whose
+step (``points_per_cycle``) and rate (``lag``, ``lag_rel``, ``max_cycles``)
+are chosen for speed (``config.sweep``). The gate measures, per model, how
+far the study's own rows move when the sweep is refined, and marks a model
+whose plots are not converged (``converged`` in ``results/observability.csv``).
+
+Sample (``config.convergence``). Per model, ``points`` grid points: the most
+nonlinear one (the "extreme strength") and the median one by the
+*nonlinearity index* of the study's own time rows (status ``ok``)::
+
+    index = max over (design, sweep) of [range of ln(u_amp / p_amp) + range of ln(f_res)]
+
+(ranges over the force levels: a linear system has index ~ 0; the rule needs
+no per-model choice of a "nonlinearity parameter" or of its direction). Ties
+go to the lower grid point. At each sampled point: the ``top_levels`` largest
+force levels of every force design, both sweeps.
+
+Refinements, each compared with the study's rows read from the linearity
+Parquet (so the base is what the study actually used):
+
+* ``step``: ``points_per_cycle`` x ``step_factor`` (time step dt / 4);
+* ``rate``: the sweep ``rate_factor`` times slower over the same band:
+  ``lag`` and ``lag_rel`` / 3 (the rate is ``sigma f min(lag zeta, lag_rel)``)
+  and ``max_cycles`` x 3 (the duration cap), an explicit ``duration`` x 3:
+  the duration of every level is exactly 3x (``duration_ratio``).
+
+The whole sample of a model and refinement is one ``simulate_batch`` call.
+
+Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
+included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from jumps. At a jump level
+(the study's ``jump`` flag: up and down sweeps disagree,
+``physics.linearity.flag_jumps``) the jump frequency depends on the rate by
+nature (delayed jump): the rate deviations there are recorded (``gated``
+False, ``converged`` empty) but not gated.
+
+``results/convergence.csv`` (one row per model, point, design, level, sweep
+and refinement):
+
+=================  ====  ==========================================================
+column             unit  meaning
+=================  ====  ==========================================================
+model                    model id
+method                   ``time`` (the swept sines; HB is not refined)
+grid_point               index of the parameter set in the model's grid
+param_id                 parameter-set hash (``models.param_id``)
+sample                   ``extreme`` (most nonlinear grid point) or ``median``
+nl_index           -     nonlinearity index of the grid point (see above)
+design                   force design name
+level                    force level index within the design (0 = smallest)
+force_factor       -     p_amp / p_ref
+p_amp              N     force amplitude
+sweep                    ``up`` or ``down``
+refinement               ``step`` or ``rate``
+u_amp              m     study's amplitude (base)
+f_res              Hz    study's resonance frequency (base)
+u_amp_refined      m     amplitude of the refined sweep
+f_res_refined      Hz    resonance frequency of the refined sweep
+status                   study's row status
+status_refined           status of the refined row
+dt_ratio           -     refined / base time step (step: 1/4, rate: 1)
+duration_ratio     -     refined / base sweep duration (step: 1, rate: 3)
+du                 -     u_amp_refined / u_amp - 1
+df                 -     f_res_refined / f_res - 1
+jump                     the study's jump flag of this point and level
+gated                    the row counts for ``converged`` (False: rate at a jump)
+tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
+converged                gated row within tolerance and with the study's status
+                         (empty where not gated); both rows ``no_motion``: True
+=================  ====  ==========================================================
+
+``results/convergence_summary.csv`` (one row per model, :func:`summarize`):
+``model``; ``n_rows``; ``step_n_gated``, ``step_n_failed``, ``rate_n_gated``,
+``rate_n_failed`` (gated rows, and those not converged, per refinement: a
+rate verdict over 0 gated rows is vacuous, all sampled levels are jumps);
+``step_du``, ``step_df`` (worst abs(du), abs(df) of the step refinement away
+from jumps), ``step_du_jump``, ``step_df_jump`` (at jumps), ``rate_du``,
+``rate_df``, ``rate_du_jump``, ``rate_df_jump`` (the same for the rate; the
+jump figures are the delayed-jump dependence, not gated);
+``converged_step``, ``converged_rate`` (empty: no gated row) and
+``converged`` (False if a refinement failed, empty if one was not checked,
+else True).
+``observability.csv`` gets these per-model figures (prefix ``conv_``) and
+``converged`` on its ``time`` rows (:func:`join`; empty on ``hb`` rows).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Mapping
+
+import numpy as np
+import pandas as pd
+
+from ..physics.sweep import SweepSettings
+
+log = logging.getLogger("obsstudy.study")
+
+REFINEMENTS = ("step", "rate")
+
+#: columns of results/convergence.csv, in order
+ROW_COLUMNS = (
+    "model",
+    "method",
+    "grid_point",
+    "param_id",
+    "sample",
+    "nl_index",
+    "design",
+    "level",
+    "force_factor",
+    "p_amp",
+    "sweep",
+    "refinement",
+    "u_amp",
+    "f_res",
+    "u_amp_refined",
+    "f_res_refined",
+    "status",
+    "status_refined",
+    "dt_ratio",
+    "duration_ratio",
+    "du",
+    "df",
+    "jump",
+    "gated",
+    "tol_u",
+    "tol_f",
+    "converged",
+)
+
+#: verdict columns of the summary (nullable booleans: empty = not checked)
+VERDICTS = ("converged_step", "converged_rate", "converged")
+
+#: per-model figures of the summary joined into observability.csv (with prefix ``conv_``)
+FIGURES = tuple(f"{r}_{q}{j}" for r in REFINEMENTS for j in ("", "_jump") for q in ("du", "df"))
+
+
+# --------------------------------------------------------------------------
+# settings and sample
+# --------------------------------------------------------------------------
+
+
+def refined_settings(base: SweepSettings, refinement: str, cfg: Mapping) -> SweepSettings:
+    """The base sweep settings refined by ``cfg['step_factor']`` or ``cfg['rate_factor']``."""
+    if refinement == "step":
+        return base.with_(points_per_cycle=base.points_per_cycle * cfg["step_factor"])
+    if refinement == "rate":
+        k = float(cfg["rate_factor"])
+        return base.with_(
+            lag=base.lag / k,
+            lag_rel=base.lag_rel / k,
+            max_cycles=base.max_cycles * k,
+            duration=None if base.duration is None else base.duration * k,
+        )
+    raise ValueError(f"refinement must be one of {REFINEMENTS}, got {refinement!r}")
+
+
+def nonlinearity_index(rows: pd.DataFrame) -> pd.Series:
+    """grid_point -> nonlinearity index of the time rows (see module doc), NaN if no ok rows."""
+    ok = rows[(rows["status"] == "ok") & (rows["u_amp"] > 0) & (rows["f_res"] > 0)]
+    ok = ok.assign(lr=np.log(ok["u_amp"] / ok["p_amp"]), lf=np.log(ok["f_res"]))
+    g = ok.groupby(["grid_point", "design", "sweep"])
+    span = (g["lr"].max() - g["lr"].min()) + (g["lf"].max() - g["lf"].min())
+    idx = span.groupby(level="grid_point").max()
+    return idx.reindex(sorted(rows["grid_point"].unique()))
+
+
+def sample_points(rows: pd.DataFrame, n_points: int) -> dict[int, str]:
+    """grid_point -> 'extreme' | 'median' | 'other': the sampled points (see module doc)."""
+    idx = nonlinearity_index(rows).fillna(-np.inf)
+    order = sorted(idx.index, key=lambda p: (-idx[p], p))
+    if n_points <= 1 or len(order) == 1:
+        return {int(order[0]): "extreme"}
+    picks = {int(order[0]): "extreme"}
+    rest = order[1:]
+    med = rest[(len(order) - 1) // 2 - 1] if len(order) > 2 else rest[0]
+    picks[int(med)] = "median"
+    for p in rest:  # more points than two: the next most nonlinear
+        if len(picks) >= n_points:
+            break
+        picks.setdefault(int(p), "other")
+    return picks
+
+
+def sample_rows(rows: pd.DataFrame, cfg: Mapping) -> pd.DataFrame:
+    """The study's time rows of the sample: sampled points, top levels of each design, both sweeps."""
+    t = rows[rows["method"] == "time"]
+    if t.empty:
+        raise ValueError("no time rows: the convergence gate needs the swept-sine (time) method")
+    picks = sample_points(t, int(cfg["points"]))
+    idx = nonlinearity_index(t)
+    top = t.groupby("design")["level"].transform("max")
+    sel = t[t["grid_point"].isin(list(picks)) & (t["level"] > top - int(cfg["top_levels"]))].copy()
+    sel["sample"] = sel["grid_point"].map(picks)
+    sel["nl_index"] = sel["grid_point"].map(idx)
+    return sel.sort_values(["grid_point", "design", "level", "sweep"]).reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------
+# comparison
+# --------------------------------------------------------------------------
+
+
+def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Mapping) -> pd.DataFrame:
+    """Rows of results/convergence.csv for one refinement.
+
+    base: the study's rows (``sample_rows``); refined: the rerun rows with
+    columns param_id, design, level (the study's), sweep, u_amp, f_res,
+    status, dt, duration. tol: {'u': ..., 'f': ...} relative tolerances.
+    """
+    keys = ["param_id", "design", "level", "sweep"]
+    r = refined[keys + ["u_amp", "f_res", "status", "dt", "duration"]]
+    m = base.merge(r, on=keys, how="left", suffixes=("", "_refined"), validate="one_to_one")
+    if m["u_amp_refined"].isna().all() and len(m):
+        raise ValueError("refined rows do not match the study's rows (param_id, design, level, sweep)")
+    m["method"] = "time"
+    m["refinement"] = refinement
+    m["dt_ratio"] = m["dt_refined"] / m["dt"]
+    m["duration_ratio"] = m["duration_refined"] / m["duration"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m["du"] = m["u_amp_refined"] / m["u_amp"] - 1.0
+        m["df"] = m["f_res_refined"] / m["f_res"] - 1.0
+    m["jump"] = m["jump"].astype(bool)
+    m["gated"] = ~m["jump"] if refinement == "rate" else True
+    m["tol_u"] = np.where(m["gated"], float(tol["u"]), np.nan)
+    m["tol_f"] = np.where(m["gated"], float(tol["f"]), np.nan)
+    within = (m["du"].abs() <= m["tol_u"]) & (m["df"].abs() <= m["tol_f"])  # NaN -> False
+    at_rest = (m["status"] == "no_motion") & (m["status_refined"] == "no_motion")
+    ok = (within & (m["status"] == m["status_refined"])) | at_rest
+    m["converged"] = pd.array(np.where(m["gated"], ok, False), dtype="boolean")
+    m.loc[~m["gated"], "converged"] = pd.NA
+    return m[list(ROW_COLUMNS)]
+
+
+def summarize(rows: pd.DataFrame) -> pd.DataFrame:
+    """One row per model: worst deviations per refinement (jumps apart) and the verdict."""
+    out = []
+    for mid, g in rows.groupby("model", sort=False):
+        rec = {"model": mid, "n_rows": len(g)}
+        for ref in REFINEMENTS:
+            s = g[g["refinement"] == ref]
+            c = s.loc[s["gated"], "converged"].astype(bool)
+            rec[f"{ref}_n_gated"], rec[f"{ref}_n_failed"] = len(c), int((~c).sum())
+            for jump, tag in ((False, ""), (True, "_jump")):
+                part = s[s["jump"] == jump]
+                for q in ("du", "df"):
+                    v = part[q].abs()
+                    rec[f"{ref}_{q}{tag}"] = float(v.max()) if v.notna().any() else np.nan
+            rec[f"converged_{ref}"] = bool(c.all()) if len(c) else pd.NA
+        verdicts = [rec[f"converged_{ref}"] for ref in REFINEMENTS]
+        if any(v is False for v in verdicts):
+            rec["converged"] = False
+        else:
+            rec["converged"] = pd.NA if any(v is pd.NA for v in verdicts) else True
+        out.append(rec)
+    df = pd.DataFrame(out)
+    for c in VERDICTS:
+        df[c] = df[c].astype("boolean")
+    return df
+
+
+def summary(path: str | os.PathLike) -> pd.DataFrame:
+    """The per-model convergence summary (``results/convergence_summary.csv``)."""
+    df = pd.read_csv(path)
+    for c in VERDICTS:
+        df[c] = df[c].astype("boolean")
+    return df
+
+
+def join(table: pd.DataFrame, summ: pd.DataFrame) -> pd.DataFrame:
+    """The observability table with the per-model figures (``conv_*``) and ``converged``
+    on its ``time`` rows (empty on ``hb`` rows and for models the gate did not check)."""
+    cols = {f: f"conv_{f}" for f in FIGURES}
+    s = summ[["model", *FIGURES, "converged"]].rename(columns=cols)
+    s["converged"] = s["converged"].astype("boolean")
+    out = table.merge(s, on="model", how="left", validate="many_to_one")
+    hb = out["method"] != "time"
+    out.loc[hb, list(cols.values())] = np.nan
+    out["converged"] = out["converged"].astype("boolean")
+    out.loc[hb, "converged"] = pd.NA
+    return out
+
+
+# --------------------------------------------------------------------------
+# the reruns
+# --------------------------------------------------------------------------
+
+
+def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int | None = None) -> pd.DataFrame:
+    """Convergence rows of one model.
+
+    table: the model's grid (``results/grid/ID.json``: config, points);
+    rows: the study's linearity rows of the model (``jobs.read_linearity``);
+    cfg: ``config.convergence`` (points, top_levels, step_factor,
+    rate_factor, tol_step, tol_rate).
+    """
+    from ..physics.simulate import simulate_batch
+    from . import grid
+
+    model_id = table["model"]
+    mc = table["config"]
+    base_settings = grid.sweep_settings(mc, threads)
+    sc = grid.scaling(mc)
+    base = sample_rows(rows, cfg)
+    params = {p["grid_point"]: p["params"] for p in table["points"]}
+    # one force vector per sampled point: the sample's (design, level) forces, ascending
+    pts = sorted(base["grid_point"].unique())
+    lv = base[base["sweep"] == base["sweep"].iloc[0]]
+    plan, forces = [], []
+    for gp in pts:
+        q = lv[lv["grid_point"] == gp].sort_values("p_amp", kind="stable")
+        plan.append(q[["param_id", "design", "level"]].to_numpy())
+        forces.append(q["p_amp"].to_numpy())
+    if len({f.size for f in forces}) != 1:
+        raise ValueError(f"model {model_id}: sampled points have different numbers of levels")
+    F = np.vstack(forces)
+    frames = []
+    for ref in REFINEMENTS:
+        s = refined_settings(base_settings, ref, cfg)
+        t0 = time.perf_counter()
+        df = simulate_batch(model_id, [params[gp] for gp in pts], F, "time", settings=s, scaling=sc)
+        log.info("%s convergence %s: %d sweeps in %.1f s", model_id, ref, len(df), time.perf_counter() - t0)
+        # rows of set i, sorted level j -> the study's (param_id, design, level)
+        pid_of = {i: plan[i][0][0] for i in range(len(pts))}
+        back = {(pid_of[i], j): tuple(plan[i][j]) for i in range(len(pts)) for j in range(F.shape[1])}
+        got = [back.get((p, int(j))) for p, j in zip(df["param_id"], df["level"])]
+        if any(g is None or g[0] != p for g, p in zip(got, df["param_id"])):
+            raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
+        df["design"] = [g[1] for g in got]
+        df["level"] = [int(g[2]) for g in got]
+        tol = cfg["tol_step"] if ref == "step" else cfg["tol_rate"]
+        frames.append(compare(base, df, ref, tol))
+    out = pd.concat(frames, ignore_index=True)
+    out["model"] = model_id
+    return out

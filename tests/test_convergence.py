@@ -1,0 +1,265 @@
+"""Convergence gate (obsstudy.study.convergence): comparison logic, sample, refinements, a real rerun."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from obsstudy.physics import models, sweep
+from obsstudy.physics.simulate import simulate_batch
+from obsstudy.study import convergence, grid, jobs
+
+TOL = {"step": {"u": 0.005, "f": 0.001}, "rate": {"u": 0.01, "f": 0.003}}
+CFG = {
+    "enabled": True,
+    "points": 2,
+    "top_levels": 3,
+    "step_factor": 4,
+    "rate_factor": 3,
+    "tol_step": TOL["step"],
+    "tol_rate": TOL["rate"],
+}
+
+
+def test_cfg_matches_the_schema_defaults():
+    """The tolerances of these tests are the schema's (written once, there)."""
+    from snakemake.utils import validate
+
+    from conftest import ROOT
+
+    c = {}
+    validate(c, str(ROOT / "workflow" / "schemas" / "config.schema.yaml"))
+    assert c["convergence"] == CFG
+
+
+# --------------------------------------------------------------------------
+# comparison logic on synthetic rows
+# --------------------------------------------------------------------------
+
+
+def _base(n_levels=3, jump_levels=()):
+    rows = []
+    for lv in range(n_levels):
+        for sw in ("up", "down"):
+            rows.append(
+                dict(
+                    model="m",
+                    method="time",
+                    grid_point=0,
+                    param_id="p0",
+                    sample="extreme",
+                    nl_index=1.0,
+                    design="low",
+                    level=lv,
+                    force_factor=0.5 + lv,
+                    p_amp=1.0 + lv,
+                    sweep=sw,
+                    u_amp=0.01 * (lv + 1),
+                    f_res=10.0,
+                    status="ok",
+                    jump=lv in jump_levels,
+                    dt=1e-3,
+                    duration=100.0,
+                )
+            )
+    return pd.DataFrame(rows)
+
+
+def _refined(base, du, df, status="ok", dt=1e-3, duration=100.0):
+    r = base[["param_id", "design", "level", "sweep"]].copy()
+    r["u_amp"] = base["u_amp"] * (1 + np.asarray(du, dtype=float))
+    r["f_res"] = base["f_res"] * (1 + np.asarray(df, dtype=float))
+    r["status"] = status
+    r["dt"], r["duration"] = dt, duration
+    return r
+
+
+def test_compare_deviations_tolerances_and_verdicts():
+    base = _base(jump_levels=(2,))
+    #          level 0 up/down      level 1 up/down      level 2 (jump) up/down
+    du = [0.004, -0.0049, 0.006, 0.0, 0.02, -0.02]
+    df = [0.0009, 0.0, 0.0, -0.0011, 0.002, 0.0]
+    step = convergence.compare(base, _refined(base, du, df, dt=2.5e-4), "step", TOL["step"])
+    assert list(step.columns) == list(convergence.ROW_COLUMNS)
+    np.testing.assert_allclose(step["du"], du, atol=1e-12)
+    np.testing.assert_allclose(step["df"], df, atol=1e-12)
+    np.testing.assert_allclose(step["dt_ratio"], 0.25)
+    np.testing.assert_allclose(step["duration_ratio"], 1.0)
+    # step: gated everywhere, jumps included (0.5 % / 0.1 %)
+    assert step["gated"].all() and (step["tol_u"] == 0.005).all() and (step["tol_f"] == 0.001).all()
+    assert list(step["converged"]) == [True, True, False, False, False, False]
+
+    rate = convergence.compare(base, _refined(base, du, df, duration=300.0), "rate", TOL["rate"])
+    np.testing.assert_allclose(rate["duration_ratio"], 3.0)
+    # rate: 1 % / 0.3 % away from jumps; at the jump recorded, not gated
+    assert list(rate["gated"]) == [True, True, True, True, False, False]
+    assert list(rate["converged"].iloc[:4]) == [True, True, True, True]
+    assert rate["converged"].iloc[4:].isna().all() and rate["tol_u"].iloc[4:].isna().all()
+    assert rate["du"].iloc[4] == pytest.approx(0.02)
+
+
+def test_compare_status_change_nan_and_rest():
+    base = _base(n_levels=2)
+    base.loc[[2, 3], "status"] = "no_motion"
+    ref = _refined(base, [0.0, np.nan, 0.5, 0.0], [0.0, 0.0, np.nan, np.nan])
+    ref["status"] = ["band_edge", "ok", "no_motion", "no_motion"]
+    out = convergence.compare(base, ref, "step", TOL["step"])
+    # status changed by the refinement; NaN deviation; both at rest (converged whatever the figures)
+    assert list(out["converged"]) == [False, False, True, True]
+
+
+def _rows(model, step_devs, rate_devs, jumps):
+    """Convergence rows of one model: (du, df) per row, jump flag per row."""
+    frames = []
+    for ref, devs in (("step", step_devs), ("rate", rate_devs)):
+        b = _base(n_levels=len(devs) // 2, jump_levels=[i // 2 for i, j in enumerate(jumps) if j])
+        frames.append(convergence.compare(b, _refined(b, *zip(*devs)), ref, TOL[ref]).assign(model=model))
+    return pd.concat(frames, ignore_index=True)
+
+
+def test_summarize_worst_figures_jumps_apart_and_verdicts():
+    jumps = [False, False, True, True]
+    a = _rows("a", [(0.001, 1e-4), (-0.003, 0.0), (0.004, -9e-4), (0.0, 0.0)],
+              [(0.009, 0.002), (0.0, 0.0), (0.05, 0.02), (0.0, 0.0)], jumps)  # fmt: skip
+    b = _rows("b", [(0.001, 0.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)],
+              [(0.02, 0.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)], jumps)  # fmt: skip
+    c = _rows("c", [(0.0, 0.0)] * 4, [(0.5, 0.5)] * 4, [True] * 4)  # every level a jump
+    s = convergence.summarize(pd.concat([a, b, c], ignore_index=True)).set_index("model")
+    assert s.loc["a", "step_du"] == pytest.approx(0.003) and s.loc["a", "step_df"] == pytest.approx(1e-4)
+    assert s.loc["a", "step_du_jump"] == pytest.approx(0.004)
+    assert s.loc["a", "step_df_jump"] == pytest.approx(9e-4)
+    assert s.loc["a", "rate_du"] == pytest.approx(0.009) and s.loc["a", "rate_du_jump"] == pytest.approx(0.05)
+    assert s.loc["a", "rate_n_gated"] == 2 and s.loc["a", "step_n_gated"] == 4
+    assert bool(s.loc["a", "converged"]) is True
+    assert bool(s.loc["b", "converged_step"]) is True and bool(s.loc["b", "converged_rate"]) is False
+    assert bool(s.loc["b", "converged"]) is False and s.loc["b", "rate_n_failed"] == 1
+    # no gated rate row: the rate verdict is "not checked", so is the model's
+    assert s.loc["c", "rate_n_gated"] == 0 and pd.isna(s.loc["c", "converged_rate"])
+    assert pd.isna(s.loc["c", "converged"])
+
+
+def test_summary_file_roundtrip_and_join(tmp_path):
+    jumps = [False, False, True, True]
+    rows = pd.concat(
+        [
+            _rows("a", [(0.001, 0.0)] * 4, [(0.002, 0.0)] * 4, jumps),
+            _rows("c", [(0.0, 0.0)] * 4, [(0.0, 0.0)] * 4, [True] * 4),
+        ],
+        ignore_index=True,
+    )
+    path = tmp_path / "convergence_summary.csv"
+    convergence.summarize(rows).to_csv(path, index=False)
+    s = convergence.summary(path)
+    assert s["converged"].dtype == "boolean" and pd.isna(s.set_index("model").loc["c", "converged"])
+    table = pd.DataFrame({"method": ["hb", "time", "time", "time"], "model": ["a", "a", "c", "z"]})
+    out = convergence.join(table, s)
+    assert len(out) == 4 and list(out["model"]) == ["a", "a", "c", "z"]
+    assert out["converged"].tolist()[1] is True
+    assert out["converged"].isna().tolist() == [True, False, True, True]  # hb, -, not checked, no gate
+    assert out["conv_step_du"].tolist()[1] == pytest.approx(0.001) and np.isnan(out["conv_step_du"][0])
+    assert {f"conv_{f}" for f in convergence.FIGURES} <= set(out.columns)
+
+
+def test_sample_points_extreme_and_median():
+    # receptance ln(u/p) spans s_i over the levels at grid point i
+    spans = {0: 0.1, 1: 0.9, 2: 0.0, 3: 0.5, 4: 0.3}
+    rows = []
+    for gp, s in spans.items():
+        for lv, x in enumerate((0.0, s)):
+            for sw in ("up", "down"):
+                rows.append(dict(grid_point=gp, design="low", sweep=sw, level=lv, status="ok",
+                                 p_amp=1.0, u_amp=np.exp(x), f_res=10.0))  # fmt: skip
+    df = pd.DataFrame(rows)
+    idx = convergence.nonlinearity_index(df)
+    np.testing.assert_allclose(idx.to_numpy(), [0.1, 0.9, 0.0, 0.5, 0.3], atol=1e-12)
+    # descending 1, 3, 4, 0, 2: the extreme and the median (4)
+    assert convergence.sample_points(df, 2) == {1: "extreme", 4: "median"}
+    assert convergence.sample_points(df, 1) == {1: "extreme"}
+    assert convergence.sample_points(df[df["grid_point"] < 2], 2) == {1: "extreme", 0: "median"}
+
+
+@pytest.mark.parametrize("max_cycles", [4e5, 50.0])  # the cap inactive and binding
+def test_refined_settings_scale_step_and_duration_exactly(max_cycles):
+    model = models.get_model("cubic_hardening")
+    p = np.array([0.5, 2.0, 8.0])
+    base = sweep.SweepSettings(lag=0.3, lag_rel=0.002, points_per_cycle=20, max_cycles=max_cycles)
+    d0 = sweep.design(model, p, base)
+    ds = sweep.design(model, p, convergence.refined_settings(base, "step", CFG))
+    dr = sweep.design(model, p, convergence.refined_settings(base, "rate", CFG))
+    np.testing.assert_allclose(ds.dt / d0.dt, 0.25, rtol=1e-12)
+    np.testing.assert_allclose(ds.duration, d0.duration, rtol=1e-12)
+    np.testing.assert_allclose(dr.duration / d0.duration, 3.0, rtol=1e-12)  # 3x slower ...
+    np.testing.assert_allclose(dr.f_lo, d0.f_lo, rtol=1e-12)  # ... over the same band
+    np.testing.assert_allclose(dr.f_hi, d0.f_hi, rtol=1e-12)
+    np.testing.assert_allclose(dr.dt, d0.dt, rtol=1e-12)
+    fixed = base.with_(duration=40.0)
+    assert convergence.refined_settings(fixed, "rate", CFG).duration == pytest.approx(120.0)
+
+
+# --------------------------------------------------------------------------
+# a real small case: the gate's figures against an independent rerun
+# --------------------------------------------------------------------------
+
+STUDY = {
+    "models": ["cubic_hardening"],
+    "grid": {"models": {"cubic_hardening": {"knl": [0.5, 1.0, 2.0]}}},
+    "forces": {"levels": 4, "designs": {"low": [0.1, 0.6]}},
+    "sweep": {"lag": 0.5, "lag_rel": 0.005, "points_per_cycle": 12, "max_cycles": 5000},
+    "chunk_size": {"hb": 8, "time": 8},
+}
+
+
+@pytest.fixture(scope="module")
+def small_gate():
+    rows = jobs.simulate_job(STUDY, "cubic_hardening", "time", 0, threads=1)
+    table = json.loads(json.dumps(jobs.grid_table(STUDY, "cubic_hardening"), default=jobs._jsonable))
+    return rows, convergence.check_model(table, rows, CFG, threads=1)
+
+
+def test_small_case_sample(small_gate):
+    rows, out = small_gate
+    # knl x 2 is the most nonlinear point; top 3 of 4 levels, 2 sweeps, 2 points, 2 refinements
+    assert out.loc[out["sample"] == "extreme", "grid_point"].unique().tolist() == [2]
+    assert out.loc[out["sample"] == "median", "grid_point"].unique().tolist() == [1]
+    assert sorted(out["level"].unique()) == [1, 2, 3] and len(out) == 3 * 2 * 2 * 2
+    # the base is the study's own rows
+    key = ["grid_point", "level", "sweep"]
+    m = out.merge(rows[key + ["u_amp", "f_res"]], on=key, suffixes=("", "_study"))
+    np.testing.assert_array_equal(m["u_amp"], m["u_amp_study"])
+    np.testing.assert_array_equal(m["f_res"], m["f_res_study"])
+
+
+def test_small_case_against_independent_rerun(small_gate):
+    rows, out = small_gate
+    pt = grid.grid_points(STUDY, "cubic_hardening")[2]
+    base_rows = rows[(rows["grid_point"] == 2) & (rows["level"] >= 1)]
+    p = np.sort(base_rows["p_amp"].unique())
+    s0 = sweep.SweepSettings(**STUDY["sweep"])
+    # the base settings reproduce the study rows (nothing else enters the sweeps)
+    again = simulate_batch("cubic_hardening", [pt.params], p, "time", settings=s0)
+    for ref, s in (
+        ("step", s0.with_(points_per_cycle=48)),
+        ("rate", s0.with_(lag=0.5 / 3, lag_rel=0.005 / 3, max_cycles=15000)),
+    ):
+        fine = simulate_batch("cubic_hardening", [pt.params], p, "time", settings=s)
+        for lv in range(3):
+            for sw in ("up", "down"):
+                b = again[(again["level"] == lv) & (again["sweep"] == sw)].iloc[0]
+                f = fine[(fine["level"] == lv) & (fine["sweep"] == sw)].iloc[0]
+                st = base_rows[(base_rows["level"] == lv + 1) & (base_rows["sweep"] == sw)].iloc[0]
+                assert (b["u_amp"], b["f_res"]) == pytest.approx((st["u_amp"], st["f_res"]), rel=1e-12)
+                g = out[
+                    (out["grid_point"] == 2)
+                    & (out["level"] == lv + 1)
+                    & (out["sweep"] == sw)
+                    & (out["refinement"] == ref)
+                ].iloc[0]
+                assert g["du"] == pytest.approx(f["u_amp"] / b["u_amp"] - 1, rel=1e-9, abs=1e-12)
+                assert g["df"] == pytest.approx(f["f_res"] / b["f_res"] - 1, rel=1e-9, abs=1e-12)
+                assert g["jump"] == st["jump"]
+    # the coarse study (12 steps per cycle, lag 0.5) is measurably off on this smooth model
+    step = out[out["refinement"] == "step"]
+    assert step["du"].abs().max() > 1e-4
