@@ -18,7 +18,7 @@ Prints a table and exits 0. ``--quick``: a short smoke version (60 s sweep,
 8 levels, 1 baseline level). ``--cold-compile``: also measure the JIT compile
 time in a fresh process with an empty numba cache directory.
 
-Run: /work/venv/bin/python benchmarks/bench_engine.py [--quick] [--cold-compile]
+Run: .venv/bin/python benchmarks/bench_engine.py [--quick] [--cold-compile]
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Harmonic balance (src/obsstudy/physics/hb.py) against the spec's closed forms.
 
-The reference formulas below are written out per model from the table in
-shared/spec/models.md section 3 (not via hb.closed_form), with the paper's
+The reference formulas below are written out per model from the closed-form
+table of the physics reference (section 3; not via hb.closed_form), with the paper's
 Table 1 parameters taken from the model's params dict.
 """
 

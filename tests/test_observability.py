@@ -4,11 +4,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import ROOT
 from obsstudy import plots
 from obsstudy.learn import classify as C
 from obsstudy.learn import observability as O
 
-PAPER = "/work/shared/spec/paper_table2.csv"
+PAPER = ROOT / "workflow" / "resources" / "paper_table2.csv"
 
 
 def _pred(spec, method="hb", noise=0.0, n_levels=10, design="d"):
