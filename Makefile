@@ -1,16 +1,16 @@
 # Two entry points (README "Quick start"): `make study` and `make test`.
-# Both create the virtual environment .venv and install the package first.
+# Every target creates the virtual environment .venv and installs the package first.
 VENV    ?= .venv
 PYTHON  ?= python3
 BIN      = $(VENV)/bin
 JOBS    ?= 2
 
-.PHONY: install study quick test bench clean
+.PHONY: install study quick test lint readme bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test,slurm]"
+	$(BIN)/python -m pip install --quiet -e ".[test,slurm,lint]"
 	touch $@
 
 install: $(BIN)/.installed
@@ -23,6 +23,14 @@ quick: install          ## the small study (config/quick.yaml), about 3 minutes
 
 test: install           ## the test suite (the command CI runs)
 	$(BIN)/python -m pytest
+
+lint: install           ## the style checks CI runs (config in pyproject.toml)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/snakefmt --check Snakefile workflow/
+
+readme: install         ## rewrite the README's generated blocks from the committed snapshots
+	$(BIN)/python scripts/readme_tables.py
 
 bench: install          ## engine benchmark against solve_ivp
 	$(BIN)/python benchmarks/bench_engine.py

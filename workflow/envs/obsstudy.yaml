@@ -1,7 +1,9 @@
-# Software of every rule. The rules call the obsstudy package, which must be
-# installed in the environment that runs them (pip install -e . from the
-# repository root, see README.md); with --sdm conda, install it into this
-# environment the same way.
+# Software of every rule (`conda:` directive), for `snakemake --sdm conda`.
+# The rules call the obsstudy package: obsstudy.post-deploy.sh, next to this
+# file, installs it (editable, without dependencies) into the new environment
+# from the repository root, which must be Snakemake's working directory (run
+# snakemake from the root, as the README does). The dependencies below are
+# pyproject.toml's, except snakemake itself (the host's runs the jobs).
 channels:
   - conda-forge
   - nodefaults
