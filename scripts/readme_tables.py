@@ -1,0 +1,284 @@
+"""Generated blocks of README.md and docs/*.md: rendered from committed files, never retyped.
+
+A generated block is the text between two marker lines::
+
+    <!-- BEGIN generated: NAME -->              a block with a renderer (RENDERERS)
+    <!-- BEGIN generated: NAME from PATH -->    any committed markdown file PATH, included verbatim
+    ...
+    <!-- END generated -->
+
+PATH is relative to the repository root. A NAME of ``RENDERERS`` renders its own
+committed source (or PATH, if given); any other NAME needs ``from PATH``. The text
+between the markers is replaced; the markers stay.
+
+Blocks now: ``observability`` (README "Results of the default study"): the paper's
+Table 2 beside the measured verdicts, from the committed snapshot
+``docs/results/observability.md`` of a default-study ``results/observability.md``.
+
+Usage (from the repository root, in the project's virtual environment)::
+
+    python scripts/readme_tables.py            # rewrite the stale blocks of README.md and docs/*.md
+    python scripts/readme_tables.py --check    # exit 1 if a block is stale (tests/test_docs.py asserts it)
+    python scripts/readme_tables.py --update   # after `make study`: copy results/observability.md to the
+                                               # snapshot, then rewrite the blocks
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: committed snapshot of the default study's results/observability.md
+OBSERVABILITY_SNAPSHOT = "docs/results/observability.md"
+#: files whose blocks the CLI renders (besides docs/*.md)
+TARGETS = ("README.md",)
+#: display name of a method in the README
+METHOD_NAMES = {"hb": "HB", "time": "swept sine"}
+
+BEGIN = re.compile(r"^<!-- BEGIN generated: (?P<name>[\w.-]+)(?: from (?P<path>\S+))? -->$")
+END = "<!-- END generated -->"
+
+
+class BlockError(ValueError):
+    """A malformed block, an unknown block name or a missing source file."""
+
+
+@dataclass(frozen=True)
+class Block:
+    name: str
+    path: str | None  #: the source given in the marker (None: the renderer's default)
+    start: int  #: line index of the BEGIN marker
+    end: int  #: line index of the END marker
+
+
+# --------------------------------------------------------------------------
+# observability: the study's markdown table -> the README's comparison table
+# --------------------------------------------------------------------------
+
+
+def _cells(line: str) -> list[str]:
+    """Cells of one markdown table row (``\\|`` is a literal bar)."""
+    return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
+
+
+def parse_observability(md: str) -> dict[str, dict]:
+    """The per-method tables of an observability.md (the format of ``observability.to_markdown``).
+
+    Returns ``{method: {"agreement": (agree, covered), "rows": [{column header: cell}, ...]}}``
+    in the file's order; sections other than ``## method: M`` are ignored.
+    """
+    out: dict[str, dict] = {}
+    method = None
+    header = None
+    for line in md.splitlines():
+        if line.startswith("## "):
+            m = re.fullmatch(r"## method: (\S+)", line.strip())
+            method = m.group(1) if m else None
+            header = None
+            if method:
+                out[method] = {"agreement": None, "rows": []}
+            continue
+        if method is None:
+            continue
+        m = re.fullmatch(r"Agreement with the paper: (\d+) of (\d+) rows that Table 2 covers\.", line.strip())
+        if m:
+            out[method]["agreement"] = (int(m.group(1)), int(m.group(2)))
+        elif line.startswith("|"):
+            cells = _cells(line)
+            if header is None:
+                header = cells
+            elif not all(set(c) <= set("-:") for c in cells):
+                out[method]["rows"].append(dict(zip(header, cells)))
+    for method, t in out.items():
+        if t["agreement"] is None:
+            raise BlockError(f"observability table: method {method} has no 'Agreement with the paper' line")
+    return out
+
+
+def render_observability(md: str) -> str:
+    """README table of the paper's verdicts beside the measured ones (rows the paper covers).
+
+    Cells ``verdict (recall [95 % interval])`` as the study writes them; the verdict is bold
+    where it differs from the paper's; ``-`` where a method has no row for the model.
+    """
+    tables = parse_observability(md)
+    methods = [m for m in METHOD_NAMES if m in tables] + [m for m in tables if m not in METHOD_NAMES]
+    by_model: dict[str, dict[str, dict]] = {}
+    for method in methods:
+        for r in tables[method]["rows"]:
+            if r.get("paper"):
+                by_model.setdefault(r["model"], {})[method] = r
+    names = [METHOD_NAMES.get(m, m) for m in methods]
+    lines = [
+        "| model | paper (by eye) | " + " | ".join(f"measured, {n}" for n in names) + " |",
+        "|---|---|" + "---|" * len(methods),
+    ]
+    for model, rows in by_model.items():
+        paper = next(iter(rows.values()))["paper"]
+        cells = []
+        for method in methods:
+            r = rows.get(method)
+            if r is None:
+                cells.append("-")
+                continue
+            verdict = f"**{r['measured']}**" if r["agree"] == "**no**" else r["measured"]
+            cells.append(f"{verdict} ({r['recall [95 % CI]'].replace(' %', '%')})")
+        lines.append(f"| `{model}` | {paper} | " + " | ".join(cells) + " |")
+    parts = []
+    for i, (m, name) in enumerate(zip(methods, names)):
+        a, n = tables[m]["agreement"]
+        parts.append(f"{a} of its {n} verdicts by {name}" if i == 0 else f"{a} of {n} by {name}")
+    ref = re.search(r"^Reference condition: (.*?)\. ", md, flags=re.M)
+    lines += [
+        "",
+        "Agreement with the paper: "
+        + ", ".join(parts)
+        + (f" (reference condition: {ref.group(1)})." if ref else "."),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def include(md: str) -> str:
+    """A committed markdown file, verbatim (ending with a newline)."""
+    return md if md.endswith("\n") else md + "\n"
+
+
+#: block name -> (renderer of the source text, default source path)
+RENDERERS: dict[str, tuple[Callable[[str], str], str]] = {
+    "observability": (render_observability, OBSERVABILITY_SNAPSHOT),
+}
+
+
+# --------------------------------------------------------------------------
+# blocks
+# --------------------------------------------------------------------------
+
+
+def blocks(text: str) -> list[Block]:
+    """The generated blocks of ``text`` in order; raises BlockError for an unclosed or nested one."""
+    lines = text.splitlines()
+    out = []
+    i = 0
+    while i < len(lines):
+        m = BEGIN.match(lines[i])
+        if m is None:
+            if lines[i].strip() == END:
+                raise BlockError(f"line {i + 1}: '{END}' without a BEGIN marker")
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lines) and lines[j].strip() != END:
+            if BEGIN.match(lines[j]):
+                raise BlockError(f"line {j + 1}: block '{m['name']}' (line {i + 1}) not closed before it")
+            j += 1
+        if j == len(lines):
+            raise BlockError(f"line {i + 1}: block '{m['name']}' has no '{END}'")
+        out.append(Block(m["name"], m["path"], i, j))
+        i = j + 1
+    return out
+
+
+def render_block(block: Block, root: Path) -> str:
+    """The content of one block, rendered from its committed source under ``root``."""
+    if block.name in RENDERERS:
+        renderer, default = RENDERERS[block.name]
+        path = block.path or default
+    elif block.path:
+        renderer, path = include, block.path
+    else:
+        raise BlockError(
+            f"unknown block '{block.name}': known {sorted(RENDERERS)}, or name a file: "
+            f"'<!-- BEGIN generated: {block.name} from PATH -->'"
+        )
+    src = Path(root) / path
+    if not src.is_file():
+        raise BlockError(f"block '{block.name}': source {path} not found")
+    return renderer(src.read_text(encoding="utf-8"))
+
+
+def render_file(text: str, root: Path = ROOT) -> str:
+    """``text`` with every generated block replaced by its rendering (pure: reads only the sources)."""
+    lines = text.splitlines(keepends=True)
+    out = []
+    pos = 0
+    for b in blocks(text):
+        out += lines[pos : b.start + 1]
+        out.append(render_block(b, root))
+        pos = b.end
+    out += lines[pos:]
+    return "".join(out)
+
+
+# --------------------------------------------------------------------------
+# snapshot
+# --------------------------------------------------------------------------
+
+
+def snapshot_header(run_date: str) -> str:
+    return (
+        f"<!-- snapshot of results/observability.md from the default study of {run_date} "
+        "(python scripts/readme_tables.py --update) -->\n"
+    )
+
+
+def update_snapshot(root: Path = ROOT, results: Path | None = None) -> Path:
+    """Copy ``results/observability.md`` of a default-study run to the committed snapshot.
+
+    Refuses (BlockError) a table that does not cover every model id, e.g. the quick study's.
+    """
+    from obsstudy.physics.models import ALL_IDS
+
+    src = Path(results or Path(root) / "results") / "observability.md"
+    if not src.is_file():
+        raise BlockError(f"{src} not found: run the default study first (make study)")
+    md = src.read_text(encoding="utf-8")
+    for method, t in parse_observability(md).items():
+        have = {r["model"] for r in t["rows"]}
+        if set(ALL_IDS) - have:
+            raise BlockError(
+                f"{src}: method {method} covers {len(have & set(ALL_IDS))} of the {len(ALL_IDS)} model ids: "
+                "not the default study (run make study first)"
+            )
+    run_date = _dt.datetime.fromtimestamp(src.stat().st_mtime, _dt.UTC).date().isoformat()
+    dst = Path(root) / OBSERVABILITY_SNAPSHOT
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.write_text(snapshot_header(run_date) + md, encoding="utf-8")
+    return dst
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("files", nargs="*", help="files to render (default: README.md and docs/*.md)")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--check", action="store_true", help="only report stale blocks (exit 1 if any)")
+    g.add_argument("--update", action="store_true", help="first refresh the snapshot from results/")
+    args = ap.parse_args(argv)
+    default = [ROOT / t for t in TARGETS] + sorted((ROOT / "docs").glob("*.md"))
+    files = [Path(f) for f in args.files] or default
+    try:
+        if args.update:
+            print(f"wrote {update_snapshot().relative_to(ROOT)}")
+        stale = []
+        for f in files:
+            text = f.read_text(encoding="utf-8")
+            new = render_file(text)
+            if new != text:
+                stale.append(f)
+                if not args.check:
+                    f.write_text(new, encoding="utf-8")
+    except BlockError as e:
+        print(f"readme_tables: error: {e}", file=sys.stderr)
+        return 2
+    for f in stale:
+        print(f"{'stale' if args.check else 'rewrote'}: {f}")
+    return 1 if args.check and stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
