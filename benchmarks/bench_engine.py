@@ -501,14 +501,11 @@ def run_solver(solver, model, case, p_amp, ppc):
     return r["u_amp"], r["f_res"], r["n_steps"]
 
 
-def timed(fn, repeat=1):
-    """(result, best wall time [s]) of fn() over repeat calls."""
-    best, out = math.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return out, best
+def timed(fn):
+    """(result, wall time [s], CPU time of this process [s]) of one call fn()."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
 
 
 def rel_errors(u_amp, f_res, ref):
@@ -566,7 +563,7 @@ def equal_error(solver, model, case, ref, target, quick):
     """Walk the ladder until two consecutive points have error <= target."""
     rows, hit = [], None
     for ppc in ladder(quick):
-        (u_amp, f_res, steps), wall = timed(lambda: run_solver(solver, model, case, case["p_amp"], ppc))
+        (u_amp, f_res, steps), wall, _ = timed(lambda: run_solver(solver, model, case, case["p_amp"], ppc))
         eu, ef = rel_errors(u_amp, f_res, ref)
         rows.append({"ppc": ppc, "steps": steps, "wall_s": wall, "err_u_amp": eu, "err_f_res": ef})
         ok = max(eu, ef) <= target
@@ -605,33 +602,41 @@ def bench_case(case, target, quick, repeat):
         chosen[s] = hit
     # time the chosen steps again, interleaved (same machine state)
     best = {s: math.inf for s in chosen}
+    best_cpu = {s: math.inf for s in chosen}
     res = {}
     for _ in range(repeat):
         for s, ppc in chosen.items():
             if ppc is None:
                 continue
-            r, w = timed(lambda: run_solver(s, model, case, p, ppc))
+            r, w, cpu = timed(lambda: run_solver(s, model, case, p, ppc))
             res[s] = r
             best[s] = min(best[s], w)
+            best_cpu[s] = min(best_cpu[s], cpu)
     for s, ppc in chosen.items():
         d = out["solvers"][s]
         if ppc is None:
-            d.update(steps=None, wall_s=None, ns_per_system_step=None, err_u_amp=None, err_f_res=None)
+            for key in ("steps", "wall_s", "cpu_s", "ns_per_system_step", "cpu_ns_per_system_step"):
+                d[key] = None
+            d.update(err_u_amp=None, err_f_res=None)
             continue
         u_amp, f_res, steps = res[s]
         eu, ef = rel_errors(u_amp, f_res, ref)
         d.update(
             steps=steps,
             wall_s=best[s],
+            cpu_s=best_cpu[s],
             ns_per_system_step=best[s] / (n_sys * steps) * 1e9,
+            cpu_ns_per_system_step=best_cpu[s] / (n_sys * steps) * 1e9,
             err_u_amp=eu,
             err_f_res=ef,
         )
     # the user's baseline, one simulation at a time
     rk = []
     for j in case["rk45_levels"]:
-        (r, nfev), w = timed(lambda: ivp_run(model, p[j], case, "RK45", 1e-6, 1e-9, 40))
-        rk.append({"level": j, "wall_s": w, "nfev": nfev, "u_amp": r["u_amp"], "f_res": r["f_res"]})
+        (r, nfev), w, cpu = timed(lambda: ivp_run(model, p[j], case, "RK45", 1e-6, 1e-9, 40))
+        rk.append(
+            {"level": j, "wall_s": w, "cpu_s": cpu, "nfev": nfev, "u_amp": r["u_amp"], "f_res": r["f_res"]}
+        )
     rk_ref = [r for r in rk if r["level"] in ref["levels"]]
     errs = [
         rel_errors(
@@ -649,6 +654,7 @@ def bench_case(case, target, quick, repeat):
         "method": "solve_ivp RK45 rtol 1e-6 atol 1e-9, dense output 40 points per cycle",
         "runs": rk,
         "wall_s_per_sim": float(np.mean([r["wall_s"] for r in rk])),
+        "cpu_s_per_sim": float(np.mean([r["cpu_s"] for r in rk])),
         "err_u_amp": max((e[0] for e in errs), default=None),
         "err_f_res": max((e[1] for e in errs), default=None),
     }
@@ -705,11 +711,13 @@ def render_markdown(results: dict) -> str:
         f"one core (numba threads {meta['numba_threads']}), load average {meta['load_average']:.1f} "
         f"on {meta['cpu_count']} cores. Target: largest relative error of u_amp or f_res "
         f"<= {meta['target']:.0e} against the reference; the step is the first of two consecutive "
-        "ladder points (points per cycle of f_max, ratio 2^(1/4)) that meet it.",
+        "ladder points (points per cycle of f_max, ratio 2^(1/4)) that meet it. Times: best of "
+        f"{meta['repeat']} interleaved runs at that step; wall, and CPU time of the process "
+        "(less sensitive to other load on the machine); time / engine is the wall-time ratio.",
         "",
         "| case | solver | points/cycle | steps/system | systems | wall [s] | ns/system-step "
-        "| err u_amp | err f_res | time / engine |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| CPU ns/system-step | err u_amp | err f_res | time / engine |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for c in results["cases"]:
         eng = c["solvers"]["engine"]
@@ -720,7 +728,8 @@ def render_markdown(results: dict) -> str:
             L.append(
                 f"| {c['name']} | {SOLVER_LABELS[s]} | {_f(d['ppc'], 'd')} | {_f(d['steps'], ',d')} "
                 f"| {c['n_sys']} | {_f(d['wall_s'], '.3f')} | {_f(d['ns_per_system_step'], '.2f')} "
-                f"| {_e(d['err_u_amp'])} | {_e(d['err_f_res'])} | {_f(ratio, '.2f')} |"
+                f"| {_f(d['cpu_ns_per_system_step'], '.2f')} | {_e(d['err_u_amp'])} | {_e(d['err_f_res'])} "
+                f"| {_f(ratio, '.2f')} |"
             )
     L += [
         "",
@@ -755,16 +764,17 @@ def render_markdown(results: dict) -> str:
         "engine at its equal-error step above):",
         "",
         "| case | baseline levels | baseline s / sim | engine s / sim | ratio (goal >= 2000x) "
-        "| baseline err u_amp | baseline err f_res |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| ratio by CPU time | baseline err u_amp | baseline err f_res |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for c in results["cases"]:
         rk, eng = c["rk45"], c["solvers"]["engine"]
         e_sim = None if eng["wall_s"] is None else eng["wall_s"] / c["n_sys"]
         ratio = None if e_sim is None else rk["wall_s_per_sim"] / e_sim
+        r_cpu = None if e_sim is None else rk["cpu_s_per_sim"] / (eng["cpu_s"] / c["n_sys"])
         L.append(
             f"| {c['name']} | {len(rk['runs'])} | {rk['wall_s_per_sim']:.2f} | {_f(e_sim, '.2e')} "
-            f"| {_f(ratio, ',.0f')}x | {_e(rk['err_u_amp'])} | {_e(rk['err_f_res'])} |"
+            f"| {_f(ratio, ',.0f')}x | {_f(r_cpu, ',.0f')}x | {_e(rk['err_u_amp'])} | {_e(rk['err_f_res'])} |"
         )
     L += ["", "Error against points per cycle (max of u_amp and f_res; single runs):", ""]
     for c in results["cases"]:
@@ -827,6 +837,7 @@ def main(argv=None):
             "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "numba_threads": numba.get_num_threads(),
             "target": args.target,
+            "repeat": repeat,
             "load_average": os.getloadavg()[0],
             "cpu_count": os.cpu_count(),
             "python": platform.python_version(),
