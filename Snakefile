@@ -1,21 +1,17 @@
 # obsstudy: which structural nonlinearities can be told apart from linearity plots?
-# Study definition: config.yaml (schema workflow/schemas/config.schema.yaml).
+# Study definition: config.yaml (schema and defaults: src/obsstudy/study/config.schema.yaml).
 # Rules: workflow/rules/*.smk; what each rule does and writes: docs/workflow.md.
 #
 #   snakemake -j2                                    # the default study
 #   snakemake -j2 --configfile config/quick.yaml     # the quick study (< 3 min)
 #   snakemake --report results/report.html           # the report of a finished run
 
-from snakemake.utils import min_version, validate
+from snakemake.utils import min_version
 
 min_version("9.0")
 
 
 configfile: "config.yaml"
-
-
-# types, ranges and defaults; grid.validate_study (in common.smk) checks the rest
-validate(config, "workflow/schemas/config.schema.yaml")
 
 
 report: "workflow/report/workflow.rst"

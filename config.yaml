@@ -1,5 +1,5 @@
 # obsstudy: the default study (all 60 model ids, both methods).
-# Schema with every key, type and default: workflow/schemas/config.schema.yaml.
+# Schema with every key, type and default: src/obsstudy/study/config.schema.yaml.
 # Meaning of the keys and of the outputs: docs/workflow.md.
 # Run: snakemake -j2            (quick version: snakemake -j2 --configfile config/quick.yaml)
 

@@ -71,9 +71,11 @@ def merged_config(d: Path) -> dict:
     import yaml
     from snakemake.utils import update_config, validate
 
+    from obsstudy.study.config import SCHEMA_PATH
+
     cfg = yaml.safe_load((d / "config.yaml").read_text())
     update_config(cfg, yaml.safe_load((d / "config" / "quick.yaml").read_text()))
-    validate(cfg, str(d / "workflow" / "schemas" / "config.schema.yaml"))
+    validate(cfg, SCHEMA_PATH)
     return cfg
 
 

@@ -9,6 +9,7 @@ and through ``snakemake -n`` in a copy of the workflow for a few.
 from __future__ import annotations
 
 import copy
+import json
 import shutil
 import subprocess
 import sys
@@ -22,10 +23,11 @@ from snakemake.utils import update_config, validate
 
 from obsstudy.errors import InputError
 from obsstudy.physics import models
+from obsstudy.study import config as study_config
 from obsstudy.study import grid
 
 ROOT = Path(__file__).resolve().parents[1]
-SCHEMA = ROOT / "workflow" / "schemas" / "config.schema.yaml"
+SCHEMA = Path(study_config.SCHEMA_PATH)
 SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 
 
@@ -89,6 +91,164 @@ def test_schema_sweep_keys_are_the_sweep_settings():
     schema = yaml.safe_load(SCHEMA.read_text())
     keys = set(schema["properties"]["sweep"]["properties"])
     assert keys == {f.name for f in dataclasses.fields(SweepSettings)} - {"threads"}
+
+
+# --------------------------------------------------------------------------
+# the schema: the one place where study defaults and vocabularies are written
+# --------------------------------------------------------------------------
+
+
+def test_schema_is_the_package_data_file_the_workflow_validates_against():
+    assert SCHEMA.is_file() and SCHEMA.parent == Path(grid.__file__).parent
+    assert not list((ROOT / "workflow").rglob("*schema*"))  # no second copy
+    common = (ROOT / "workflow" / "rules" / "common.smk").read_text()
+    assert "validate(config, study_config.SCHEMA_PATH)" in common
+    assert "validate(" not in (ROOT / "Snakefile").read_text()
+
+
+STUDY_FILES = ["{}", "config.yaml", "config/quick.yaml", "config.yaml + config/quick.yaml"]
+
+
+@pytest.mark.parametrize("name", STUDY_FILES)
+def test_with_defaults_fills_what_snakemake_validate_fills(name):
+    """The schema accepts the study files; with_defaults gives the config Snakemake's validate gives."""
+    raw = {
+        "{}": {},
+        "config.yaml": load(),
+        "config/quick.yaml": quick(),
+        "config.yaml + config/quick.yaml": load(quick()),
+    }[name]
+    filled = copy.deepcopy(raw)
+    validate(filled, str(SCHEMA))  # raises on a schema violation
+    assert study_config.with_defaults(raw) == filled
+    assert study_config.with_defaults(filled) == filled
+    if name == "{}":
+        assert filled == study_config.defaults()
+
+
+def test_verdict_precision_is_a_schema_key_with_its_default():
+    d = study_config.defaults()["verdict"]
+    assert d["precision"] == 0.5 and d["noise"] is None and d["n_levels"] is None
+    assert check(load(_set("verdict.precision", 0.3)))["verdict"]["precision"] == 0.3
+    with pytest.raises(Exception, match="precision"):
+        check(load(_set("verdict.precision", 1.5)))
+
+
+def test_setting_falls_back_to_the_schema_default():
+    d = study_config.defaults()
+    assert study_config.setting({}, "forces", "levels") == d["forces"]["levels"] == 10
+    assert study_config.setting({"forces": {"levels": 7}}, "forces", "levels") == 7
+    assert study_config.setting({"forces": {"levels": 7}}, "forces", "spacing") == "log"
+    # a partial per-method mapping: the missing method keeps its default
+    assert grid.chunk_size({"chunk_size": {"hb": 5}}, "time") == d["chunk_size"]["time"] == 8
+    assert grid.chunk_size({"chunk_size": 5}, "time") == 5
+    with pytest.raises(KeyError, match="sweep.lag"):
+        study_config.setting({}, "sweep", "lag")  # no schema default: SweepSettings' own
+
+
+PARTIAL = [
+    {},
+    {"forces": {"levels": 12}, "chunk_size": {"time": 2}},
+    {"grid": {"models": {"cubic_hardening": {"knl": [0.5, 1.0]}, "quadratic_damping": {"cnl": [1.0, 2.0]}}}},
+    {"models": ["coulomb_friction"], "forces": {"reference": "own", "spacing": "linear"}},
+]
+
+
+@pytest.mark.parametrize("partial", PARTIAL, ids=range(len(PARTIAL)))
+def test_grid_on_a_partial_config_is_the_grid_of_the_filled_config(partial):
+    """Every default the grid functions use is the schema's: a partial configuration
+    and the same configuration with the schema defaults filled in give the same study."""
+    full = study_config.with_defaults(partial)
+    assert grid.model_ids(partial) == grid.model_ids(full)
+    assert grid.methods(partial) == grid.methods(full) == list(grid.METHODS)
+    assert grid.jobs(partial) == grid.jobs(full)
+    grid.validate_study(partial)
+    for mid in ("linear", "coulomb_friction", "cubic_hardening+quadratic_damping"):
+        assert grid.model_config(partial, mid) == grid.model_config(full, mid)
+        assert grid.grid_points(partial, mid) == grid.grid_points(full, mid)
+    assert grid.sweep_settings(partial) == grid.sweep_settings(full)
+    assert grid.scaling(partial) == grid.scaling(full) == models.HysteresisScaling()
+    lo, hi = full["forces"]["designs"]["low"]
+    np.testing.assert_array_equal(grid.force_factors(partial, lo, hi), grid.force_factors(full, lo, hi))
+    assert grid.force_factors(partial, lo, hi).size == full["forces"]["levels"]
+
+
+def test_learn_defaults_are_the_schema_defaults():
+    from obsstudy.learn import classify, features, observability
+
+    d = study_config.defaults()
+    assert features._cfg({}) == d["features"]
+    assert features._cfg({})["noise"] == [0.0, 0.01, 0.03]
+    c = classify._cfg({})
+    assert c.pop("extra_trees")["n_jobs"] == d["classifier"]["threads"]  # n_jobs: threads
+    want = copy.deepcopy(d["classifier"])
+    want.pop("extra_trees")
+    assert c == want
+    assert c["candidates"] == ["hgb", "logreg"] and c["max_train_rows"] == 60000
+    assert observability._cfg({}) == d["verdict"]
+
+
+def _literal_defaults(path: Path, keys: set[str]) -> list[str]:
+    """``X.get("key", LITERAL)`` calls in ``path`` with ``key`` a schema key (X not
+    ``meta``: a saved classifier's metadata, not a configuration)."""
+    import ast
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr in ("get", "setdefault")
+            and not (isinstance(node.func.value, ast.Name) and node.func.value.id == "meta")
+            and len(node.args) == 2
+            and isinstance(node.args[0], ast.Constant)
+            and node.args[0].value in keys
+            and isinstance(node.args[1], (ast.Constant, ast.List, ast.Tuple, ast.Dict))
+            and not (isinstance(node.args[1], ast.Constant) and node.args[1].value is None)
+        ):
+            out.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+    return out
+
+
+def test_package_writes_no_study_default_of_its_own():
+    """No ``cfg.get("key", LITERAL)`` for a schema key left in the study and learn code."""
+
+    def names(sub) -> set[str]:
+        sub = study_config._resolve(sub)
+        props = sub.get("properties") or {}
+        return set(props).union(*(names(v) for v in props.values()))
+
+    keys = names(study_config.schema())
+    assert {"levels", "noise", "candidates", "max_train_rows", "precision", "chunk_size"} <= keys
+    src = Path(grid.__file__).parents[1]
+    files = sorted((src / "study").glob("*.py")) + sorted((src / "learn").glob("*.py"))
+    found = [hit for f in files for hit in _literal_defaults(f, keys)]
+    assert found == []
+    for f in files:
+        assert "DEFAULT_CFG = {" not in f.read_text(), f.name
+
+
+def test_vocabularies_are_written_once():
+    import dataclasses
+
+    from obsstudy.physics import engine, linearity, simulate
+    from obsstudy.study import jobs
+
+    schema = study_config.schema()["properties"]
+    assert schema["methods"]["items"]["enum"] == list(grid.METHODS)
+    assert grid.METHODS is linearity.METHODS is simulate.METHODS
+    assert simulate.SWEEPS is linearity.SWEEPS
+    assert set(schema["chunk_size"]["oneOf"][1]["properties"]) == set(grid.METHODS)
+    assert set(schema["scaling"]["properties"]) == {
+        f.name for f in dataclasses.fields(models.HysteresisScaling)
+    }
+    for code, name in engine.STATUS_NAMES.items():
+        if code:
+            assert linearity.time_status(code, 1.0, 1.0, 0.5, 2.0, 0.1, 1.0) == name
+    common = (ROOT / "workflow" / "rules" / "common.smk").read_text()
+    report = (ROOT / "workflow" / "rules" / "report.smk").read_text()
+    assert 'method="|".join(grid.METHODS)' in common and 'x="|".join(jobs.TREND_BY)' in common
+    assert "n_levels" not in report and set(jobs.TREND_BY) == {"noise", "levels"}
 
 
 def test_default_study_job_count_is_a_few_hundred():
@@ -391,18 +551,19 @@ def test_chunks_cover_the_grid_exactly_once():
     c = check(load({"chunk_size": {"hb": 5, "time": 4}}))
     mid = "cubic_hardening+quadratic_damping"
     pts = grid.grid_points(c, mid)
+    t = grid.table(c, mid)
     for method, cs in (("hb", 5), ("time", 4)):
         n = grid.n_chunks(c, mid, method)
-        assert n == -(-len(pts) // cs)
-        got = [p.index for ch in range(n) for p in grid.batch(c, mid, method, ch).points]
+        assert n == -(-len(pts) // cs) == t["chunks"][method]
+        got = [p.index for ch in range(n) for p in grid.batch(t, method, ch).points]
         assert got == list(range(len(pts)))
     with pytest.raises(InputError, match="out of range"):
-        grid.batch(c, mid, "time", grid.n_chunks(c, mid, "time"))
+        grid.batch(t, "time", grid.n_chunks(c, mid, "time"))
 
 
 def test_batch_forces_are_multiples_of_p_ref():
     c = check(load())
-    b = grid.batch(c, "coulomb_friction", "time", 0)
+    b = grid.batch(grid.table(c, "coulomb_friction"), "time", 0)
     assert [d.name for d in b.designs] == ["low", "high"]
     low = b.designs[0]
     assert low.p_amp.shape == (len(b.points), 10)
@@ -416,8 +577,34 @@ def test_batch_forces_are_multiples_of_p_ref():
     assert low.p_amp[0, 0] < 4 * fc / np.pi < low.p_amp[0, 2]
     assert m.u_ref > 0
     own = check(load(_set("forces.reference", "own")))
-    b2 = grid.batch(own, "coulomb_friction", "time", 0)
+    b2 = grid.batch(grid.table(own, "coulomb_friction"), "time", 0)
     assert np.ptp(b2.designs[0].p_ref) > 0
+    for d in b2.designs:  # p_amp = p_ref x factors, per grid point
+        np.testing.assert_array_equal(d.p_amp, d.p_ref[:, None] * d.factors[None, :])
+
+
+def test_simulation_job_takes_everything_from_the_grid_table(monkeypatch):
+    """grid.batch and jobs.simulate_job use the table as read back from its JSON file:
+    no reference force is recomputed; the forces are the table's p_amp, bit for bit."""
+    from obsstudy.study import jobs
+
+    c = check(load(quick()))
+    t = json.loads(json.dumps(grid.table(c, "linear"), indent=1, sort_keys=True))  # as jobs.run_grid
+
+    def no_hb(*_a, **_k):
+        raise AssertionError("the simulation job recomputed a reference force")
+
+    monkeypatch.setattr(grid, "reference_force", no_hb)
+    assert set(t["designs"]) == set(c["forces"]["designs"])
+    b = grid.batch(t, "hb", 0)
+    assert [d.name for d in b.designs] == list(t["designs"])
+    assert b.sweep_settings(1) == grid.sweep_settings(c, 1)
+    df = jobs.simulate_job(t, "hb", 0)
+    pos = {p["grid_point"]: i for i, p in enumerate(t["points"])}
+    keys = zip(df["design"], df["grid_point"], df["level"])
+    want = [t["designs"][d]["p_amp"][pos[g]][lv] for d, g, lv in keys]
+    assert df["p_amp"].tolist() == want
+    assert set(df["design"]) == set(t["designs"]) and len(set(df["grid_point"])) == len(t["points"])
 
 
 def test_cubic_softening_forces_stay_below_the_fold():
@@ -426,8 +613,9 @@ def test_cubic_softening_forces_stay_below_the_fold():
 
     c = check(load())
     for mid in ("cubic_softening", "cubic_softening+quadratic_damping"):
+        t = grid.table(c, mid)
         for ch in range(grid.n_chunks(c, mid, "time")):
-            b = grid.batch(c, mid, "time", ch)
+            b = grid.batch(t, "time", ch)
             for i, p in enumerate(b.points):
                 m = models.get_model(mid, p.params)
                 A = np.linspace(0.01, 1.15, 400) * m.u_ref

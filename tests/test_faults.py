@@ -96,7 +96,7 @@ def _writer_cases():
         io.write_parquet(_small_df(), path, metadata={"k": "v"})
 
     def grid_json(path):
-        jobs._write_text(path, json.dumps({"a": 1}))
+        io.write_text(path, json.dumps({"a": 1}))
 
     def obs_table(path):
         t = pd.DataFrame({"method": ["hb"], "model": ["linear"], "n_curves": [3]})
@@ -256,7 +256,7 @@ def test_simulation_job_removes_stale_temporary_file(tmp_path):
     orphan.write_bytes(b"PAR1 half")
     other = out.parent / ".time-chunk000.parquet.k1ll3d.tmp"  # another job's: kept
     other.write_bytes(b"PAR1")
-    jobs.run_simulation_job(cfg, "linear", "hb", 0, out, log_path=tmp_path / "sim.log")
+    jobs.run_simulation_job(grid.table(cfg, "linear"), "hb", 0, out, log_path=tmp_path / "sim.log")
     assert not orphan.exists() and other.exists()
     assert "removed 1 temporary file" in (tmp_path / "sim.log").read_text()
     df = jobs.read_linearity([out])

@@ -77,3 +77,29 @@ def test_atomic_path_interrupted(tmp_path):
             tmp.write_text("half")
             raise KeyboardInterrupt
     assert not target.exists() and os.listdir(target.parent) == []
+
+
+def test_write_text_is_the_one_atomic_text_writer(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    target = tmp_path / "sub" / "t.md"
+    assert io.write_text(target, "p_ref ≥ 0.5 N\n") == target
+    assert target.read_bytes() == "p_ref ≥ 0.5 N\n".encode()  # UTF-8
+    # a writer failing half-way (disk full) leaves the old file and no temporary file
+    real = Path.write_text
+
+    def half(self, text, *a, **k):
+        real(self, text[:3], *a, **k)
+        raise OSError(28, "No space left on device (injected)")
+
+    monkeypatch.setattr(Path, "write_text", half)
+    with pytest.raises(OSError, match="No space"):
+        io.write_text(target, "new content\n")
+    assert target.read_bytes() == "p_ref ≥ 0.5 N\n".encode()
+    assert os.listdir(target.parent) == ["t.md"]
+    # the study's other wrappers are gone: one writer
+    from obsstudy.learn import classify, observability
+    from obsstudy.study import jobs
+
+    for mod in (jobs, classify, observability):
+        assert not [n for n in vars(mod) if n.startswith(("_write_text", "_atomic"))], mod.__name__

@@ -26,6 +26,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from obsstudy.study import config as study_config
+
 ROOT = Path(__file__).resolve().parents[1]
 CLUSTER = ROOT / "tests" / "cluster"
 QUICK = "config/quick.yaml"
@@ -311,7 +313,7 @@ def test_slurm_artifacts_equal_local_ones(study_runs):
 @pytest.mark.slurm
 def test_failing_cluster_job_is_reported(slurm_cluster, run_root):
     """A simulation job forced to fail: non-zero exit and the job's SLURM log path shown."""
-    schema = (ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text()
+    schema = Path(study_config.SCHEMA_PATH).read_text()
     if "debug" not in schema or FAIL_KEY not in schema:
         pytest.fail(
             "the workflow has no fault-injection key debug.fail_job yet "

@@ -198,7 +198,13 @@ def test_grid_files(run):
         assert g["config"] == grid.model_config(cfg, mid)
         assert [p["param_id"] for p in g["points"]] == [p.param_id for p in grid.grid_points(cfg, mid)]
         assert all(p["p_ref"] > 0 for p in g["points"])
-        assert set(g["designs"]) == set(cfg["forces"]["designs"])
+        # every design with its forces per grid point
+        assert set(g["designs"]) == set(grid.designs(cfg, mid))
+        p_ref = np.array([p["p_ref"] for p in g["points"]])
+        for d in g["designs"].values():
+            np.testing.assert_array_equal(np.array(d["p_amp"]), p_ref[:, None] * np.array(d["factors"]))
+        # the sweep settings as the simulation jobs use them (the job sets threads)
+        assert grid.batch(g, "time", 0).sweep_settings(1) == grid.sweep_settings(cfg, 1)
 
 
 # --------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """Parquet output: documented schema, provenance metadata, atomic writes.
 
-Every table the project writes goes through :func:`write_parquet` (or
-:func:`atomic_path` for other formats): data is written to a temporary file
+Every table the project writes goes through :func:`write_parquet`,
+:func:`write_text` (JSON, CSV, markdown) or, for writers that take a file
+name, :func:`atomic_path`: data is written to a temporary file
 in the target directory and moved into place with ``os.replace``, so a
 reader (or a later Snakemake run) never sees a half-written file.
 
@@ -114,6 +115,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
 
 
 def provenance(config: Mapping | None = None, command: str | None = None, **extra) -> dict[str, str]:

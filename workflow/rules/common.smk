@@ -1,12 +1,17 @@
-# Shared definitions: the study's model list, file names and input functions.
-# Functions only (no rules); the study logic lives in the obsstudy package.
+# Shared definitions: configuration check, the study's model list, file names
+# and input functions. Functions only (no rules); the study logic lives in the
+# obsstudy package.
 
 from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
 
+from obsstudy.study import config as study_config
 from obsstudy.study import grid
 from obsstudy.study import jobs
 from obsstudy.errors import InputError
 
+# types, ranges and defaults (filled into config) from the package's schema
+validate(config, study_config.SCHEMA_PATH)
 # model ids, parameter names and values, force designs: fail before any job runs
 try:
     grid.validate_study(config)
@@ -16,13 +21,15 @@ except InputError as e:
 MODELS = grid.model_ids(config)
 METHODS = grid.methods(config)
 NOISE = list(config["features"]["noise"])
+# the syntax of a model id (anchored), as the schema writes it
+MODEL_ID = study_config.schema()["$defs"]["model_id"]["pattern"]
 
 
 wildcard_constraints:
-    model="[a-z][a-z0-9_]*(\\+[a-z][a-z0-9_]*)?",
-    method="hb|time",
-    chunk="[0-9]{3}",
-    x="noise|levels",
+    model=MODEL_ID.removeprefix("^").removesuffix("$"),
+    method="|".join(grid.METHODS),
+    chunk=f"[0-9]{{{grid.CHUNK_DIGITS}}}",
+    x="|".join(jobs.TREND_BY),
 
 
 def linearity_files(model=None):
@@ -47,6 +54,11 @@ def confusion_files(ext):
     return jobs.confusion_files("results/confusion", METHODS, NOISE, ext)
 
 
+def trend_column(wildcards):
+    """Column of the trend table ``x`` (``jobs.TREND_BY``)."""
+    return jobs.TREND_BY[wildcards.x]
+
+
 def sim_runtime(wildcards):
     """Runtime estimate [min] of one simulation job (for cluster schedulers)."""
     return 10 if wildcards.method == "hb" else 60
@@ -60,11 +72,9 @@ def all_outputs():
             "results/model",
             "results/observability.csv",
             "results/observability.md",
-            jobs.trend_path("noise"),
-            jobs.trend_path("levels"),
-            "results/figures/observability_vs_noise.png",
-            "results/figures/observability_vs_levels.png",
         ]
+        + [jobs.trend_path(x) for x in jobs.TREND_BY]
+        + [f"results/figures/observability_vs_{x}.png" for x in jobs.TREND_BY]
         + confusion_files("csv")
         + confusion_files("png")
         + expand("results/figures/linearity/{model}.png", model=MODELS)

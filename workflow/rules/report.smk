@@ -94,7 +94,7 @@ rule linearity_figure:
 
 rule trend_figure:
     input:
-        table="results/observability_vs_{x}.csv",
+        table=jobs.trend_path("{x}"),
     output:
         report(
             "results/figures/observability_vs_{x}.png",
@@ -111,6 +111,6 @@ rule trend_figure:
         mem_mb=1000,
         runtime=5,
     params:
-        column=lambda wildcards: {"noise": "noise", "levels": "n_levels"}[wildcards.x],
+        column=trend_column,
     script:
         "../scripts/trend_figure.py"

@@ -8,7 +8,7 @@ jobs.run_observability(
     snakemake.input.paper,
     snakemake.output.csv,
     snakemake.output.md,
-    {"noise": snakemake.output.noise, "levels": snakemake.output.levels},
+    {x: snakemake.output[x] for x in jobs.TREND_BY},
     features_path=snakemake.input.features,
     linearity_paths=list(snakemake.input.linearity),
     log_path=snakemake.log[0],

@@ -4,7 +4,6 @@ from obsstudy.study import jobs
 
 jobs.run_simulation_job(
     snakemake.input.grid,
-    snakemake.wildcards.model,
     snakemake.wildcards.method,
     snakemake.params.chunk,
     snakemake.output[0],

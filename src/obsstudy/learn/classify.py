@@ -34,7 +34,9 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
+from ..io import atomic_path, write_text
 from ..physics import models as M
+from ..study.config import defaults as study_defaults
 from . import features as fx
 
 #: bump when the meaning of a saved bundle changes
@@ -44,36 +46,7 @@ PROBA_PREFIX = "proba__"
 #: training quantiles kept per feature (``training_summary``)
 TRAINING_QUANTILES = (0.005, 0.995)
 
-DEFAULT_CFG = {
-    "candidates": ["hgb", "extra_trees", "logreg"],
-    "folds": 5,
-    "max_train_rows": 30000,
-    # BLAS/OpenMP threads per fit: HistGradientBoosting's OpenMP loops slow
-    # down by an order of magnitude on an oversubscribed machine (snakemake
-    # -j2 on 2 cores), so the default is 1
-    "threads": 1,
-    # l2_regularization keeps the multinomial Newton steps finite on
-    # separable classes (without it the 60-class fit diverges)
-    # class_weight='balanced': single models have fewer grid points than
-    # combinations; balancing serves the selection metric (balanced accuracy)
-    "hgb": {
-        "max_iter": 60,
-        "learning_rate": 0.1,
-        "max_leaf_nodes": 15,
-        "min_samples_leaf": 20,
-        "l2_regularization": 1.0,
-        "n_iter_no_change": 8,
-        "class_weight": "balanced",
-    },
-    "logreg": {"C": 1.0, "max_iter": 150, "class_weight": "balanced"},
-    # max_leaf_nodes bounds memory: every node stores one value per class
-    "extra_trees": {
-        "n_estimators": 100,
-        "min_samples_leaf": 2,
-        "max_leaf_nodes": 1000,
-        "class_weight": "balanced",
-    },
-}
+DEFAULT_CFG = study_defaults()["classifier"]  # meaning of the keys: the study schema, classifier
 
 
 class ModelCompatibilityError(RuntimeError):
@@ -152,7 +125,6 @@ def _make_hgb(p, seed, y):
     counts = pd.Series(y).value_counts()
     # early stopping holds out a stratified 10 %: only where every class can spare rows
     es = len(y) > 10000 and counts.min() >= 20
-    p.setdefault("n_iter_no_change", 10)
     return Pipeline(
         [
             (
@@ -310,7 +282,7 @@ class ClassifierBundle:
             part = d[d["method"] == method]
             if part.empty:
                 continue
-            proba = mm.predict_proba(part, int(self.cfg.get("threads", 1))).to_numpy()
+            proba = mm.predict_proba(part, int(self.cfg.get("threads", DEFAULT_CFG["threads"]))).to_numpy()
             out.append(_prediction_frame(part, mm.labels, proba, None, mm.chosen))
         if not out:
             return pd.DataFrame()
@@ -487,14 +459,6 @@ def fit_evaluate(
 # --------------------------------------------------------------------------
 
 
-def _atomic_bytes(path: Path, write):
-    """Write ``path`` atomically (``io.atomic_path``): write(fh) on a temp file."""
-    from ..io import atomic_path
-
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        write(fh)
-
-
 def save_model(bundle: ClassifierBundle, directory) -> Path:
     """Write ``<dir>/<method>.joblib`` (fitted Pipeline) and ``<dir>/model.json``.
 
@@ -514,7 +478,8 @@ def save_model(bundle: ClassifierBundle, directory) -> Path:
     }
     for method, mm in bundle.methods.items():
         fname = f"{method}.joblib"
-        _atomic_bytes(d / fname, lambda fh, e=mm.estimator: joblib.dump(e, fh))
+        with atomic_path(d / fname) as tmp:
+            joblib.dump(mm.estimator, tmp)
         meta["methods"][method] = {
             "file": fname,
             "features": mm.features,
@@ -523,8 +488,7 @@ def save_model(bundle: ClassifierBundle, directory) -> Path:
             "cv_scores": mm.cv_scores,
             "training": mm.training,
         }
-    blob = json.dumps(meta, indent=2, sort_keys=True).encode()
-    _atomic_bytes(d / "model.json", lambda fh: fh.write(blob))
+    write_text(d / "model.json", json.dumps(meta, indent=2, sort_keys=True))
     return d
 
 

@@ -26,6 +26,8 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 import pandas as pd
 
+from ..study.config import defaults as study_defaults
+
 #: columns that identify a curve in the linearity table
 CURVE_KEYS = ("model", "stiffness", "damping", "param_id", "design", "method", "sweep")
 #: key columns of a feature row
@@ -89,7 +91,7 @@ LINEAR_REFERENCE = {
     "feat_ud_du": 0.0,
 }
 
-DEFAULT_CFG = {"noise": [0.0], "freq_noise_ratio": 0.1, "n_levels": [4, 7, 10], "replicates": 1}
+DEFAULT_CFG = study_defaults()["features"]
 
 
 # --------------------------------------------------------------------------

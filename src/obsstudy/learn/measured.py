@@ -36,7 +36,8 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
-from ..physics.linearity import flag_jumps
+from ..physics.linearity import METHODS as SIM_METHODS
+from ..physics.linearity import SWEEPS, flag_jumps
 from ..physics.sweep import SweepSettings
 from . import classify as C
 from . import features as fx
@@ -54,9 +55,8 @@ COLUMNS = {
 }
 #: the optional column and its allowed values
 SWEEP_COLUMN = "sweep"
-SWEEPS = ("up", "down")
 #: ``method`` values of ``classify_measured``
-METHODS = ("auto", "hb", "time")
+METHODS = ("auto", *SIM_METHODS)
 #: up and down levels pair if their forces differ by at most this (relative)
 PAIR_TOL = 0.1
 #: default classifier directory (the study's output)
@@ -645,7 +645,7 @@ def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5, method: s
         )
     mm = bundle.methods[m]
     feats = measured_features(df, with_partner=(m == "time"))
-    proba = mm.predict_proba(feats, int(bundle.cfg.get("threads", 1))).mean(axis=0)
+    proba = mm.predict_proba(feats, int(bundle.cfg.get("threads", C.DEFAULT_CFG["threads"]))).mean(axis=0)
     order = {l: i for i, l in enumerate(C.label_order(mm.labels))}
     ranked = sorted(proba.items(), key=lambda kv: (-kv[1], order[kv[0]]))
     stiff, damp = family_probabilities(proba)

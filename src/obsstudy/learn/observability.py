@@ -31,24 +31,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ..io import atomic_path
+from ..io import write_text
+from ..study.config import defaults as study_defaults
 from .classify import families, label_order
 from .features import CURVE_KEYS, select_levels
 
-DEFAULT_CFG = {
-    "recall_lower": 0.5,  # Wilson lower bound of recall must reach this
-    "precision": 0.5,  # share of predictions of the id that are right
-    "detectability": 0.9,  # share of a nonlinear model's curves not called linear
-    "confidence": 0.95,  # of the Wilson interval
-    "noise": None,  # reference noise: None = lowest present, 'all' = pooled, or a value
-    "n_levels": None,  # reference n_levels: None = largest present, 'all', or a value
-    "design": "all",  # reference design: 'all' = pooled, or a design name
-}
+DEFAULT_CFG = study_defaults()["verdict"]  # meaning of the keys: the study schema, verdict
 
 _LEVEL_COLS = {
     "model": ("true", "pred"),
@@ -662,12 +654,6 @@ def confusion(
 # --------------------------------------------------------------------------
 
 
-def _atomic_text(path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` via a temporary file and ``os.replace``."""
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(text, encoding="utf-8")
-
-
 def _pct(x):
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f} %"
 
@@ -799,6 +785,6 @@ def write_table(
     df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
 ) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
-    _atomic_text(csv_path, df.to_csv(index=False))
+    write_text(csv_path, df.to_csv(index=False))
     if md_path is not None:
-        _atomic_text(md_path, to_markdown(df, trends))
+        write_text(md_path, to_markdown(df, trends))

@@ -25,7 +25,12 @@ import math
 import numpy as np
 import pandas as pd
 
-ENGINE_STATUS = {0: "ok", 1: "diverged", 2: "non_finite"}
+from .engine import STATUS_NAMES
+
+#: simulation methods (column ``method``): harmonic balance, swept-sine time integration
+METHODS = ("hb", "time")
+#: sweep directions of the time method (column ``sweep``)
+SWEEPS = ("up", "down")
 
 
 def time_status(
@@ -33,7 +38,7 @@ def time_status(
 ) -> str:
     """Status string of one swept-sine simulation (see module doc)."""
     if code != 0:
-        return ENGINE_STATUS.get(code, "non_finite")
+        return STATUS_NAMES.get(code, "non_finite")
     # stuck throughout (f_res is NaN): at rest, or held where the start-up
     # transient left it (u_amp is then that offset, far below u_ref)
     if math.isfinite(u_amp) and (u_amp < 1e-9 * u_ref or (not math.isfinite(f_res) and u_amp < 1e-6 * u_ref)):
@@ -55,8 +60,8 @@ def flag_jumps(df: pd.DataFrame, jump_u_tol: float, jump_f_tol: float) -> pd.Dat
     df = df.copy()
     df["jump"] = False
     keys = ["param_id", "level"]
-    up = df[df["sweep"] == "up"].set_index(keys)
-    down = df[df["sweep"] == "down"].set_index(keys)
+    up = df[df["sweep"] == SWEEPS[0]].set_index(keys)
+    down = df[df["sweep"] == SWEEPS[1]].set_index(keys)
     both = up.index.intersection(down.index)
     if len(both) == 0:
         return df

@@ -20,12 +20,9 @@ import pandas as pd
 from ..errors import InputError
 from . import elements as el
 from . import engine, hb
-from .linearity import flag_jumps, time_status
+from .linearity import METHODS, SWEEPS, flag_jumps, time_status
 from .models import DEFAULT_SCALING, HysteresisScaling, Model, get_model
 from .sweep import SweepSettings, design, rising_branch
-
-METHODS = ("hb", "time")
-SWEEPS = ("up", "down")
 
 #: systems integrated per engine call (progress is reported between calls)
 ENGINE_CHUNK = 256

@@ -1,10 +1,13 @@
 """Study grid: from the study configuration to simulation batches.
 
-The study configuration (``config.yaml``, schema
-``workflow/schemas/config.schema.yaml``) names the models, a parameter grid
-per model, the force designs and the job size. This module turns it into
-the work of the simulation jobs and checks what a JSON schema cannot
-express (model ids, parameter names, parameter ranges of every grid point).
+The study configuration (``config.yaml``, schema and defaults:
+:mod:`obsstudy.study.config`) names the models, a parameter grid per model,
+the force designs and the job size. This module turns it into the model's
+grid table (:func:`table`, the file ``results/grid/ID.json``) and the work of
+one simulation job (:func:`batch`, read from that table), and checks what a
+JSON schema cannot express (model ids, parameter names, parameter ranges of
+every grid point). Keys missing from a configuration take the schema's
+defaults (:func:`obsstudy.study.config.setting`).
 
 Grid. For a model, the grid is the cartesian product of one list per varied
 parameter. A list of numbers is a list of *scale factors* of the model's
@@ -40,6 +43,7 @@ without its own entry takes its stiffness part's, else its damping part's.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import itertools
 import json
@@ -52,8 +56,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..physics import models as mdl
+from ..physics.linearity import METHODS
+from .config import setting
 
-METHODS = ("hb", "time")
 INHERIT = ("both", "stiffness", "damping", "none")
 
 
@@ -68,7 +73,7 @@ class ConfigError(InputError):
 
 def model_ids(config: Mapping) -> list[str]:
     """The study's model ids in configuration order ("all": ``models.ALL_IDS``)."""
-    ids = config.get("models", "all")
+    ids = setting(config, "models")
     if ids == "all":
         return list(mdl.ALL_IDS)
     if isinstance(ids, str):
@@ -78,11 +83,12 @@ def model_ids(config: Mapping) -> list[str]:
 
 def scaling(config: Mapping) -> mdl.HysteresisScaling:
     """The hysteretic-element scaling of combinations (``config.scaling``)."""
-    return mdl.HysteresisScaling(**dict(config.get("scaling") or {}))
+    return mdl.HysteresisScaling(**dict(setting(config, "scaling") or {}))
 
 
 def methods(config: Mapping) -> list[str]:
-    return list(config.get("methods", METHODS))
+    """The study's simulation methods (``config.methods``, a subset of ``METHODS``)."""
+    return list(setting(config, "methods"))
 
 
 def _allowed_ids() -> str:
@@ -162,19 +168,18 @@ def _combination_rename(config: Mapping, model_id: str) -> dict[str, str]:
 
 def grid_sources(config: Mapping, model_id: str) -> dict[str, tuple[str, Any]]:
     """Parameter -> (config key it came from, raw grid entry), in definition order."""
-    g = config.get("grid") or {}
     d = _definition(config, model_id)
     names = [p.name for p in d.params]
-    per_model = g.get("models") or {}
+    per_model = setting(config, "grid", "models") or {}
     src: dict[str, tuple[str, Any]] = {}
-    for p, v in (g.get("default") or {}).items():
+    for p, v in (setting(config, "grid", "default") or {}).items():
         if p in names:
             src[p] = (f"grid.default.{p}", v)
     if d.family == "combination":
-        for p, v in (g.get("combination_default") or {}).items():
+        for p, v in (setting(config, "grid", "combination_default") or {}).items():
             if p in names:
                 src[p] = (f"grid.combination_default.{p}", v)
-        inherit = g.get("combinations", "both")
+        inherit = setting(config, "grid", "combinations")
         sid, did = model_id.split("+")
         if inherit in ("both", "damping"):
             rename = _combination_rename(config, model_id)
@@ -238,9 +243,8 @@ def grid_points(config: Mapping, model_id: str) -> list[GridPoint]:
 
 def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
     """Design name -> (lo, hi) multiples of p_ref for ``model_id``."""
-    f = config.get("forces") or {}
-    out = {k: (float(v[0]), float(v[1])) for k, v in (f.get("designs") or {}).items()}
-    per_model = f.get("models") or {}
+    out = {k: (float(v[0]), float(v[1])) for k, v in (setting(config, "forces", "designs") or {}).items()}
+    per_model = setting(config, "forces", "models") or {}
     chain = [model_id]
     if "+" in model_id:
         sid, did = model_id.split("+")
@@ -253,15 +257,10 @@ def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
 
 def force_factors(config: Mapping, lo: float, hi: float) -> np.ndarray:
     """The ``forces.levels`` multiples of p_ref from lo to hi (ascending)."""
-    f = config.get("forces") or {}
-    n = int(f.get("levels", 10))
-    if f.get("spacing", "log") == "linear":
+    n = int(setting(config, "forces", "levels"))
+    if setting(config, "forces", "spacing") == "linear":
         return np.linspace(lo, hi, n)
     return np.geomspace(lo, hi, n)
-
-
-def _hb_bias(config: Mapping) -> bool:
-    return bool((config.get("sweep") or {}).get("hb_bias", True))
 
 
 def reference_force(config: Mapping, model_id: str, params: Mapping[str, float] | None = None) -> float:
@@ -269,7 +268,7 @@ def reference_force(config: Mapping, model_id: str, params: Mapping[str, float] 
     from ..physics import hb
 
     model = mdl.get_model(model_id, params, scaling(config))
-    pr = hb.phase_resonance(model, np.array([model.u_ref]), with_bias=_hb_bias(config))
+    pr = hb.phase_resonance(model, np.array([model.u_ref]), with_bias=sweep_settings(config).hb_bias)
     p = float(np.asarray(pr["p_amp"])[0])
     if not (math.isfinite(p) and p > 0):
         raise ConfigError(
@@ -294,17 +293,27 @@ class ForceDesign:
 
 @dataclass
 class Batch:
-    """The work of one simulation job: one model, one method, one chunk of its grid."""
+    """The work of one simulation job: one model, one method, one chunk of its grid.
+
+    sweep: the swept-sine settings (``SweepSettings`` fields but ``threads``);
+    config: the model's part of the study configuration (:func:`model_config`).
+    """
 
     model_id: str
     method: str
     chunk: int
     points: list[GridPoint]
     designs: list[ForceDesign] = field(default_factory=list)
+    sweep: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
 
     @property
     def param_sets(self) -> list[dict]:
         return [dict(p.params) for p in self.points]
+
+    def sweep_settings(self, threads: int | None = None):
+        """``SweepSettings`` of the batch (threads: engine threads of the job)."""
+        return sweep_settings({"sweep": self.sweep}, threads)
 
 
 # --------------------------------------------------------------------------
@@ -313,9 +322,10 @@ class Batch:
 
 
 def chunk_size(config: Mapping, method: str) -> int:
-    cs = config.get("chunk_size", 8)
+    """Parameter sets per simulation job of ``method`` (``config.chunk_size``)."""
+    cs = setting(config, "chunk_size")
     if isinstance(cs, Mapping):
-        cs = cs.get(method, 8)
+        cs = setting(config, "chunk_size", method)
     return int(cs)
 
 
@@ -336,53 +346,29 @@ def jobs(config: Mapping) -> list[tuple[str, str, int]]:
     ]
 
 
+#: digits of the chunk number in the partition file names
+CHUNK_DIGITS = 3
+
+
 def linearity_path(model_id: str, method: str, chunk: int, root: str = "results/linearity") -> str:
     """Partition file of one simulation job (hive layout ``model=ID``)."""
-    return f"{root}/model={model_id}/{method}-chunk{chunk:03d}.parquet"
-
-
-def batch(config: Mapping, model_id: str, method: str, chunk: int) -> Batch:
-    """Grid points and force designs (p_amp arrays) of one simulation job."""
-    if method not in METHODS:
-        raise ConfigError(f"method {method!r}: allowed: {', '.join(METHODS)}")
-    pts = grid_points(config, model_id)
-    cs = chunk_size(config, method)
-    n = max(1, math.ceil(len(pts) / cs))
-    if not 0 <= chunk < n:
-        raise ConfigError(f"model {model_id!r}, method {method!r}: chunk {chunk} out of range 0..{n - 1}")
-    sel = pts[chunk * cs : (chunk + 1) * cs]
-    ref = (config.get("forces") or {}).get("reference", "default")
-    if ref == "default":
-        p0 = reference_force(config, model_id)
-        p_ref = np.full(len(sel), p0)
-    else:
-        p_ref = np.array([reference_force(config, model_id, p.params) for p in sel])
-    out = Batch(model_id, method, chunk, sel)
-    for name, (lo, hi) in designs(config, model_id).items():
-        fac = force_factors(config, lo, hi)
-        out.designs.append(ForceDesign(name, lo, hi, fac, p_ref, p_ref[:, None] * fac[None, :]))
-    return out
-
-
-def batches(config: Mapping, model_id: str, method: str) -> list[Batch]:
-    return [batch(config, model_id, method, c) for c in range(n_chunks(config, model_id, method))]
+    return f"{root}/model={model_id}/{method}-chunk{chunk:0{CHUNK_DIGITS}d}.parquet"
 
 
 def model_config(config: Mapping, model_id: str) -> dict:
     """The part of the study configuration that determines ``model_id``'s simulations.
 
     A valid study configuration by itself (models = [model_id], its grid and
-    force designs resolved): the grid functions give the same batches on it
-    as on ``config``. It leaves out ``methods`` (a job has one) and covers
-    both methods' chunk sizes. The workflow passes it to the grid job as
-    ``params``, so that a change elsewhere in the configuration does not
-    rerun the model's simulations.
+    force designs resolved): the grid functions give the same grid points,
+    designs and chunks on it as on ``config``. It leaves out ``methods`` (a
+    job has one) and covers both methods' chunk sizes. The workflow passes it
+    to the grid job as ``params``, so that a change elsewhere in the
+    configuration does not rerun the model's simulations.
     """
     spec = grid_spec(config, model_id)
-    f = config.get("forces") or {}
     return {
         "models": [model_id],
-        "scaling": dict(config.get("scaling") or {}),
+        "scaling": dict(setting(config, "scaling") or {}),
         "grid": {
             "combinations": "none",
             "default": {},
@@ -390,15 +376,97 @@ def model_config(config: Mapping, model_id: str) -> dict:
             "models": {model_id: {p: {k: list(v)} for p, (k, v) in spec.items()}},
         },
         "forces": {
-            "levels": int(f.get("levels", 10)),
-            "spacing": f.get("spacing", "log"),
-            "reference": f.get("reference", "default"),
+            "levels": int(setting(config, "forces", "levels")),
+            "spacing": setting(config, "forces", "spacing"),
+            "reference": setting(config, "forces", "reference"),
             "designs": {k: list(v) for k, v in designs(config, model_id).items()},
             "models": {},
         },
-        "sweep": dict(config.get("sweep") or {}),
+        "sweep": dict(setting(config, "sweep") or {}),
         "chunk_size": {m: chunk_size(config, m) for m in METHODS},
     }
+
+
+def table(config: Mapping, model_id: str) -> dict:
+    """The model's grid table (``results/grid/ID.json``): all its simulation jobs need.
+
+    ``model``; ``config``: :func:`model_config`; ``sweep``: the swept-sine
+    settings as used (every ``SweepSettings`` field but ``threads``, which the
+    job sets); ``points``: per grid point ``grid_point``, ``param_id``,
+    ``coords``, ``params`` (the varied parameters [SI]), ``p_ref`` [N];
+    ``designs``: per design name ``lo``, ``hi``, ``factors`` (multiples of
+    p_ref, ascending) and ``p_amp`` [N] (per grid point, the forces
+    p_ref * factors); ``chunks``: jobs per method. A job simulates the
+    designs in the table's order (the file's: sorted by name). The
+    reference forces are HB solutions (:func:`reference_force`), computed here
+    once per model (``forces.reference: default``) or per point (``own``).
+    """
+    mc = model_config(config, model_id)
+    points = grid_points(mc, model_id)
+    if mc["forces"]["reference"] == "default":
+        p_ref = np.full(len(points), reference_force(mc, model_id))
+    else:
+        p_ref = np.array([reference_force(mc, model_id, p.params) for p in points])
+    sweep = dataclasses.asdict(sweep_settings(mc))
+    del sweep["threads"]
+    out_designs = {}
+    for name, (lo, hi) in designs(mc, model_id).items():
+        fac = force_factors(mc, lo, hi)
+        out_designs[name] = {
+            "lo": lo,
+            "hi": hi,
+            "factors": fac.tolist(),
+            "p_amp": (p_ref[:, None] * fac[None, :]).tolist(),
+        }
+    return {
+        "model": model_id,
+        "config": mc,
+        "sweep": sweep,
+        "points": [
+            {
+                "grid_point": p.index,
+                "param_id": p.param_id,
+                "coords": p.coords,
+                "params": p.params,
+                "p_ref": float(p_ref[i]),
+            }
+            for i, p in enumerate(points)
+        ],
+        "designs": out_designs,
+        "chunks": {m: n_chunks(mc, model_id, m) for m in METHODS},
+    }
+
+
+def batch(grid_table: Mapping, method: str, chunk: int) -> Batch:
+    """The work of one simulation job, from the model's grid table (:func:`table`).
+
+    Takes the chunk's grid points, forces and sweep settings from the table as
+    they are (nothing is recomputed).
+    """
+    if method not in METHODS:
+        raise ConfigError(f"method {method!r}: allowed: {', '.join(METHODS)}")
+    model_id = grid_table["model"]
+    n = int(grid_table["chunks"][method])
+    if not 0 <= chunk < n:
+        raise ConfigError(f"model {model_id!r}, method {method!r}: chunk {chunk} out of range 0..{n - 1}")
+    cs = chunk_size(grid_table["config"], method)
+    rows = slice(chunk * cs, (chunk + 1) * cs)
+    sel = grid_table["points"][rows]
+    points = [GridPoint(p["grid_point"], dict(p["coords"]), dict(p["params"]), p["param_id"]) for p in sel]
+    p_ref = np.array([p["p_ref"] for p in sel], dtype=float)
+    out = Batch(model_id, method, chunk, points, sweep=dict(grid_table["sweep"]), config=grid_table["config"])
+    for name, d in grid_table["designs"].items():
+        out.designs.append(
+            ForceDesign(
+                name,
+                float(d["lo"]),
+                float(d["hi"]),
+                np.asarray(d["factors"], dtype=float),
+                p_ref,
+                np.asarray(d["p_amp"], dtype=float)[rows],
+            )
+        )
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -421,7 +489,7 @@ def validate_study(config: Mapping) -> None:
     Raises :class:`ConfigError` naming the config key, the bad value and the
     allowed values; returns None if the study is valid.
     """
-    m = config.get("models", "all")
+    m = setting(config, "models")
     if m != "all":
         if isinstance(m, str) or not isinstance(m, Sequence) or not m:
             raise ConfigError(
@@ -436,21 +504,20 @@ def validate_study(config: Mapping) -> None:
     except (TypeError, ValueError) as e:
         raise ConfigError(f"config key scaling: {e}") from None
 
-    g = config.get("grid") or {}
-    inherit = g.get("combinations", "both")
+    inherit = setting(config, "grid", "combinations")
     if inherit not in INHERIT:
         raise ConfigError(f"config key grid.combinations: {inherit!r}; allowed: {', '.join(INHERIT)}")
     known = _all_param_names(config, mdl.ALL_IDS)
     known_comb = _all_param_names(config, mdl.COMBINATION_IDS)
     for key, allowed_names in (("default", known), ("combination_default", known_comb)):
-        for p, v in (g.get(key) or {}).items():
+        for p, v in (setting(config, "grid", key) or {}).items():
             if p not in allowed_names:
                 raise ConfigError(
                     f"config key grid.{key}: unknown parameter {p!r}"
                     f"{_suggest(p, allowed_names)}; allowed: {', '.join(allowed_names)}"
                 )
             _entry(f"grid.{key}.{p}", v)
-    for mid, entry in (g.get("models") or {}).items():
+    for mid, entry in (setting(config, "grid", "models") or {}).items():
         check_model_id(f"grid.models.{mid}", mid)
         allowed = [p.name for p in _definition(config, mid).params]
         if not isinstance(entry, Mapping) or not entry:
@@ -491,8 +558,7 @@ def validate_study(config: Mapping) -> None:
                 )
             seen[pt.param_id] = pt.index
 
-    f = config.get("forces") or {}
-    names = list(f.get("designs") or {})
+    names = list(setting(config, "forces", "designs") or {})
     if not names:
         raise ConfigError("config key forces.designs: at least one force design NAME: [lo, hi] is needed")
 
@@ -508,9 +574,9 @@ def validate_study(config: Mapping) -> None:
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
             raise ConfigError(f"config key {key}: need 0 < lo < hi (multiples of p_ref), got {list(v)!r}")
 
-    for k, v in (f.get("designs") or {}).items():
+    for k, v in (setting(config, "forces", "designs") or {}).items():
         _range(f"forces.designs.{k}", v)
-    for mid, entry in (f.get("models") or {}).items():
+    for mid, entry in (setting(config, "forces", "models") or {}).items():
         check_model_id(f"forces.models.{mid}", mid)
         for k, v in (entry or {}).items():
             if k not in names:
@@ -527,7 +593,7 @@ def validate_study(config: Mapping) -> None:
 
     from ..physics.sweep import SweepError, SweepSettings
 
-    sw = dict(config.get("sweep") or {})
+    sw = dict(setting(config, "sweep") or {})
     if "band" in sw and sw["band"] is not None:
         sw["band"] = tuple(sw["band"])
     try:
@@ -538,8 +604,8 @@ def validate_study(config: Mapping) -> None:
     except SweepError as e:
         raise ConfigError(f"config key sweep: {e}") from None
 
-    levels = int(f.get("levels", 10))
-    for n in (config.get("features") or {}).get("n_levels", []) or []:
+    levels = int(setting(config, "forces", "levels"))
+    for n in setting(config, "features", "n_levels") or []:
         if n > levels:
             raise ConfigError(f"config key features.n_levels: {n} levels exceed forces.levels = {levels}")
 
@@ -548,7 +614,7 @@ def sweep_settings(config: Mapping, threads: int | None = None):
     """``SweepSettings`` from ``config.sweep`` (threads: engine threads of the job)."""
     from ..physics.sweep import SweepSettings
 
-    sw = dict(config.get("sweep") or {})
+    sw = dict(setting(config, "sweep") or {})
     if sw.get("band") is not None:
         sw["band"] = tuple(sw["band"])
     if threads is not None:

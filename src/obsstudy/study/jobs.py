@@ -8,7 +8,8 @@ job's log messages, warnings and anything printed.
 Outputs (columns and units: docs/workflow.md):
 
 * ``results/grid/ID.json`` (:func:`run_grid`): the model's resolved grid,
-  force designs and reference forces;
+  force designs, reference forces and sweep settings, the only input of its
+  simulation jobs (:func:`obsstudy.study.grid.table`);
 * ``results/linearity/model=ID/METHOD-chunkNNN.parquet``
   (:func:`run_simulation_job`): linearity-plot rows (``obsstudy.io.COLUMNS``)
   plus the grid coordinates :data:`GRID_COLUMNS`; the directory is one
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..physics.linearity import METHODS
 from . import grid
 
 log = logging.getLogger("obsstudy.study")
@@ -94,22 +96,6 @@ def job_log(path: str | os.PathLike | None) -> Iterator[None]:
             root.setLevel(old_level)
 
 
-def _load_config(config: Mapping | str | os.PathLike) -> dict:
-    if isinstance(config, Mapping):
-        return dict(config)
-    with open(config) as fh:
-        data = json.load(fh)
-    return data["config"] if "config" in data else data
-
-
-def _jsonable(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(type(x))
-
-
 def clear_stale_temp(*paths) -> list[Path]:
     """Remove temporary files a killed writer of these outputs left behind.
 
@@ -145,13 +131,6 @@ def clear_stale_temp(*paths) -> list[Path]:
     return removed
 
 
-def _write_text(path, text: str) -> None:
-    from ..io import atomic_path
-
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(text)
-
-
 # --------------------------------------------------------------------------
 # grid and simulation
 # --------------------------------------------------------------------------
@@ -168,6 +147,7 @@ def run_warmup(out_path, *, log_path=None) -> None:
     kernels instead of each compiling them. Writes the timings as JSON.
     """
     from .. import __version__
+    from ..io import write_text
     from ..physics.simulate import simulate_batch
     from ..physics.sweep import SweepSettings
 
@@ -177,47 +157,24 @@ def run_warmup(out_path, *, log_path=None) -> None:
         times = {}
         for mid in WARMUP_MODELS:
             t0 = time.perf_counter()
-            for method in ("hb", "time"):
+            for method in METHODS:
                 simulate_batch(mid, [{}], np.array([1.0]), method, settings=settings)
             times[mid] = round(time.perf_counter() - t0, 3)
             log.info("warm-up %s: %.1f s", mid, times[mid])
-        _write_text(
+        write_text(
             out_path,
             json.dumps({"obsstudy_version": __version__, "seconds": times}, indent=1, sort_keys=True) + "\n",
         )
 
 
-def grid_table(config: Mapping, model_id: str) -> dict:
-    """The resolved grid of one model: config, points, designs with p_ref and forces."""
-    mc = grid.model_config(config, model_id)
-    points = grid.grid_points(mc, model_id)
-    ref = mc["forces"]["reference"]
-    p_def = grid.reference_force(mc, model_id) if ref == "default" else None
-    out_points = []
-    for p in points:
-        p_ref = p_def if p_def is not None else grid.reference_force(mc, model_id, p.params)
-        out_points.append(
-            {
-                "grid_point": p.index,
-                "param_id": p.param_id,
-                "coords": p.coords,
-                "params": p.params,
-                "p_ref": p_ref,
-            }
-        )
-    designs = {
-        name: {"lo": lo, "hi": hi, "factors": grid.force_factors(mc, lo, hi).tolist()}
-        for name, (lo, hi) in grid.designs(mc, model_id).items()
-    }
-    chunks = {m: grid.n_chunks(mc, model_id, m) for m in grid.methods(mc)}
-    return {"model": model_id, "config": mc, "points": out_points, "designs": designs, "chunks": chunks}
-
-
 def run_grid(config: Mapping, model_id: str, out_path, *, log_path=None) -> None:
-    """Write ``results/grid/ID.json`` (:func:`grid_table`)."""
+    """Write ``results/grid/ID.json`` (:func:`obsstudy.study.grid.table`): points,
+    forces and sweep settings of the model's simulation jobs."""
+    from ..io import write_text
+
     with job_log(log_path):
         clear_stale_temp(out_path)
-        table = grid_table(config, model_id)
+        table = grid.table(config, model_id)
         log.info(
             "model %s: %d grid points, designs %s, jobs %s",
             model_id,
@@ -225,25 +182,31 @@ def run_grid(config: Mapping, model_id: str, out_path, *, log_path=None) -> None
             list(table["designs"]),
             table["chunks"],
         )
-        _write_text(out_path, json.dumps(table, indent=1, sort_keys=True, default=_jsonable) + "\n")
+        write_text(out_path, json.dumps(table, indent=1, sort_keys=True) + "\n")
 
 
-def simulate_job(
-    config: Mapping, model_id: str, method: str, chunk: int, threads: int | None = None
-) -> pd.DataFrame:
-    """Linearity rows of one simulation job (all designs, levels and sweeps of a chunk)."""
+def read_grid(path: str | os.PathLike) -> dict:
+    """The grid table of one model (``results/grid/ID.json``, :func:`run_grid`)."""
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def simulate_job(grid_table: Mapping, method: str, chunk: int, threads: int | None = None) -> pd.DataFrame:
+    """Linearity rows of one simulation job (all designs, levels and sweeps of a chunk),
+    from the model's grid table (:func:`obsstudy.study.grid.table`)."""
     from ..physics.simulate import simulate_batch
 
-    b = grid.batch(config, model_id, method, chunk)
-    settings = grid.sweep_settings(config, threads)
-    sc = grid.scaling(config)
+    b = grid.batch(grid_table, method, chunk)
+    settings = b.sweep_settings(threads)
+    sc = grid.scaling(b.config)
+    row_of = {p.param_id: i for i, p in enumerate(b.points)}
     frames = []
     for d in b.designs:
         t0 = time.perf_counter()
-        df = simulate_batch(model_id, b.param_sets, d.p_amp, method, settings=settings, scaling=sc)
+        df = simulate_batch(b.model_id, b.param_sets, d.p_amp, method, settings=settings, scaling=sc)
         log.info(
             "%s %s chunk %d design %s: %d points x %d levels -> %d rows in %.1f s",
-            model_id,
+            b.model_id,
             method,
             chunk,
             d.name,
@@ -252,7 +215,6 @@ def simulate_job(
             len(df),
             time.perf_counter() - t0,
         )
-        row_of = {p.param_id: i for i, p in enumerate(b.points)}
         ii = np.array([row_of[pid] for pid in df["param_id"]], dtype=np.int64)
         pts = [b.points[i] for i in ii]
         lev = df["level"].to_numpy(np.int64)
@@ -273,8 +235,7 @@ PARTITION_KEY = "model"
 
 
 def run_simulation_job(
-    config: Mapping | str | os.PathLike,
-    model_id: str,
+    grid_file: Mapping | str | os.PathLike,
     method: str,
     chunk: int,
     out_path,
@@ -285,8 +246,8 @@ def run_simulation_job(
 ) -> None:
     """One simulation job -> ``results/linearity/model=ID/METHOD-chunkNNN.parquet``.
 
-    ``config``: the study configuration, its :func:`obsstudy.grid.model_config`
-    part, or the path of the model's grid file (``results/grid/ID.json``).
+    ``grid_file``: the model's grid table (``results/grid/ID.json``, or the
+    dict :func:`obsstudy.study.grid.table` returns), the job's only input.
     ``fail_job``: config key ``debug.fail_job``; when it names this job
     (``MODEL/METHOD/CHUNK``) the job fails on purpose (tests of failure
     reporting), before anything is written.
@@ -294,17 +255,18 @@ def run_simulation_job(
     from ..io import config_hash, write_parquet
 
     with job_log(log_path):
+        table = grid_file if isinstance(grid_file, Mapping) else read_grid(grid_file)
+        model_id = table["model"]
         if fail_job == f"{model_id}/{method}/{int(chunk)}":
             log.error("debug.fail_job: injected failure of simulation job %s", fail_job)
             raise RuntimeError(f"debug.fail_job: injected failure of simulation job {fail_job}")
         clear_stale_temp(out_path)
-        cfg = _load_config(config)
-        df = simulate_job(cfg, model_id, method, int(chunk), threads)
+        df = simulate_job(table, method, int(chunk), threads)
         bad = df["status"] != "ok"
         log.info(
             "%d rows, %d flagged: %s", len(df), int(bad.sum()), df.loc[bad, "status"].value_counts().to_dict()
         )
-        mc = grid.model_config(cfg, model_id)
+        mc = table["config"]
         meta = {
             "model": model_id,
             "method": method,
@@ -415,11 +377,12 @@ def confusion_files(out_dir: str, methods: Sequence[str], noise: Sequence[float]
     ]
 
 
+#: trend tables and figures: their name (file names, wildcard ``x``) -> the column they run over
 TREND_BY = {"noise": "noise", "levels": "n_levels"}
 
 
 def trend_path(x: str) -> str:
-    """Trend table of the observability against ``x`` ('noise' or 'levels')."""
+    """Trend table of the observability against ``x`` (a key of ``TREND_BY``)."""
     return f"results/observability_vs_{x}.csv"
 
 

@@ -1,10 +1,14 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 title: obsstudy study configuration
 description: >
-  The study definition (config.yaml, config/quick.yaml). Snakemake's validate
-  checks this schema and fills in defaults; obsstudy.study.grid.validate_study then
-  checks what a schema cannot express (model ids, parameter names and ranges
-  of every grid point, force-design names). Units: SI; force designs are
+  The study definition (config.yaml, config/quick.yaml), and the one place
+  where its defaults are written (the package reads them through
+  obsstudy.study.config). Snakemake's validate checks this schema and fills in
+  defaults; obsstudy.study.grid.validate_study then checks what a schema cannot
+  express (model ids, parameter names and ranges of every grid point,
+  force-design names). Keys of sweep and scaling without a default here keep
+  those of obsstudy.physics.sweep.SweepSettings and
+  obsstudy.physics.models.HysteresisScaling. Units: SI; force designs are
   multiples of the reference force p_ref (see docs/workflow.md).
 type: object
 additionalProperties: false
@@ -60,6 +64,11 @@ $defs:
     minProperties: 1
     propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
     additionalProperties: {$ref: "#/$defs/force_range"}
+  class_weight:
+    description: >
+      'balanced': single models have fewer grid points than combinations; balancing
+      serves the selection metric (balanced accuracy); null: unweighted
+    enum: [balanced, null]
   model_id:
     type: string
     pattern: "^[a-z][a-z0-9_]*(\\+[a-z][a-z0-9_]*)?$"
@@ -76,15 +85,17 @@ properties:
         items: {$ref: "#/$defs/model_id"}
 
   scaling:
-    description: hysteretic elements in combinations, relative to the host (models.HysteresisScaling)
+    description: >
+      hysteretic elements in combinations, relative to the host; omitted keys keep
+      the defaults of obsstudy.physics.models.HysteresisScaling
     type: object
     additionalProperties: false
     default: {}
     properties:
-      jenkins_stiffness_ratio: {$ref: "#/$defs/positive", default: 0.8}
-      valanis_E0_ratio: {$ref: "#/$defs/positive", default: 3.6666666666666665}
-      valanis_Et_ratio: {$ref: "#/$defs/positive", default: 0.23333333333333334}
-      slip_ratio: {$ref: "#/$defs/positive", default: 0.5}
+      jenkins_stiffness_ratio: {$ref: "#/$defs/positive"}
+      valanis_E0_ratio: {$ref: "#/$defs/positive"}
+      valanis_Et_ratio: {$ref: "#/$defs/positive"}
+      slip_ratio: {$ref: "#/$defs/positive"}
 
   grid:
     description: parameter grid per model (see docs/workflow.md, "Grid")
@@ -238,51 +249,85 @@ properties:
         items: {enum: [hgb, logreg, extra_trees]}
         default: [hgb, logreg]
       folds: {type: integer, minimum: 2, default: 5}
-      max_train_rows: {type: integer, minimum: 100, default: 60000}
+      max_train_rows:
+        description: training rows per fit (a random subsample above it)
+        type: integer
+        minimum: 100
+        default: 60000
+      threads:
+        description: >
+          BLAS/OpenMP threads per fit; HistGradientBoosting's OpenMP loops slow down
+          by an order of magnitude on an oversubscribed machine (snakemake -j2 on 2 cores)
+        type: integer
+        minimum: 1
+        default: 1
       hgb:
+        description: >
+          HistGradientBoostingClassifier; l2_regularization keeps the multinomial Newton
+          steps finite on separable classes (without it the 60-class fit diverges)
         type: object
         additionalProperties: false
+        default: {}
         properties:
-          max_iter: {type: integer, minimum: 1}
-          learning_rate: {$ref: "#/$defs/positive"}
-          max_leaf_nodes: {type: integer, minimum: 2}
-          min_samples_leaf: {type: integer, minimum: 1}
-          l2_regularization: {$ref: "#/$defs/nonneg"}
-          n_iter_no_change: {type: integer, minimum: 1}
+          max_iter: {type: integer, minimum: 1, default: 60}
+          learning_rate: {$ref: "#/$defs/positive", default: 0.1}
+          max_leaf_nodes: {type: integer, minimum: 2, default: 15}
+          min_samples_leaf: {type: integer, minimum: 1, default: 20}
+          l2_regularization: {$ref: "#/$defs/nonneg", default: 1.0}
+          n_iter_no_change: {type: integer, minimum: 1, default: 8}
+          class_weight: {$ref: "#/$defs/class_weight", default: balanced}
       logreg:
+        description: LogisticRegression (multinomial)
         type: object
         additionalProperties: false
+        default: {}
         properties:
-          C: {$ref: "#/$defs/positive"}
-          max_iter: {type: integer, minimum: 1}
+          C: {$ref: "#/$defs/positive", default: 1.0}
+          max_iter: {type: integer, minimum: 1, default: 150}
+          class_weight: {$ref: "#/$defs/class_weight", default: balanced}
       extra_trees:
+        description: >
+          ExtraTreesClassifier; max_leaf_nodes bounds memory (every node stores one
+          value per class); n_jobs: default classifier.threads
         type: object
         additionalProperties: false
+        default: {}
         properties:
-          n_estimators: {type: integer, minimum: 1}
-          min_samples_leaf: {type: integer, minimum: 1}
+          n_estimators: {type: integer, minimum: 1, default: 100}
+          min_samples_leaf: {type: integer, minimum: 1, default: 2}
+          max_leaf_nodes: {type: integer, minimum: 2, default: 1000}
           n_jobs: {type: integer, minimum: 1}
+          class_weight: {$ref: "#/$defs/class_weight", default: balanced}
 
   verdict:
     description: >
       measured verdict (obsstudy.learn.observability): possible iff the Wilson lower bound
-      of recall >= recall_lower and detectability >= detectability (nonlinear models),
+      of recall >= recall_lower, precision >= precision and detectability >= detectability
+      (nonlinear models),
       at the reference condition noise / n_levels / design
     type: object
     additionalProperties: false
     default: {}
     properties:
       recall_lower: {type: number, minimum: 0, maximum: 1, default: 0.5}
+      precision:
+        description: share of the predictions of the id that are right
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.5
       detectability: {type: number, minimum: 0, maximum: 1, default: 0.9}
       confidence: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.95}
       noise:
         description: "reference noise level: null = lowest present, 'all' = pooled, or a value"
+        default: null
         oneOf:
           - type: "null"
           - const: all
           - $ref: "#/$defs/nonneg"
       n_levels:
         description: "reference number of levels: null = largest present, 'all', or a value"
+        default: null
         oneOf:
           - type: "null"
           - const: all
