@@ -201,8 +201,8 @@ def test_grid_files(run):
         # every design with its forces per grid point
         assert set(g["designs"]) == set(grid.designs(cfg, mid))
         p_ref = np.array([p["p_ref"] for p in g["points"]])
-        for d in g["designs"].values():
-            np.testing.assert_array_equal(np.array(d["p_amp"]), p_ref[:, None] * np.array(d["factors"]))
+        for des in g["designs"].values():
+            np.testing.assert_array_equal(np.array(des["p_amp"]), p_ref[:, None] * np.array(des["factors"]))
         # the sweep settings as the simulation jobs use them (the job sets threads)
         assert grid.batch(g, "time", 0).sweep_settings(1) == grid.sweep_settings(cfg, 1)
 
