@@ -1,7 +1,8 @@
 """Parquet output: documented schema, provenance metadata, atomic writes.
 
-Every table the project writes goes through :func:`write_parquet` (or
-:func:`atomic_path` for other formats): data is written to a temporary file
+Every table the project writes goes through :func:`write_parquet`,
+:func:`write_text` (JSON, CSV, markdown) or, for writers that take a file
+name, :func:`atomic_path`: data is written to a temporary file
 in the target directory and moved into place with ``os.replace``, so a
 reader (or a later Snakemake run) never sees a half-written file.
 
@@ -27,6 +28,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from . import __version__
+
+#: simulation methods (values of column ``method``): harmonic balance, swept-sine time integration
+METHODS = ("hb", "time")
+#: sweep directions of the time method (values of column ``sweep``)
+SWEEPS = ("up", "down")
 
 #: column -> (arrow type, unit, meaning) of the linearity-plot rows
 COLUMNS: dict[str, tuple[pa.DataType, str, str]] = {
@@ -114,6 +120,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
 
 
 def provenance(config: Mapping | None = None, command: str | None = None, **extra) -> dict[str, str]:

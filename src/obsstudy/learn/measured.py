@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..io import METHODS as SIM_METHODS
 from ..jumps import JUMP_U_TOL, up_down_jump
 from ..physics.models import families
 from . import classify as C
@@ -37,7 +38,7 @@ from . import features as fx
 from .measured_csv import SWEEP_COLUMN, SWEEPS, MeasuredInputError, read_measured, validate_measured
 
 #: ``method`` values of ``classify_measured``
-METHODS = ("auto", "hb", "time")
+METHODS = ("auto", *SIM_METHODS)
 #: up and down levels pair if their forces differ by at most this (relative)
 PAIR_TOL = 0.1
 #: default classifier directory (the study's output)
@@ -362,7 +363,7 @@ def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5, method: s
         )
     mm = bundle.methods[m]
     feats = measured_features(df, with_partner=(m == "time"))
-    proba = mm.predict_proba(feats, int(bundle.cfg.get("threads", 1))).mean(axis=0)
+    proba = mm.predict_proba(feats, int(bundle.cfg.get("threads", C.DEFAULT_CFG["threads"]))).mean(axis=0)
     order = {l: i for i, l in enumerate(C.label_order(mm.labels))}
     ranked = sorted(proba.items(), key=lambda kv: (-kv[1], order[kv[0]]))
     stiff, damp = family_probabilities(proba)

@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
+from ..io import SWEEPS
 from . import features as fx
 
 
@@ -38,7 +39,6 @@ COLUMNS = {
 }
 #: the optional column and its allowed values
 SWEEP_COLUMN = "sweep"
-SWEEPS = ("up", "down")
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _NONFINITE = {"nan", "inf", "infinity"}
 

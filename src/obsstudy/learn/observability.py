@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from ..physics.models import families
+from ..study.config import defaults as study_defaults
 from . import features as fx
 from .classify import label_order
 from .exclusions import (
@@ -44,15 +45,7 @@ from .exclusions import (
 )
 from .report_md import write_table  # noqa: F401  (the study's writer, kept as observability.write_table)
 
-DEFAULT_CFG = {
-    "recall_lower": 0.5,  # Wilson lower bound of recall must reach this
-    "precision": 0.5,  # share of predictions of the id that are right
-    "detectability": 0.9,  # share of a nonlinear model's curves not called linear
-    "confidence": 0.95,  # of the Wilson interval
-    "noise": None,  # reference noise: None = lowest present, 'all' = pooled, or a value
-    "n_levels": None,  # reference n_levels: None = largest present, 'all', or a value
-    "design": "all",  # reference design: 'all' = pooled, or a design name
-}
+DEFAULT_CFG = study_defaults()["verdict"]  # meaning of the keys: the study schema, verdict
 
 _LEVEL_COLS = {
     "model": ("true", "pred"),

@@ -3,25 +3,18 @@
 :func:`to_markdown` renders the table of ``observability.build_table`` (per
 method: the measured verdict, its evidence and the paper's Table 2), the
 curves excluded from classification (``exclusions``) and the trend tables;
-:func:`write_table` writes both files atomically (``io.atomic_path``).
+:func:`write_table` writes both files atomically (``io.write_text``).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from pathlib import Path
 
 import pandas as pd
 
-from ..io import atomic_path
+from ..io import write_text
 from .classify import label_order
-
-
-def _atomic_text(path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` via a temporary file and ``os.replace``."""
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(text, encoding="utf-8")
 
 
 def _pct(x):
@@ -155,6 +148,6 @@ def write_table(
     df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
 ) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
-    _atomic_text(csv_path, df.to_csv(index=False))
+    write_text(csv_path, df.to_csv(index=False))
     if md_path is not None:
-        _atomic_text(md_path, to_markdown(df, trends))
+        write_text(md_path, to_markdown(df, trends))
