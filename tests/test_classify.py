@@ -31,7 +31,11 @@ CFG = {
 @pytest.fixture(scope="module")
 def feats():
     lin = synthetic_linearity(IDS, n_params=5, levels=8, seed=1)
-    return F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4, 8], "replicates": 2}, seed=2)
+    f = F.build_features(lin, {"noise": [0.0, 0.02], "n_levels": [4, 8], "replicates": 2}, seed=2)
+    # the synthetic single laws are scale-invariant (one distinct noise-free curve each):
+    # duplicate-merged groups would leave every such class out of its training folds; these
+    # tests are about the mechanics, grouped by parameter set (test_verdict tests the groups)
+    return f.drop(columns=[F.GROUP_COLUMN])
 
 
 @pytest.fixture(scope="module")

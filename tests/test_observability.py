@@ -15,7 +15,7 @@ PAPER = ROOT / "workflow" / "resources" / "paper_table2.csv"
 
 
 def _pred(spec, method="hb", noise=0.0, n_levels=10, design="d"):
-    """Predictions from {true: [(pred, count), ...]}; one param set per 2 curves."""
+    """Predictions from {true: [(pred, count), ...]}; one parameter set (one trial) per curve."""
     rows = []
     for true, outs in spec.items():
         s, d = C.families(true)
@@ -28,7 +28,7 @@ def _pred(spec, method="hb", noise=0.0, n_levels=10, design="d"):
                         model=true,
                         stiffness=s,
                         damping=d,
-                        param_id=f"{true}-{i // 2}",
+                        param_id=f"{true}-{i}",
                         design=design,
                         method=method,
                         sweep="phase_resonance",

@@ -16,6 +16,9 @@ rule observability:
             labels={"table": "observability (reference condition)"},
         ),
         md="results/observability.md",
+        # duplicate noise-free curves and labels indistinguishable by construction
+        duplicates="results/duplicates.csv",
+        equivalence="results/equivalence.csv",
         noise=report(
             jobs.trend_path("noise"),
             caption="../report/trend_table.rst",

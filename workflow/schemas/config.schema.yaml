@@ -238,6 +238,13 @@ properties:
         items: {enum: [hgb, logreg, extra_trees]}
         default: [hgb, logreg]
       folds: {type: integer, minimum: 2, default: 5}
+      seeds:
+        description: >
+          repeated cross-validations of the chosen candidate (seed, seed + 1, ...): stability
+          of the verdicts; the headline verdict is the majority
+        type: integer
+        minimum: 1
+        default: 5
       max_train_rows: {type: integer, minimum: 100, default: 60000}
       hgb:
         type: object
@@ -275,6 +282,33 @@ properties:
       recall_lower: {type: number, minimum: 0, maximum: 1, default: 0.5}
       detectability: {type: number, minimum: 0, maximum: 1, default: 0.9}
       confidence: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.95}
+      equivalence_share:
+        description: share of a label's noise-free curves duplicated in another label for "indistinguishable"
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.9
+      bootstrap:
+        description: cluster-bootstrap resamples of the recall interval
+        type: integer
+        minimum: 100
+        default: 2000
+      false_alarm:
+        description: false-alarm rate of the calibrated detection test on linear curves
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.05
+      calibration_trials:
+        description: least number of linear trials behind each detection threshold
+        type: integer
+        minimum: 20
+        default: 2000
+      detection_replicates:
+        description: noise draws per experiment for the detection power
+        type: integer
+        minimum: 1
+        default: 20
       noise:
         description: "reference noise level: null = lowest present, 'all' = pooled, or a value"
         oneOf:

@@ -11,5 +11,7 @@ jobs.run_observability(
     {"noise": snakemake.output.noise, "levels": snakemake.output.levels},
     features_path=snakemake.input.features,
     linearity_paths=list(snakemake.input.linearity),
+    duplicates_csv=snakemake.output.duplicates,
+    equivalence_csv=snakemake.output.equivalence,
     log_path=snakemake.log[0],
 )

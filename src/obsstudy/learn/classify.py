@@ -2,8 +2,11 @@
 
 Per method (hb, time) separately: each candidate model family is a
 scikit-learn ``Pipeline`` evaluated by grouped, stratified cross-validation
-(``StratifiedGroupKFold``, groups = ``param_id``: no parameter set is in a
-training and a test fold at once); the candidate with the best pooled
+(``StratifiedGroupKFold``, groups = ``cv_group`` of the feature table, the
+parameter set joined with every parameter set whose noise-free curves
+duplicate its own, across labels (``duplicates.cv_groups``; ``param_id``
+where the table has no ``cv_group``): no parameter set and no copy of its
+noise-free curves is in a training and a test fold at once); the candidate with the best pooled
 balanced accuracy is kept, its out-of-fold predictions are the study's
 predictions, and it is refitted on all data for later use
 (``save_model``/``load_model``). Labels are full model ids; the stiffness
@@ -15,6 +18,13 @@ Candidates (``cfg_classifier['candidates']``):
 * ``logreg``: ``SimpleImputer -> StandardScaler -> LogisticRegression``
   (multinomial, L2);
 * ``extra_trees``: ``SimpleImputer -> ExtraTreesClassifier``.
+
+Stability over seeds: with ``seeds`` = S > 1 the chosen candidate's
+cross-validation is repeated for the seeds ``seed + 1 .. seed + S - 1``
+(both the fold split and the estimator's random state change; model
+selection stays at ``seed``); the out-of-fold labels of repeat ``s`` are the
+prediction column ``pred_seed<s>`` (``SEED_PRED_PREFIX``). The cost is
+S - 1 extra cross-validations of one candidate.
 
 Training sets larger than ``max_train_rows`` are subsampled (deterministic,
 seeded) to bound the run time; predictions are always made for every row.
@@ -42,12 +52,16 @@ from . import features as fx
 #: (2: per-method training summary, ``MethodModel.training``)
 FORMAT_VERSION = 2
 PROBA_PREFIX = "proba__"
+#: out-of-fold label of the repeated cross-validation with seed ``seed + s``: column ``pred_seed<s>``
+SEED_PRED_PREFIX = "pred_seed"
 #: training quantiles kept per feature (``training_summary``)
 TRAINING_QUANTILES = (0.005, 0.995)
 
 DEFAULT_CFG = {
     "candidates": ["hgb", "extra_trees", "logreg"],
     "folds": 5,
+    # repeated cross-validations of the chosen candidate (stability of the verdicts)
+    "seeds": 5,
     "max_train_rows": 30000,
     # BLAS/OpenMP threads per fit: HistGradientBoosting's OpenMP loops slow
     # down by an order of magnitude on an oversubscribed machine (snakemake
@@ -126,6 +140,9 @@ def _cfg(cfg: Mapping | None) -> dict:
     c["folds"] = int(c["folds"])
     if c["folds"] < 2:
         raise ValueError("classifier.folds must be >= 2")
+    c["seeds"] = int(c["seeds"])
+    if c["seeds"] < 1:
+        raise ValueError("classifier.seeds must be >= 1")
     c["max_train_rows"] = int(c["max_train_rows"])
     c["threads"] = max(1, int(c["threads"]))
     c["extra_trees"].setdefault("n_jobs", c["threads"])
@@ -385,6 +402,21 @@ def _concat_predictions(parts) -> pd.DataFrame:
     return out[other + pc]
 
 
+def _cross_val_proba(name, cfg, X, y, labels, fold, seed):
+    """Out-of-fold class probabilities (n_rows, n_labels) of candidate ``name`` and per-fold BA."""
+    proba = np.zeros((len(y), len(labels)))
+    fold_ba = []
+    for k in range(fold.max() + 1):
+        test = np.flatnonzero(fold == k)
+        train = np.flatnonzero(fold != k)
+        rng = np.random.default_rng([seed, k, 7])
+        train = _subsample(train, cfg["max_train_rows"], rng)
+        est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train], cfg["threads"])
+        proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
+        fold_ba.append(_balanced_accuracy(y[test], np.asarray(labels)[np.argmax(proba[test], axis=1)]))
+    return proba, fold_ba
+
+
 def fit_evaluate(
     features_df: pd.DataFrame, cfg_classifier: Mapping | None = None, seed: int = 0
 ) -> tuple[pd.DataFrame, ClassifierBundle]:
@@ -392,8 +424,9 @@ def fit_evaluate(
 
     Returns ``(predictions_df, bundle)``. ``predictions_df``: the key columns
     of the feature rows, ``true`` (model id), ``pred``, ``pred_stiffness``,
-    ``pred_damping``, ``fold`` (test fold of the row), ``classifier`` (chosen
-    candidate) and ``proba__<label>`` (float32, labels in family order).
+    ``pred_damping``, ``fold`` (test fold of the row), ``pred_seed1`` ..
+    (out-of-fold labels of the repeated cross-validations, ``seeds`` > 1),
+    ``classifier`` (chosen candidate) and ``proba__<label>`` (float32, labels in family order).
     Excluded feature rows (``exclude_reason != ''``) are skipped. The result
     does not depend on the row order of ``features_df``. The bundle keeps per
     method a ``training_summary`` of the rows (feature quantiles, n_levels,
@@ -411,24 +444,14 @@ def fit_evaluate(
         d = d.reset_index(drop=True)
         X = d[feats].to_numpy(np.float64)
         y = d["model"].astype(str).to_numpy()
-        groups = d["param_id"].astype(str).to_numpy()
+        gcol = fx.GROUP_COLUMN if fx.GROUP_COLUMN in d else "param_id"
+        groups = d[gcol].astype(str).to_numpy()
         labels = label_order(np.unique(y))
         fold = group_folds(y, groups, cfg["folds"], seed)
         scores, probas = {}, {}
         for name in cfg["candidates"]:
             t0, c0 = time.perf_counter(), time.process_time()
-            proba = np.zeros((len(y), len(labels)))
-            fold_ba = []
-            for k in range(fold.max() + 1):
-                test = np.flatnonzero(fold == k)
-                train = np.flatnonzero(fold != k)
-                rng = np.random.default_rng([seed, k, 7])
-                train = _subsample(train, cfg["max_train_rows"], rng)
-                est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train], cfg["threads"])
-                proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
-                fold_ba.append(
-                    _balanced_accuracy(y[test], np.asarray(labels)[np.argmax(proba[test], axis=1)])
-                )
+            proba, fold_ba = _cross_val_proba(name, cfg, X, y, labels, fold, seed)
             pred = np.asarray(labels)[np.argmax(proba, axis=1)]
             scores[name] = {
                 "balanced_accuracy": _balanced_accuracy(y, pred),
@@ -441,6 +464,13 @@ def fit_evaluate(
         best = max(
             cfg["candidates"], key=lambda n: (scores[n]["balanced_accuracy"], -cfg["candidates"].index(n))
         )
+        t0 = time.perf_counter()
+        seed_preds = {}
+        for s in range(1, cfg["seeds"]):
+            fold_s = group_folds(y, groups, cfg["folds"], seed + s)
+            proba_s, _ = _cross_val_proba(best, cfg, X, y, labels, fold_s, seed + s)
+            seed_preds[f"{SEED_PRED_PREFIX}{s}"] = np.asarray(labels)[np.argmax(proba_s, axis=1)]
+        seeds_seconds = round(time.perf_counter() - t0, 3)
         rng = np.random.default_rng([seed, 99, 7])
         allrows = _subsample(np.arange(len(y)), cfg["max_train_rows"], rng)
         est = _fit(_MAKERS[best](cfg[best], seed, y[allrows]), X[allrows], y[allrows], cfg["threads"])
@@ -455,11 +485,17 @@ def fit_evaluate(
                 "folds": int(fold.max() + 1),
                 "n_rows": int(len(y)),
                 "n_groups": int(len(np.unique(groups))),
+                "group_column": gcol,
                 "candidates": scores,
+                "seeds": int(cfg["seeds"]),
+                "seeds_seconds": seeds_seconds,
             },
             training_summary(d, feats),
         )
-        parts.append(_prediction_frame(d, labels, probas[best], fold, best))
+        pf = _prediction_frame(d, labels, probas[best], fold, best)
+        for col, v in seed_preds.items():
+            pf.insert(pf.columns.get_loc("classifier"), col, v)
+        parts.append(pf)
     bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
     return _concat_predictions(parts), bundle
 

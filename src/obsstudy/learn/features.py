@@ -30,8 +30,12 @@ import pandas as pd
 CURVE_KEYS = ("model", "stiffness", "damping", "param_id", "design", "method", "sweep")
 #: key columns of a feature row
 KEY_COLUMNS = CURVE_KEYS + ("noise", "n_levels", "replicate")
-#: optional columns copied from the linearity table to the feature rows
-CARRY_COLUMNS = ("grid_point",)
+#: cross-validation group of a row: its parameter set joined with every parameter set
+#: whose noise-free curves duplicate its own (``duplicates.cv_groups``)
+GROUP_COLUMN = "cv_group"
+#: optional columns carried to the feature rows (and on to the predictions):
+#: ``grid_point`` from the linearity table, ``GROUP_COLUMN`` from ``duplicates``
+CARRY_COLUMNS = ("grid_point", GROUP_COLUMN)
 #: bump when a feature definition changes (saved classifiers check it)
 FEATURE_VERSION = 1
 #: fewest valid levels a curve needs to get features
@@ -221,15 +225,20 @@ class _Curves:
     def __len__(self):
         return len(self.keys)
 
-    def noise(self, seed: int, replicates: int) -> np.ndarray:
-        """Standard normal draws (n_curves, replicates, 3, L_max): p, u, f."""
-        n, lmax = self.P.shape
-        z = np.zeros((n, replicates, 3, lmax))
+    def noise(self, seed: int, replicates: int, rows=None, salt: tuple = ()) -> np.ndarray:
+        """Standard normal draws (n_rows, replicates, 3, L_max): p, u, f.
+
+        ``rows``: curve indices (default all); ``salt``: extra seed keys (a
+        different stream, e.g. the detection calibration's).
+        """
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows)
+        lmax = self.P.shape[1]
+        z = np.zeros((len(rows), replicates, 3, lmax))
         kv = self.keys[list(CURVE_KEYS)].to_numpy()
-        for i in range(n):
-            L = int(self.L[i])
+        for i, c in enumerate(rows):
+            L = int(self.L[c])
             for r in range(replicates):
-                rng = np.random.default_rng(curve_seed(seed, kv[i], r))
+                rng = np.random.default_rng(curve_seed(seed, tuple(kv[c]) + tuple(salt), r))
                 z[i, r, :, :L] = rng.standard_normal((3, L))
         return z
 
@@ -499,6 +508,20 @@ def _cfg(cfg: Mapping | None) -> dict:
     return c
 
 
+def apply_noise(P, U, F, z, noise: float, freq_noise_ratio: float):
+    """The measurement model: noisy copies of p, u, f arrays (n_curves, n_levels).
+
+    ``z``: standard normal draws (n_curves, 3, n_levels) for p, u, f
+    (``_Curves.noise``). Each value is multiplied by ``max(1 + sigma * z,
+    NOISE_FACTOR_MIN)``, sigma = ``noise`` for p and u and ``noise *
+    freq_noise_ratio`` for f.
+    """
+    fp = np.maximum(1 + noise * z[:, 0], NOISE_FACTOR_MIN)
+    fu = np.maximum(1 + noise * z[:, 1], NOISE_FACTOR_MIN)
+    ff = np.maximum(1 + noise * freq_noise_ratio * z[:, 2], NOISE_FACTOR_MIN)
+    return P * fp, U * fu, F * ff
+
+
 def build_features(
     linearity_df: pd.DataFrame, cfg_features: Mapping | None = None, seed: int = 0
 ) -> pd.DataFrame:
@@ -512,14 +535,23 @@ def build_features(
     the same draws are scaled by each noise level and subset for each
     n_levels (common random numbers), so results do not depend on row order.
 
-    Columns: ``KEY_COLUMNS``, carried grid columns, ``n_valid`` (levels used),
+    Columns: ``KEY_COLUMNS``, carried columns (``grid_point`` if the table has
+    it; ``cv_group``, the cross-validation group of ``duplicates.cv_groups``), ``n_valid`` (levels used),
     ``p_span`` (force span [decades] of the levels used, ``force_span``; not a
     feature), ``exclude_reason`` ('' for a usable row; 'n_levels_gt_levels' or
     'too_few_valid_levels' otherwise, with NaN features) and ``FEATURES``.
     """
+    from . import duplicates
+
     cfg = _cfg(cfg_features)
     cur = _Curves(linearity_df)
     n = len(cur)
+    if n:
+        groups = duplicates.cv_groups(duplicates.analyse(linearity_df))
+        gk = groups.set_index(["method", "model", "param_id"])[GROUP_COLUMN]
+        cur.carry[GROUP_COLUMN] = gk.reindex(
+            pd.MultiIndex.from_frame(cur.keys[["method", "model", "param_id"]])
+        ).to_numpy(dtype=object)
     noises = cfg["noise"]
     R = cfg["replicates"]
     ratio = cfg["freq_noise_ratio"]
@@ -533,10 +565,7 @@ def build_features(
         reps = range(R) if s > 0 else range(1)
         for r in reps:
             if s > 0:
-                fp = np.maximum(1 + s * Z[:, r, 0], NOISE_FACTOR_MIN)
-                fu = np.maximum(1 + s * Z[:, r, 1], NOISE_FACTOR_MIN)
-                ff = np.maximum(1 + s * ratio * Z[:, r, 2], NOISE_FACTOR_MIN)
-                Pn, Un, Fn = cur.P * fp, cur.U * fu, cur.F * ff
+                Pn, Un, Fn = apply_noise(cur.P, cur.U, cur.F, Z[:, r], s, ratio)
             else:
                 Pn, Un, Fn = cur.P, cur.U, cur.F
             for nl in cfg["n_levels"]:

@@ -2,20 +2,37 @@
 
 ``build_table`` summarises, per method and true model id, how the
 classifier's out-of-fold predictions (``classify.fit_evaluate``) treat its
-curves at a reference measurement condition, and sets the measured verdict
-next to the paper's Table 2. The rule (documented in docs/analysis.md):
+trials at a reference measurement condition, and sets the measured verdict
+next to the paper's Table 2. The rule (documented in docs/analysis.md), the
+same for every label:
 
-    possible  iff  Wilson lower bound of recall >= recall_lower   (default 0.5)
-              and  precision >= precision                        (default 0.5)
-              and  detectability >= detectability                (default 0.9,
-                                                                  nonlinear models only)
+    possible  iff  lower bound of recall >= recall_lower            (default 0.5)
+              and  precision >= precision                          (default 0.5)
+              and  detect_power >= detectability                   (default 0.9,
+                                                                    nonlinear models only)
 
-``recall`` is the share of the model's curves predicted as exactly its id,
-``detectability`` the share predicted as anything but ``linear`` (for
-``linear`` that column is the false-alarm rate and does not enter the
-rule), ``precision`` the share of the curves predicted as the id that truly
-are it: it keeps a "sink" class that absorbs curves indistinguishable from
-it (HB: bilinear vs linear) from looking observable through recall alone.
+* Trials, not curves (``trials``): the up and down sweep of one experiment
+  are one trial, identified as X when both are predicted X. ``recall`` is
+  the share of the model's trials identified as its id, ``precision`` the
+  share of the trials identified as the id that truly are it (it keeps a
+  "sink" class from looking observable through recall alone).
+* Clustered interval (``trials.recall_interval``): clusters are the
+  cross-validation groups (parameter sets joined by duplicate noise-free
+  curves); ``recall_n`` clusters, cluster bootstrap enveloped by Wilson
+  with n = ``recall_n``.
+* Calibrated detection (``detection``): ``detect_power`` is the power of a
+  model-free nonlinearity test whose threshold gives ``false_alarm`` (5 %)
+  false alarms on linear curves at the reference noise. ``detectability``
+  (share of trials the classifier does not call ``linear``) is reported
+  beside it; without a linearity table (no detection) the rule uses it.
+* Seeds (``classify`` ``seeds``): the rule is applied to the out-of-fold
+  predictions of every seed; the headline ``verdict`` is the majority
+  (``n_seeds_possible`` > ``n_seeds`` / 2; a tie is 'not possible'),
+  ``verdict_flips`` says whether the seeds disagree. The rate columns are
+  those of the study seed.
+* Equivalence classes (``duplicates.equivalence_table``): the same rule
+  with predictions merged within the class of labels indistinguishable by
+  construction (``recall_class`` ..., ``verdict_class``).
 
 Curves the classifier never saw are counted too (``exclusions.exclusion_table``):
 a simulation that diverges or is flagged (``status`` != 'ok') is a missing
@@ -37,12 +54,15 @@ import pandas as pd
 from ..physics.models import families
 from . import features as fx
 from .classify import label_order
+from .detection import DEFAULT_CFG as DETECTION_CFG
+from .duplicates import EQUIVALENCE_SHARE
 from .exclusions import (
     EXCLUSION_COLUMNS,
     exclusion_table,
     point_flags,  # noqa: F401  (docs/CONTRACTS.md names observability.point_flags)
 )
 from .report_md import write_table  # noqa: F401  (the study's writer, kept as observability.write_table)
+from .trials import N_BOOT, label_stats, seed_columns, trials
 
 DEFAULT_CFG = {
     "recall_lower": 0.5,  # Wilson lower bound of recall must reach this
@@ -52,6 +72,10 @@ DEFAULT_CFG = {
     "noise": None,  # reference noise: None = lowest present, 'all' = pooled, or a value
     "n_levels": None,  # reference n_levels: None = largest present, 'all', or a value
     "design": "all",  # reference design: 'all' = pooled, or a design name
+    # share of a label's noise-free curves duplicated in another: indistinguishable by construction
+    "equivalence_share": EQUIVALENCE_SHARE,
+    "bootstrap": N_BOOT,  # cluster-bootstrap resamples of the recall interval
+    **DETECTION_CFG,  # false_alarm, calibration_trials, detection_replicates
 }
 
 _LEVEL_COLS = {
@@ -113,75 +137,79 @@ def reference_condition(predictions_df: pd.DataFrame, cfg_verdict: Mapping | Non
     return out
 
 
-def model_stats(pred: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
-    """Per (method, true model): counts, detectability, recall (+ Wilson), precision, confusions."""
-    rows = []
-    for method, d in pred.groupby("method", sort=True):
-        true = d["true"].astype(str).to_numpy()
-        predl = d["pred"].astype(str).to_numpy()
-        for m in label_order(np.unique(true)):
-            sel = true == m
-            n = int(sel.sum())
-            pm = predl[sel]
-            k = int((pm == m).sum())
-            lo, hi = wilson(k, n, confidence)
-            npred = int((predl == m).sum())
-            wrong = pd.Series(pm[pm != m])
-            if len(wrong):
-                vc = wrong.value_counts()
-                top = vc[vc == vc.max()].index
-                cw = label_order(top)[0]
-                cs = float(vc.max()) / n
-            else:
-                cw, cs = "", 0.0
-            dd = d[sel]
-            rows.append(
-                {
-                    "method": method,
-                    "model": m,
-                    "stiffness": dd["stiffness"].iloc[0] if "stiffness" in dd else "",
-                    "damping": dd["damping"].iloc[0] if "damping" in dd else "",
-                    "n_curves": n,
-                    "n_param_sets": int(dd["param_id"].nunique()) if "param_id" in dd else n,
-                    "detectability": float(np.mean(pm != "linear")),
-                    "recall": k / n,
-                    "recall_lo": lo,
-                    "recall_hi": hi,
-                    "precision": (
-                        float(np.sum(predl[predl == m] == true[predl == m])) / npred if npred else np.nan
-                    ),
-                    "recall_stiffness": float(
-                        np.mean(
-                            dd["pred_stiffness"].astype(str).to_numpy()
-                            == dd["stiffness"].astype(str).to_numpy()
-                        )
-                    )
-                    if "pred_stiffness" in dd and "stiffness" in dd
-                    else np.nan,
-                    "recall_damping": float(
-                        np.mean(
-                            dd["pred_damping"].astype(str).to_numpy() == dd["damping"].astype(str).to_numpy()
-                        )
-                    )
-                    if "pred_damping" in dd and "damping" in dd
-                    else np.nan,
-                    "confused_with": cw,
-                    "confused_share": cs,
-                }
-            )
-    return pd.DataFrame(rows)
+def apply_rule(stats: pd.DataFrame, cfg_verdict: Mapping | None = None, prefix: str = "") -> pd.Series:
+    """Measured verdict per row of ``trials.label_stats``: 'possible' / 'not possible'.
 
-
-def apply_rule(stats: pd.DataFrame, cfg_verdict: Mapping | None = None) -> pd.Series:
-    """Measured verdict per row of ``model_stats``: 'possible' / 'not possible'."""
+    Detection: ``detect_power`` where the table has that column (calibrated
+    test), else the classifier's ``detectability``. ``prefix``: '' for the
+    label columns, 'class' for ``recall_class``/``precision_class`` (the
+    equivalence class).
+    """
     c = _cfg(cfg_verdict)
-    ok = stats["recall_lo"].to_numpy(float) >= float(c["recall_lower"]) - 1e-12
-    prec = stats["precision"].to_numpy(float)
+    sfx = f"_{prefix}" if prefix else ""
+    ok = stats[f"recall{sfx}_lo"].to_numpy(float) >= float(c["recall_lower"]) - 1e-12
+    prec = stats[f"precision{sfx}"].to_numpy(float)
     ok &= np.isfinite(prec) & (prec >= float(c["precision"]) - 1e-12)
     nonlin = stats["model"].astype(str).to_numpy() != "linear"
-    det = stats["detectability"].to_numpy(float) >= float(c["detectability"]) - 1e-12
+    dcol = "detect_power" if "detect_power" in stats else "detectability"
+    det = stats[dcol].to_numpy(float) >= float(c["detectability"]) - 1e-12
     ok &= ~nonlin | det
     return pd.Series(np.where(ok, "possible", "not possible"), index=stats.index)
+
+
+def _stats_over_seeds(sub: pd.DataFrame, c: dict, classes: dict | None, det: pd.DataFrame | None):
+    """Label stats of the study seed and the per-seed verdicts (label and, with ``classes``, class).
+
+    Returns (stats of the study seed with ``detect_power`` merged, list of
+    verdict Series per seed, list of class verdict Series per seed or None,
+    class stats of the study seed or None).
+    """
+    conf, nb = float(c["confidence"]), int(c["bootstrap"])
+    base, vs, vcs, cbase = None, [], [], None
+    for col in seed_columns(sub):
+        tr = trials(sub, col)
+        st = label_stats(tr, None, conf, nb)
+        if det is not None:
+            st = st.merge(det, on=["method", "model"], how="left")
+        vs.append(apply_rule(st, c))
+        if classes is not None:
+            cs = label_stats(tr, classes, conf, nb)
+            cs = cs.rename(
+                columns={
+                    "recall": "recall_class",
+                    "recall_lo": "recall_class_lo",
+                    "recall_hi": "recall_class_hi",
+                    "precision": "precision_class",
+                }
+            )
+            cs = st[
+                ["method", "model", *(["detect_power"] if det is not None else []), "detectability"]
+            ].merge(
+                cs[
+                    [
+                        "method",
+                        "model",
+                        "recall_class",
+                        "recall_class_lo",
+                        "recall_class_hi",
+                        "precision_class",
+                    ]
+                ],
+                on=["method", "model"],
+            )
+            vcs.append(apply_rule(cs, c, "class"))
+            if cbase is None:
+                cbase = cs
+        if base is None:
+            base = st
+    return base, vs, (vcs if classes is not None else None), cbase
+
+
+def _majority(verdicts: list[pd.Series]) -> tuple[np.ndarray, np.ndarray, int]:
+    """(majority verdict, number of seeds 'possible', number of seeds); a tie is 'not possible'."""
+    k = np.sum([v.to_numpy() == "possible" for v in verdicts], axis=0)
+    n = len(verdicts)
+    return np.where(k > n / 2, "possible", "not possible"), k.astype(np.int64), n
 
 
 def read_paper(paper_csv) -> pd.DataFrame:
@@ -243,26 +271,62 @@ def _sort_table(st: pd.DataFrame) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True) if parts else st
 
 
+#: columns of the equivalence-class and seed verdicts (after ``verdict``)
+CLASS_COLUMNS = (
+    "equivalence_class",
+    "indistinguishable_from",
+    "recall_class",
+    "recall_class_lo",
+    "recall_class_hi",
+    "precision_class",
+    "n_seeds_possible_class",
+    "verdict_class",
+)
+
+
+def _detect_at(detection: pd.DataFrame | None, cond: Mapping, design="all") -> pd.DataFrame | None:
+    """``detect_power`` per (method, model) at ``cond``'s noise (pooled noises for 'all') and ``design``."""
+    if detection is None or detection.empty:
+        return None
+    d = detection[detection["design"].astype(str) == str(design)]
+    d = fx.at_condition(d, {"noise": cond.get("noise"), "n_levels": cond.get("n_levels")})
+    t = d.groupby(["method", "model"], sort=True)[["n_trials", "n_detected"]].sum().reset_index()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t["detect_power"] = t["n_detected"] / t["n_trials"].where(t["n_trials"] > 0)
+    return t.rename(columns={"n_trials": "detect_trials"})[
+        ["method", "model", "detect_trials", "detect_power"]
+    ]
+
+
 def build_table(
     predictions_df: pd.DataFrame,
     paper_csv=None,
     cfg_verdict: Mapping | None = None,
     features_df: pd.DataFrame | None = None,
     linearity_df: pd.DataFrame | None = None,
+    equivalence: pd.DataFrame | None = None,
+    detection: tuple[pd.DataFrame, pd.DataFrame] | None = None,
 ) -> pd.DataFrame:
     """One row per (method, model id) at the reference condition.
 
     Columns: method, model, stiffness, damping, noise, n_levels, design (the
     reference condition), n_curves (classified curves), n_param_sets,
-    n_excluded, excluded_reasons, n_excluded_all, excluded_reasons_all,
-    n_flagged_points, flagged_points (curves excluded from classification
-    and why, :func:`exclusion_table`; need ``features_df``, the flagged
-    points ``linearity_df``; without ``features_df`` they are <NA> / ''),
-    detectability, recall, recall_lo, recall_hi (Wilson), precision,
-    recall_stiffness, recall_damping, confused_with, confused_share, verdict,
-    verdict_by_design ('name: k/n verdict; ...' where there are several designs:
-    k of the n curves of the design recognised, and the rule's verdict on them),
-    paper_verdict, paper_note, agreement (nullable bool: verdict ==
+    n_excluded, excluded_reasons, n_excluded_all,
+    excluded_reasons_all, n_flagged_points, flagged_points (curves excluded
+    from classification and why, :func:`exclusion_table`; need
+    ``features_df``, the flagged points ``linearity_df``; without
+    ``features_df`` they are <NA> / ''), n_trials (classified trials: up
+    and down sweep of one experiment count once), recall_n (independent clusters
+    behind the recall interval), detectability (classifier),
+    detect_power, detect_trials, detect_threshold, detect_false_alarm
+    (calibrated test, NaN without ``detection``), recall, recall_lo,
+    recall_hi, precision, recall_stiffness, recall_damping, confused_with,
+    confused_share, n_seeds, n_seeds_possible, verdict_flips, verdict
+    (majority over seeds), ``CLASS_COLUMNS`` (equivalence class; without
+    ``equivalence`` every label is its own class), verdict_by_design ('name:
+    k/n verdict; ...' where there are several designs: k of the n trials of
+    the design identified, and the rule's verdict on them at the study
+    seed), paper_verdict, paper_note, agreement (nullable bool: verdict ==
     paper_verdict where the paper has one).
 
     ``features_df``: the feature table (``features.build_features``) the
@@ -271,7 +335,8 @@ def build_table(
     with ``n_curves`` 0, NaN rates and verdict 'not possible'.
     ``linearity_df``: the linearity rows (``study.read_linearity``), to name
     the simulation flag behind each excluded curve (else the
-    ``exclude_reason``).
+    ``exclude_reason``). ``equivalence``: ``duplicates.equivalence_table``.
+    ``detection``: ``(power, calibration)`` of ``detection.detection_table``.
     """
     c = _cfg(cfg_verdict)
     if len(predictions_df) == 0 and features_df is not None and len(features_df):
@@ -279,22 +344,71 @@ def build_table(
     else:
         cond = reference_condition(predictions_df, c)
     sub = fx.at_condition(predictions_df, cond) if len(predictions_df) else predictions_df
-    st = model_stats(sub, float(c["confidence"])) if len(sub) else pd.DataFrame()
+    power, calib = detection if detection is not None else (None, None)
+    det = _detect_at(power, cond)
+    classes = None
+    if equivalence is not None and len(equivalence):
+        classes = {(r.method, r.label): r.equivalence_class for r in equivalence.itertuples(index=False)}
+    elif len(sub):
+        classes = {}
+    if len(sub):
+        st, vs, vcs, cs = _stats_over_seeds(sub, c, classes, det)
+        st["verdict"], st["n_seeds_possible"], n_seeds = _majority(vs)
+        st["n_seeds"] = n_seeds
+        st["verdict_flips"] = (st["n_seeds_possible"] > 0) & (st["n_seeds_possible"] < n_seeds)
+        for col in ("recall_class", "recall_class_lo", "recall_class_hi", "precision_class"):
+            st[col] = cs[col].to_numpy()
+        st["verdict_class"], st["n_seeds_possible_class"], _ = _majority(vcs)
+    else:
+        st = pd.DataFrame()
     if features_df is not None:
         extra = _excluded_only_rows(st, features_df, cond)
         if len(extra):
             st = _sort_table(pd.concat([st, extra], ignore_index=True) if len(st) else extra)
     if st.empty:
         raise ValueError(f"no predictions at the reference condition {cond}")
-    st["verdict"] = apply_rule(st, c)
-    # per-design verdicts (e.g. Coulomb friction: low vs high forces)
+    if det is None:
+        st["detect_power"], st["detect_trials"] = np.nan, pd.array([pd.NA] * len(st), dtype="Int64")
+    else:
+        st = st.drop(columns=[x for x in ("detect_power", "detect_trials") if x in st]).merge(
+            det, on=["method", "model"], how="left"
+        )
+        st["detect_trials"] = st["detect_trials"].astype("Int64")
+    st["detect_threshold"], st["detect_false_alarm"] = np.nan, np.nan
+    if calib is not None and len(calib) and power is not None:
+        cal = fx.at_condition(calib, {"noise": cond["noise"], "n_levels": cond["n_levels"]})
+        fa = det[det["model"] == "linear"].set_index("method")["detect_power"] if det is not None else {}
+        if cond["noise"] != "all":
+            thr = cal.set_index("method")["threshold"]
+            st["detect_threshold"] = st["method"].map(thr).astype(float)
+        st["detect_false_alarm"] = st["method"].map(fa).astype(float)
+    # rows without predictions (every curve excluded): not possible, no seeds
+    for col, v in (("verdict", "not possible"), ("verdict_class", "not possible")):
+        st[col] = st[col].fillna(v) if col in st else v
+    for col in ("n_seeds", "n_seeds_possible", "n_seeds_possible_class"):
+        st[col] = (st[col] if col in st else pd.Series(0, index=st.index)).fillna(0).astype(np.int64)
+    st["verdict_flips"] = (st["verdict_flips"] if "verdict_flips" in st else False).fillna(False).astype(bool)
+    for col in ("n_trials", "recall_n"):
+        st[col] = (st[col] if col in st else pd.Series(0, index=st.index)).fillna(0).astype(np.int64)
+    # equivalence class names and "indistinguishable by construction from"
+    st["equivalence_class"] = st["model"].astype(str)
+    st["indistinguishable_from"] = ""
+    if equivalence is not None and len(equivalence):
+        eq = equivalence.set_index(["method", "label"])
+        key = list(zip(st["method"].astype(str), st["model"].astype(str)))
+        st["equivalence_class"] = [eq["equivalence_class"].get(k, k[1]) for k in key]
+        st["indistinguishable_from"] = [str(eq["indistinguishable_from"].get(k, "") or "") for k in key]
+    # per-design verdicts (e.g. Coulomb friction: low vs high forces), study seed
     st["verdict_by_design"] = ""
     if "design" in sub and sub["design"].nunique() > 1 and cond["design"] == "all":
         per = []
         for dname, dd in sub.groupby("design", sort=True):
-            s2 = model_stats(dd, float(c["confidence"]))
-            k = np.rint(s2["recall"] * s2["n_curves"]).astype(int)
-            s2["v"] = [f"{a}/{b} {v}" for a, b, v in zip(k, s2["n_curves"], apply_rule(s2, c))]
+            s2 = label_stats(trials(dd, "pred"), None, float(c["confidence"]), int(c["bootstrap"]))
+            d2 = _detect_at(power, cond, dname)
+            if d2 is not None:
+                s2 = s2.merge(d2, on=["method", "model"], how="left")
+            k = np.rint(s2["recall"] * s2["n_trials"]).astype(int)
+            s2["v"] = [f"{a}/{b} {v}" for a, b, v in zip(k, s2["n_trials"], apply_rule(s2, c))]
             s2["design"] = dname
             per.append(s2[["method", "model", "design", "v"]])
         per = pd.concat(per)
@@ -339,7 +453,13 @@ def build_table(
         "n_curves",
         "n_param_sets",
         *EXCLUSION_COLUMNS,
+        "n_trials",
+        "recall_n",
         "detectability",
+        "detect_power",
+        "detect_trials",
+        "detect_threshold",
+        "detect_false_alarm",
         "recall",
         "recall_lo",
         "recall_hi",
@@ -348,7 +468,11 @@ def build_table(
         "recall_damping",
         "confused_with",
         "confused_share",
+        "n_seeds",
+        "n_seeds_possible",
+        "verdict_flips",
         "verdict",
+        *CLASS_COLUMNS,
         "verdict_by_design",
         "paper_verdict",
         "paper_note",
@@ -363,7 +487,10 @@ def trend_table(
     """Recall, detectability and verdict per (method, model, value of ``by``).
 
     ``by`` in {'noise', 'n_levels', 'design'}; the other conditions are held
-    at the reference condition (``reference_condition``).
+    at the reference condition (``reference_condition``). Trials and
+    intervals as in ``build_table``, the study seed only; the rule's
+    detection term is the classifier's ``detectability`` (the calibrated
+    test is computed at the reference condition only).
     """
     if by not in ("noise", "n_levels", "design"):
         raise ValueError(f"trend by must be 'noise', 'n_levels' or 'design', got {by!r}")
@@ -373,7 +500,7 @@ def trend_table(
     sub = fx.at_condition(predictions_df, cond)
     out = []
     for v, d in sub.groupby(by, sort=True):
-        st = model_stats(d, float(c["confidence"]))
+        st = label_stats(trials(d, "pred"), None, float(c["confidence"]), int(c["bootstrap"]))
         st["verdict"] = apply_rule(st, c)
         st.insert(2, by, v)
         out.append(st)

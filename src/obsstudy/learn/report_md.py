@@ -28,6 +28,14 @@ def _pct(x):
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f} %"
 
 
+def _thr(df: pd.DataFrame) -> str:
+    """'hb: 1.23, time: 4.56' (detection thresholds per method) or 'not computed'."""
+    if "detect_threshold" not in df or df["detect_threshold"].isna().all():
+        return "not computed"
+    t = df.groupby("method")["detect_threshold"].first()
+    return ", ".join(f"{m}: {v:.3g}" for m, v in t.items())
+
+
 def _excluded_cell(r) -> str:
     """'3 (diverged: 3)' at the reference condition; '' without exclusion data."""
     n = r.get("n_excluded", pd.NA)
@@ -89,6 +97,13 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
             f"Reference condition: noise = {r0['noise']}, n_levels = {r0['n_levels']}, "
             f"design = {r0['design']}. Verdict rule: see docs/analysis.md.",
             "",
+            "A trial is one experiment (parameter set x design x noise replicate; up and down "
+            "sweep together, identified when both are). Recall interval: cluster bootstrap over "
+            "the independent clusters (parameter sets joined by duplicate noise-free curves), "
+            "widened to Wilson with n = clusters. Detection power: calibrated test "
+            f"(threshold {_thr(df)}) at 5 % false alarms on linear curves. "
+            "Measured: majority over the classifier seeds.",
+            "",
         ]
     for method, d in df.groupby("method", sort=True):
         agree = d["agreement"].dropna()
@@ -102,11 +117,16 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
             "model",
             "curves",
             "excluded",
-            "detectability",
+            "trials",
+            "clusters",
+            "classifier not-linear",
+            "detection power",
             "recall [95 % CI]",
             "precision",
             "most confused with",
+            "seeds possible",
             "measured",
+            "class (merged recall, verdict)",
             "by design",
             "paper",
             "agree",
@@ -114,15 +134,30 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
         rows = []
         for _, r in d.iterrows():
             ag = "" if pd.isna(r["agreement"]) else ("yes" if r["agreement"] else "**no**")
-            det = _pct(r["detectability"]) + (" (false alarm)" if r["model"] == "linear" else "")
+            lin = r["model"] == "linear"
+            det = _pct(r["detectability"]) + (" (false alarm)" if lin else "")
+            dp = _pct(r.get("detect_power", math.nan)) + (" (false alarm)" if lin else "")
             cw = f"{r['confused_with']} ({_pct(r['confused_share'])})" if r["confused_with"] else ""
             paper = "" if pd.isna(r["paper_verdict"]) else r["paper_verdict"]
+            measured = r["verdict"] + (" (flips)" if r.get("verdict_flips", False) else "")
+            ind = r.get("indistinguishable_from", "")
+            if ind:
+                measured += f"; indistinguishable by construction from {ind.replace(';', ', ')}"
+            cls = ""
+            if r.get("equivalence_class", r["model"]) != r["model"] or ind:
+                cls = (
+                    f"{r['equivalence_class']}: {_pct(r['recall_class'])} "
+                    f"[{_pct(r['recall_class_lo'])}, {_pct(r['recall_class_hi'])}], {r['verdict_class']}"
+                )
             rows.append(
                 [
                     r["model"],
                     r["n_curves"],
                     _excluded_cell(r),
+                    r.get("n_trials", ""),
+                    r.get("recall_n", ""),
                     det,
+                    dp,
                     (
                         f"{_pct(r['recall'])} [{_pct(r['recall_lo'])}, {_pct(r['recall_hi'])}]"
                         if r["n_curves"]
@@ -130,7 +165,9 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
                     ),
                     _pct(r["precision"]),
                     cw,
-                    r["verdict"],
+                    f"{r.get('n_seeds_possible', '')}/{r.get('n_seeds', '')}",
+                    measured,
+                    cls,
                     r["verdict_by_design"],
                     paper,
                     ag,

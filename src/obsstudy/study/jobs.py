@@ -433,10 +433,19 @@ def run_observability(
     *,
     features_path=None,
     linearity_paths: Sequence | None = None,
+    duplicates_csv=None,
+    equivalence_csv=None,
     log_path=None,
 ) -> None:
     """``results/observability.{csv,md}`` (reference condition, per method and model)
     and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``).
+
+    With ``linearity_paths``: ``duplicates_csv`` / ``equivalence_csv``
+    (``results/duplicates.csv``, ``results/equivalence.csv``: duplicate
+    noise-free curves and labels indistinguishable by construction,
+    ``learn.duplicates``) and the calibrated detection test
+    (``learn.detection``, noise model and seed from the features file's
+    metadata).
 
     ``features_path`` (``results/features.parquet``) and ``linearity_paths``
     (the partition files) give the table its counts of curves excluded from
@@ -446,14 +455,43 @@ def run_observability(
     from ..learn import observability
 
     with job_log(log_path):
-        clear_stale_temp(out_csv, out_md, *trend_csv.values())
+        clear_stale_temp(
+            out_csv, out_md, *trend_csv.values(), *(p for p in (duplicates_csv, equivalence_csv) if p)
+        )
         pred = pd.read_parquet(predictions_path)
         feats = pd.read_parquet(features_path) if features_path is not None else None
         lin = read_linearity(linearity_paths) if linearity_paths else None
         cfg = dict(cfg_verdict)
         cond = observability.reference_condition(pred, cfg)
         log.info("reference condition %s", cond)
-        table = observability.build_table(pred, paper_csv, cfg, features_df=feats, linearity_df=lin)
+        equiv = detect = None
+        if lin is not None:
+            from ..io import read_metadata
+            from ..learn import detection, duplicates
+
+            exp = duplicates.analyse(lin)
+            equiv = duplicates.equivalence_table(exp, float(observability._cfg(cfg)["equivalence_share"]))
+            for path, t in ((duplicates_csv, duplicates.duplicate_table(exp)), (equivalence_csv, equiv)):
+                if path is not None:
+                    with atomic_path(path) as tmp:
+                        t.to_csv(tmp, index=False)
+            if features_path is not None and cond["n_levels"] != "all":
+                md = read_metadata(features_path)
+                detect = detection.detection_table(
+                    lin, json.loads(md["features_config"]), int(md["seed"]), int(cond["n_levels"]), cfg
+                )
+                for r in detect[1].itertuples(index=False):
+                    log.info(
+                        "detection %s noise %g: threshold %.4g on %d linear trials (%.1f %% above)",
+                        r.method,
+                        r.noise,
+                        r.threshold,
+                        r.n_calibration,
+                        100 * r.calibration_false_alarm,
+                    )
+        table = observability.build_table(
+            pred, paper_csv, cfg, features_df=feats, linearity_df=lin, equivalence=equiv, detection=detect
+        )
         if feats is not None:
             for r in table[table["n_excluded_all"] > 0].itertuples(index=False):
                 log.info(
