@@ -411,8 +411,13 @@ def _cross_val_proba(name, cfg, X, y, labels, fold, seed):
         train = np.flatnonzero(fold != k)
         rng = np.random.default_rng([seed, k, 7])
         train = _subsample(train, cfg["max_train_rows"], rng)
-        est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train], cfg["threads"])
-        proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
+        seen = np.unique(y[train])
+        if len(seen) < 2:
+            # duplicate-merged groups can leave one class in a training fold: it is the prediction
+            proba[test, list(labels).index(seen[0])] = 1.0
+        else:
+            est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train], cfg["threads"])
+            proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
         fold_ba.append(_balanced_accuracy(y[test], np.asarray(labels)[np.argmax(proba[test], axis=1)]))
     return proba, fold_ba
 

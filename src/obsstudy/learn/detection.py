@@ -138,10 +138,13 @@ def detection_table(
         _, all_e = np.unique(exp_id[rows], return_inverse=True)
         n_exp = int(all_e.max()) + 1
         ek = keys.iloc[rows].assign(_e=all_e).drop_duplicates("_e").sort_values("_e")
+        # the same draws for every noise level (common random numbers, as the features)
+        noisy = any(s > 0 for s in cf["noise"])
+        zc_all = cur.noise(seed, R_cal, rows=lin, salt=("calibration",)) if noisy else None
+        zp_all = cur.noise(seed, R, rows=rows) if noisy else None
         for s in cf["noise"]:
             Rc, Rp = (R_cal, R) if s > 0 else (1, 1)
-            zc = cur.noise(seed, Rc, rows=lin, salt=("calibration",)) if s > 0 else None
-            zp = cur.noise(seed, Rp, rows=rows) if s > 0 else None
+            zc, zp = (zc_all, zp_all) if s > 0 else (None, None)
             sp_cal = []
             for r in range(Rc):
                 P, U, F = cur.P[lin], cur.U[lin], cur.F[lin]

@@ -143,14 +143,18 @@ def apply_rule(stats: pd.DataFrame, cfg_verdict: Mapping | None = None, prefix: 
     Detection: ``detect_power`` where the table has that column (calibrated
     test), else the classifier's ``detectability``. ``prefix``: '' for the
     label columns, 'class' for ``recall_class``/``precision_class`` (the
-    equivalence class).
+    equivalence class; the detection term then applies to rows whose
+    class is not linear's, column ``linear_class``).
     """
     c = _cfg(cfg_verdict)
     sfx = f"_{prefix}" if prefix else ""
     ok = stats[f"recall{sfx}_lo"].to_numpy(float) >= float(c["recall_lower"]) - 1e-12
     prec = stats[f"precision{sfx}"].to_numpy(float)
     ok &= np.isfinite(prec) & (prec >= float(c["precision"]) - 1e-12)
-    nonlin = stats["model"].astype(str).to_numpy() != "linear"
+    if prefix and "linear_class" in stats:
+        nonlin = ~stats["linear_class"].to_numpy(bool)
+    else:
+        nonlin = stats["model"].astype(str).to_numpy() != "linear"
     dcol = "detect_power" if "detect_power" in stats else "detectability"
     det = stats[dcol].to_numpy(float) >= float(c["detectability"]) - 1e-12
     ok &= ~nonlin | det
@@ -197,6 +201,10 @@ def _stats_over_seeds(sub: pd.DataFrame, c: dict, classes: dict | None, det: pd.
                 ],
                 on=["method", "model"],
             )
+            cs["linear_class"] = [
+                classes.get((m, x), x) == classes.get((m, "linear"), "linear")
+                for m, x in zip(cs["method"], cs["model"])
+            ]
             vcs.append(apply_rule(cs, c, "class"))
             if cbase is None:
                 cbase = cs

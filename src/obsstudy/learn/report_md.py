@@ -88,8 +88,55 @@ def _md_table(header, rows) -> str:
     return "\n".join(out)
 
 
-def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None) -> str:
-    """Markdown of an observability table, the paper's verdict beside the measured one."""
+def _detection_section(detection) -> list[str]:
+    """Markdown lines: thresholds per (method, noise) and power per model, design and noise."""
+    if detection is None or detection[0] is None or detection[0].empty:
+        return []
+    power, cal = detection
+    lines = [
+        "## Calibrated detection",
+        "",
+        "Statistic: the largest spread over the levels of ln(u/p) and ln f_res (each divided by "
+        "its median on linear curves) over the sweeps of a trial; threshold: its 95 % quantile on "
+        "linear trials (false alarm 5 %); power: share of trials above it.",
+        "",
+        _md_table(
+            [
+                "method",
+                "noise",
+                "n_levels",
+                "threshold",
+                "linear calibration trials",
+                "calibration false alarm",
+            ],
+            [
+                [
+                    r.method,
+                    r.noise,
+                    r.n_levels,
+                    f"{r.threshold:.4g}",
+                    r.n_calibration,
+                    _pct(r.calibration_false_alarm),
+                ]
+                for r in cal.itertuples(index=False)
+            ],
+        ),
+        "",
+    ]
+    for method, d in power.groupby("method", sort=True):
+        pv = d.pivot_table(index="model", columns=["design", "noise"], values="detect_power", aggfunc="first")
+        pv = pv.reindex(label_order(pv.index))
+        header = ["model"] + [f"{a}, noise={b}" for a, b in pv.columns]
+        rows = [[m] + [_pct(x) for x in pv.loc[m]] for m in pv.index]
+        lines += [f"### detection power, method: {method}", "", _md_table(header, rows), ""]
+    return lines
+
+
+def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None, detection=None) -> str:
+    """Markdown of an observability table, the paper's verdict beside the measured one.
+
+    ``detection``: ``(power, calibration)`` of ``detection.detection_table`` (a section).
+    """
     lines = ["# Observability of nonlinearities in linearity plots", ""]
     if len(df):
         r0 = df.iloc[0]
@@ -175,6 +222,7 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
             )
         lines += [_md_table(header, rows), ""]
     lines += _exclusion_section(df)
+    lines += _detection_section(detection)
     for by, t in (trends or {}).items():
         if t is None or t.empty:
             continue
@@ -189,9 +237,13 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
 
 
 def write_table(
-    df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
+    df: pd.DataFrame,
+    csv_path,
+    md_path=None,
+    trends: Mapping[str, pd.DataFrame] | None = None,
+    detection=None,
 ) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
     _atomic_text(csv_path, df.to_csv(index=False))
     if md_path is not None:
-        _atomic_text(md_path, to_markdown(df, trends))
+        _atomic_text(md_path, to_markdown(df, trends, detection))

@@ -508,7 +508,7 @@ def run_observability(
             trends[by] = observability.trend_table(pred, cfg, by=by)
             with atomic_path(path) as tmp:
                 trends[by].to_csv(tmp, index=False)
-        observability.write_table(table, out_csv, out_md, trends)
+        observability.write_table(table, out_csv, out_md, trends, detect)
         log.info("observability table: %d rows", len(table))
 
 
