@@ -102,13 +102,15 @@ features:
   replicates: 1                 # noise draws per curve and noise level
 
 # classifier: best of the candidates by cross-validation grouped by parameter set
+# (joined with every parameter set whose noise-free curves duplicate its own)
 classifier:
   candidates: [extra_trees, logreg]   # hgb: similar accuracy, 5-10x slower at 60 classes
   folds: 5
   max_train_rows: 60000
 
-# measured verdict: "possible" iff the 95 % Wilson lower bound of recall >= recall_lower
-# and (nonlinear models) detectability >= detectability, at the reference condition
+# measured verdict: "possible" iff the lower bound of recall (trials clustered by CV group)
+# >= recall_lower, precision >= 0.5 and (nonlinear models) the calibrated detection power
+# >= detectability, at the reference condition; majority over classifier.seeds
 verdict:
   recall_lower: 0.5
   detectability: 0.9

@@ -272,9 +272,10 @@ properties:
 
   verdict:
     description: >
-      measured verdict (obsstudy.learn.observability): possible iff the Wilson lower bound
-      of recall >= recall_lower and detectability >= detectability (nonlinear models),
-      at the reference condition noise / n_levels / design
+      measured verdict (obsstudy.learn.observability): possible iff the lower bound of
+      recall (trials, clustered interval) >= recall_lower, precision >= 0.5 and the
+      calibrated detection power >= detectability (nonlinear models), at the reference
+      condition noise / n_levels / design; the majority over classifier.seeds
     type: object
     additionalProperties: false
     default: {}

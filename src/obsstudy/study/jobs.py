@@ -480,6 +480,12 @@ def run_observability(
                 detect = detection.detection_table(
                     lin, json.loads(md["features_config"]), int(md["seed"]), int(cond["n_levels"]), cfg
                 )
+                nocal = sorted(set(pred["method"].astype(str)) - set(detect[1].get("method", [])))
+                if nocal:
+                    log.warning(
+                        "no linear curves for method(s) %s: no calibrated detection, verdicts 'not possible'",
+                        nocal,
+                    )
                 for r in detect[1].itertuples(index=False):
                     log.info(
                         "detection %s noise %g: threshold %.4g on %d linear trials (%.1f %% above)",
