@@ -12,5 +12,7 @@ jobs.run_observability(
     features_path=snakemake.input.features,
     linearity_paths=list(snakemake.input.linearity),
     convergence_path=(list(snakemake.input.convergence) or [None])[0],
+    duplicates_csv=snakemake.output.duplicates,
+    equivalence_csv=snakemake.output.equivalence,
     log_path=snakemake.log[0],
 )

@@ -21,6 +21,14 @@ def _pct(x):
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f} %"
 
 
+def _thr(df: pd.DataFrame) -> str:
+    """'hb: 1.23, time: 4.56' (detection thresholds per method) or 'not computed'."""
+    if "detect_threshold" not in df or df["detect_threshold"].isna().all():
+        return "not computed"
+    t = df.groupby("method")["detect_threshold"].first()
+    return ", ".join(f"{m}: {v:.3g}" for m, v in t.items())
+
+
 def _excluded_cell(r) -> str:
     """'3 (diverged: 3)' at the reference condition; '' without exclusion data."""
     n = r.get("n_excluded", pd.NA)
@@ -73,14 +81,68 @@ def _md_table(header, rows) -> str:
     return "\n".join(out)
 
 
-def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None) -> str:
-    """Markdown of an observability table, the paper's verdict beside the measured one."""
+def _detection_section(detection) -> list[str]:
+    """Markdown lines: thresholds per (method, noise) and power per model, design and noise."""
+    if detection is None or detection[0] is None or detection[0].empty:
+        return []
+    power, cal = detection
+    lines = [
+        "## Calibrated detection",
+        "",
+        "Statistic: the largest spread over the levels of ln(u/p) and ln f_res (each divided by "
+        "its median on linear curves) over the sweeps of a trial; threshold: its 95 % quantile on "
+        "linear trials (false alarm 5 %); power: share of trials above it.",
+        "",
+        _md_table(
+            [
+                "method",
+                "noise",
+                "n_levels",
+                "threshold",
+                "linear calibration trials",
+                "calibration false alarm",
+            ],
+            [
+                [
+                    r.method,
+                    r.noise,
+                    r.n_levels,
+                    f"{r.threshold:.4g}",
+                    r.n_calibration,
+                    _pct(r.calibration_false_alarm),
+                ]
+                for r in cal.itertuples(index=False)
+            ],
+        ),
+        "",
+    ]
+    for method, d in power.groupby("method", sort=True):
+        pv = d.pivot_table(index="model", columns=["design", "noise"], values="detect_power", aggfunc="first")
+        pv = pv.reindex(label_order(pv.index))
+        header = ["model"] + [f"{a}, noise={b}" for a, b in pv.columns]
+        rows = [[m] + [_pct(x) for x in pv.loc[m]] for m in pv.index]
+        lines += [f"### detection power, method: {method}", "", _md_table(header, rows), ""]
+    return lines
+
+
+def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None, detection=None) -> str:
+    """Markdown of an observability table, the paper's verdict beside the measured one.
+
+    ``detection``: ``(power, calibration)`` of ``detection.detection_table`` (a section).
+    """
     lines = ["# Observability of nonlinearities in linearity plots", ""]
     if len(df):
         r0 = df.iloc[0]
         lines += [
             f"Reference condition: noise = {r0['noise']}, n_levels = {r0['n_levels']}, "
             f"design = {r0['design']}. Verdict rule: see docs/analysis.md.",
+            "",
+            "A trial is one experiment (parameter set x design x noise replicate; up and down "
+            "sweep together, identified when both are). Recall interval: cluster bootstrap over "
+            "the independent clusters (parameter sets joined by duplicate noise-free curves), "
+            "widened to Wilson with n = clusters. Detection power: calibrated test "
+            f"(threshold {_thr(df)}) at 5 % false alarms on linear curves. "
+            "Measured: majority over the classifier seeds.",
             "",
         ]
     for method, d in df.groupby("method", sort=True):
@@ -95,11 +157,16 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
             "model",
             "curves",
             "excluded",
-            "detectability",
+            "trials",
+            "clusters",
+            "classifier not-linear",
+            "detection power",
             "recall [95 % CI]",
             "precision",
             "most confused with",
+            "seeds possible",
             "measured",
+            "class (merged recall, verdict)",
             "by design",
             "paper",
             "agree",
@@ -107,15 +174,30 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
         rows = []
         for _, r in d.iterrows():
             ag = "" if pd.isna(r["agreement"]) else ("yes" if r["agreement"] else "**no**")
-            det = _pct(r["detectability"]) + (" (false alarm)" if r["model"] == "linear" else "")
+            lin = r["model"] == "linear"
+            det = _pct(r["detectability"]) + (" (false alarm)" if lin else "")
+            dp = _pct(r.get("detect_power", math.nan)) + (" (false alarm)" if lin else "")
             cw = f"{r['confused_with']} ({_pct(r['confused_share'])})" if r["confused_with"] else ""
             paper = "" if pd.isna(r["paper_verdict"]) else r["paper_verdict"]
+            measured = r["verdict"] + (" (flips)" if r.get("verdict_flips", False) else "")
+            ind = r.get("indistinguishable_from", "")
+            if ind:
+                measured += f"; indistinguishable by construction from {ind.replace(';', ', ')}"
+            cls = ""
+            if r.get("equivalence_class", r["model"]) != r["model"] or ind:
+                cls = (
+                    f"{r['equivalence_class']}: {_pct(r['recall_class'])} "
+                    f"[{_pct(r['recall_class_lo'])}, {_pct(r['recall_class_hi'])}], {r['verdict_class']}"
+                )
             rows.append(
                 [
                     r["model"],
                     r["n_curves"],
                     _excluded_cell(r),
+                    r.get("n_trials", ""),
+                    r.get("recall_n", ""),
                     det,
+                    dp,
                     (
                         f"{_pct(r['recall'])} [{_pct(r['recall_lo'])}, {_pct(r['recall_hi'])}]"
                         if r["n_curves"]
@@ -123,7 +205,9 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
                     ),
                     _pct(r["precision"]),
                     cw,
-                    r["verdict"],
+                    f"{r.get('n_seeds_possible', '')}/{r.get('n_seeds', '')}",
+                    measured,
+                    cls,
                     r["verdict_by_design"],
                     paper,
                     ag,
@@ -131,6 +215,7 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
             )
         lines += [_md_table(header, rows), ""]
     lines += _exclusion_section(df)
+    lines += _detection_section(detection)
     for by, t in (trends or {}).items():
         if t is None or t.empty:
             continue
@@ -145,9 +230,13 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
 
 
 def write_table(
-    df: pd.DataFrame, csv_path, md_path=None, trends: Mapping[str, pd.DataFrame] | None = None
+    df: pd.DataFrame,
+    csv_path,
+    md_path=None,
+    trends: Mapping[str, pd.DataFrame] | None = None,
+    detection=None,
 ) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
     write_text(csv_path, df.to_csv(index=False))
     if md_path is not None:
-        write_text(md_path, to_markdown(df, trends))
+        write_text(md_path, to_markdown(df, trends, detection))

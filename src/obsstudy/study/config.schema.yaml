@@ -282,6 +282,13 @@ properties:
         items: {enum: [hgb, logreg, extra_trees]}
         default: [hgb, logreg]
       folds: {type: integer, minimum: 2, default: 5}
+      seeds:
+        description: >
+          repeated cross-validations of the chosen candidate (seed, seed + 1, ...): stability
+          of the verdicts; the headline verdict is the majority
+        type: integer
+        minimum: 1
+        default: 5
       max_train_rows:
         description: training rows per fit (a random subsample above it)
         type: integer
@@ -334,10 +341,10 @@ properties:
 
   verdict:
     description: >
-      measured verdict (obsstudy.learn.observability): possible iff the Wilson lower bound
-      of recall >= recall_lower, precision >= precision and detectability >= detectability
-      (nonlinear models),
-      at the reference condition noise / n_levels / design
+      measured verdict (obsstudy.learn.observability): possible iff the lower bound of
+      recall (trials, clustered interval) >= recall_lower, precision >= 0.5 and the
+      calibrated detection power >= detectability (nonlinear models), at the reference
+      condition noise / n_levels / design; the majority over classifier.seeds
     type: object
     additionalProperties: false
     default: {}
@@ -351,6 +358,33 @@ properties:
         default: 0.5
       detectability: {type: number, minimum: 0, maximum: 1, default: 0.9}
       confidence: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.95}
+      equivalence_share:
+        description: share of a label's noise-free curves duplicated in another label for "indistinguishable"
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.9
+      bootstrap:
+        description: cluster-bootstrap resamples of the recall interval
+        type: integer
+        minimum: 100
+        default: 2000
+      false_alarm:
+        description: false-alarm rate of the calibrated detection test on linear curves
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.05
+      calibration_trials:
+        description: least number of linear trials behind each detection threshold
+        type: integer
+        minimum: 20
+        default: 2000
+      detection_replicates:
+        description: noise draws per experiment for the detection power
+        type: integer
+        minimum: 1
+        default: 20
       noise:
         description: "reference noise level: null = lowest present, 'all' = pooled, or a value"
         default: null
