@@ -274,3 +274,20 @@ def test_detection_statistic_by_hand():
     )
     np.testing.assert_allclose(st, [3.0, 0.2])
     assert DT.calibrate(np.arange(1.0, 101.0), 0.05) == 96.0  # 95 % quantile, 'higher'
+
+
+def test_single_group_label_is_trained_never_tested():
+    """A label with one duplicate group (e.g. linear: one distinct normalised curve)
+    stays in every training fold and gets no held-out prediction; others are split."""
+    from obsstudy.learn.classify import group_folds, train_only_groups
+
+    y = np.array(["linear"] * 6 + ["cubic"] * 6 + ["coulomb"] * 6)
+    groups = np.array(["g0"] * 6 + [f"c{i // 2}" for i in range(6)] + [f"f{i // 2}" for i in range(6)])
+    assert train_only_groups(y, groups) == {"g0"}
+    fold = group_folds(y, groups, 3, seed=1)
+    assert np.all(fold[:6] == -1)
+    assert set(fold[6:]) == {0, 1, 2}
+    # a group shared with a single-group label is never held out either
+    y2 = np.array(["linear", "linear", "bilinear", "cubic", "cubic", "cubic", "cubic"])
+    g2 = np.array(["a", "a", "a", "b", "b", "c", "d"])
+    assert train_only_groups(y2, g2) == {"a"}

@@ -173,26 +173,45 @@ _MAKERS = {"hgb": _make_hgb, "logreg": _make_logreg, "extra_trees": _make_extra_
 # --------------------------------------------------------------------------
 
 
+def train_only_groups(y, groups) -> set:
+    """Groups that are never held out: those holding a label that has no other group.
+
+    A label all of whose curves duplicate each other (one distinct noise-free
+    normalised curve, e.g. every linear system) forms a single group; held
+    out, it would be absent from training and could never be predicted, so
+    its recall is not measurable by held-out data. Such a group stays in
+    every training fold and gets no out-of-fold prediction (the observability
+    table reports the label as 'not measured'). One rule for every label.
+    """
+    d = pd.DataFrame({"y": np.asarray(y).astype(str), "g": np.asarray(groups).astype(str)}).drop_duplicates()
+    n_groups = d.groupby("y")["g"].nunique()
+    single = set(n_groups.index[n_groups < 2])
+    return set(d.loc[d["y"].isin(single), "g"])
+
+
 def group_folds(y, groups, n_splits: int, seed: int) -> np.ndarray:
     """Fold index per row from ``StratifiedGroupKFold`` (shuffled, seeded).
 
-    Every group lands in exactly one fold. ``n_splits`` is capped at the
-    number of groups.
+    Every group lands in exactly one fold, except the groups of
+    :func:`train_only_groups` (fold -1: always in training, never tested).
+    ``n_splits`` is capped at the number of held-out groups.
     """
     from sklearn.model_selection import StratifiedGroupKFold
 
     y = np.asarray(y)
-    groups = np.asarray(groups)
-    ng = len(np.unique(groups))
+    groups = np.asarray(groups).astype(str)
+    fold = np.full(len(y), -1, np.int64)
+    held = ~np.isin(groups, list(train_only_groups(y, groups)))
+    ng = len(np.unique(groups[held]))
     k = min(int(n_splits), ng)
     if k < 2:
         raise ValueError(f"need at least 2 parameter sets (groups) for cross-validation, got {ng}")
-    fold = np.full(len(y), -1, np.int64)
+    idx = np.flatnonzero(held)
     cv = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        for i, (_, test) in enumerate(cv.split(np.zeros(len(y)), y, groups)):
-            fold[test] = i
+        for i, (_, test) in enumerate(cv.split(np.zeros(len(idx)), y[idx], groups[idx])):
+            fold[idx[test]] = i
     return fold
 
 
@@ -423,14 +442,15 @@ def fit_evaluate(
         groups = d[gcol].astype(str).to_numpy()
         labels = label_order(np.unique(y))
         fold = group_folds(y, groups, cfg["folds"], seed)
+        held = fold >= 0  # rows with an out-of-fold prediction (train_only_groups: none)
         scores, probas = {}, {}
         for name in cfg["candidates"]:
             t0, c0 = time.perf_counter(), time.process_time()
             proba, fold_ba = _cross_val_proba(name, cfg, X, y, labels, fold, seed)
             pred = np.asarray(labels)[np.argmax(proba, axis=1)]
             scores[name] = {
-                "balanced_accuracy": _balanced_accuracy(y, pred),
-                "accuracy": float(np.mean(pred == y)),
+                "balanced_accuracy": _balanced_accuracy(y[held], pred[held]),
+                "accuracy": float(np.mean(pred[held] == y[held])),
                 "fold_balanced_accuracy": fold_ba,
                 "seconds": round(time.perf_counter() - t0, 3),
                 "cpu_seconds": round(time.process_time() - c0, 3),
@@ -461,6 +481,7 @@ def fit_evaluate(
                 "n_rows": int(len(y)),
                 "n_groups": int(len(np.unique(groups))),
                 "group_column": gcol,
+                "train_only_labels": sorted(set(y[~held])),
                 "candidates": scores,
                 "seeds": int(cfg["seeds"]),
                 "seeds_seconds": seeds_seconds,
@@ -470,7 +491,7 @@ def fit_evaluate(
         pf = _prediction_frame(d, labels, probas[best], fold, best)
         for col, v in seed_preds.items():
             pf.insert(pf.columns.get_loc("classifier"), col, v)
-        parts.append(pf)
+        parts.append(pf[held].reset_index(drop=True))
     bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
     return _concat_predictions(parts), bundle
 

@@ -63,6 +63,9 @@ from .exclusions import (
 from .report_md import write_table  # noqa: F401  (the study's writer, kept as observability.write_table)
 from .trials import label_stats, seed_columns, trials
 
+#: verdict of a label whose usable curves were never held out (classify.train_only_groups)
+NOT_MEASURED = "not measured"
+
 DEFAULT_CFG = study_defaults()["verdict"]  # meaning of the keys: the study schema, verdict
 
 _LEVEL_COLS = {
@@ -377,7 +380,20 @@ def build_table(
             thr = cal.set_index("method")["threshold"]
             st["detect_threshold"] = st["method"].map(thr).astype(float)
         st["detect_false_alarm"] = st["method"].map(fa).astype(float)
-    # rows without predictions (every curve excluded): not possible, no seeds
+    # rows without predictions: usable curves that were never held out (a label
+    # with one distinct curve, classify.train_only_groups): not measured;
+    # every curve excluded: not possible; no seeds either way
+    if features_df is not None:
+        tested = set(zip(sub["method"].astype(str), sub["true"].astype(str))) if len(sub) else set()
+        usable = fx.at_condition(fx.usable(features_df), cond)
+        untested = set(zip(usable["method"].astype(str), usable["model"].astype(str))) - tested
+        key = list(zip(st["method"].astype(str), st["model"].astype(str)))
+        nm = np.array([k in untested for k in key], dtype=bool)
+        for col in ("verdict", "verdict_class"):
+            if col not in st:
+                st[col] = np.nan
+            st[col] = st[col].astype(object)
+            st.loc[nm, col] = NOT_MEASURED
     for col, v in (("verdict", "not possible"), ("verdict_class", "not possible")):
         st[col] = st[col].fillna(v) if col in st else v
     for col in ("n_seeds", "n_seeds_possible", "n_seeds_possible_class"):
@@ -433,7 +449,10 @@ def build_table(
         st["paper_note"] = np.nan
     st["paper_verdict"] = st["paper_verdict"].replace("", np.nan)
     agree = pd.array(
-        [pd.NA if pd.isna(p) else (v == p) for v, p in zip(st["verdict"], st["paper_verdict"])],
+        [
+            pd.NA if pd.isna(p) or v == NOT_MEASURED else (v == p)
+            for v, p in zip(st["verdict"], st["paper_verdict"])
+        ],
         dtype="boolean",
     )
     st["agreement"] = agree
