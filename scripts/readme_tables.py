@@ -104,7 +104,8 @@ def parse_observability(md: str) -> dict[str, dict]:
 def render_observability(md: str) -> str:
     """README table of the paper's verdicts beside the measured ones (rows the paper covers).
 
-    Cells ``verdict (recall [95 % interval])`` as the study writes them; the verdict is bold
+    Cells ``verdict (recall [95 % interval]; seeds k/n; class: ...)`` as the study writes them
+    (seeds and equivalence class where the table has them); the verdict is bold
     where it differs from the paper's; ``-`` where a method has no row for the model.
     """
     tables = parse_observability(md)
@@ -128,7 +129,12 @@ def render_observability(md: str) -> str:
                 cells.append("-")
                 continue
             verdict = f"**{r['measured']}**" if r["agree"] == "**no**" else r["measured"]
-            cells.append(f"{verdict} ({r['recall [95 % CI]'].replace(' %', '%')})")
+            notes = [r["recall [95 % CI]"].replace(" %", "%")]
+            if r.get("seeds possible"):
+                notes.append(f"seeds {r['seeds possible']}")
+            if r.get("class (merged recall, verdict)"):
+                notes.append(f"class: {r['class (merged recall, verdict)'].replace(' %', '%')}")
+            cells.append(f"{verdict} ({'; '.join(notes)})")
         lines.append(f"| `{model}` | {paper} | " + " | ".join(cells) + " |")
     parts = []
     for i, (m, name) in enumerate(zip(methods, names)):

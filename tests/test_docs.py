@@ -200,14 +200,16 @@ def _obs_df():
         confused_with="",
         confused_share=0.0,
         verdict_by_design="high: 1/1 possible",
+        n_seeds=5,
+        n_seeds_possible=[5 if v == "possible" else 1 for v in df["verdict"]],
     )
 
 
 def test_observability_block_reads_the_writer_format():
     """The renderer parses what observability.to_markdown writes (the format cannot drift apart)."""
-    from obsstudy.learn import observability as O
+    from obsstudy.learn.report_md import to_markdown
 
-    md = O.to_markdown(_obs_df())
+    md = to_markdown(_obs_df())
     tables = RT.parse_observability(md)
     assert sorted(tables) == ["hb", "time"]
     assert tables["hb"]["agreement"] == (1, 2)
@@ -217,12 +219,14 @@ def test_observability_block_reads_the_writer_format():
     assert lines[0] == "| model | paper (by eye) | measured, HB | measured, swept sine |"
     # paper rows only, in the table's order; bold where the measurement differs from the paper
     assert lines[2] == (
-        "| `cubic_hardening` | possible | possible (90% [74%, 97%]) | possible (93% [84%, 97%]) |"
+        "| `cubic_hardening` | possible | possible (90% [74%, 97%]; seeds 5/5) "
+        "| possible (93% [84%, 97%]; seeds 5/5) |"
     )
     assert lines[3] == (
-        "| `clearance` | possible | **not possible** (63% [46%, 78%]) | **not possible** (60% [47%, 71%]) |"
+        "| `clearance` | possible | **not possible** (63% [46%, 78%]; seeds 1/5) "
+        "| **not possible** (60% [47%, 71%]; seeds 1/5) |"
     )
-    assert lines[4] == "| `bilinear` | not possible | - | not possible (27% [17%, 39%]) |"
+    assert lines[4] == "| `bilinear` | not possible | - | not possible (27% [17%, 39%]; seeds 1/5) |"
     assert len([x for x in lines if x.startswith("| `")]) == 3
     assert "Agreement with the paper: 1 of its 2 verdicts by HB, 2 of 3 by swept sine" in out
 
