@@ -204,8 +204,8 @@ def _obs_df():
 
 
 def test_observability_block_reads_the_writer_format():
-    """The renderer parses what observability.to_markdown writes (the format cannot drift apart)."""
-    from obsstudy.learn import observability as O
+    """The renderer parses what report_md.to_markdown writes (the format cannot drift apart)."""
+    from obsstudy.learn import report_md as O
 
     md = O.to_markdown(_obs_df())
     tables = RT.parse_observability(md)
