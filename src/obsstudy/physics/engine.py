@@ -197,7 +197,6 @@ _VISCOUS = el.VISCOUS
 _QUADRATIC = el.QUADRATIC
 _JENKINS = el.JENKINS
 _VALANIS = el.VALANIS
-_COULOMB = el.COULOMB
 
 # --------------------------------------------------------------------------
 # peak / envelope tracker (shared by the kernel and extract_series)
@@ -291,12 +290,6 @@ def hermite_extremum(h, u0, v0, u1, v1):
             s = d0 / den if den != 0.0 else 1.0
             s = min(max(s, 0.0), 1.0)
     return s, u0 + s * (d0 + s * (b3 + s * c3))
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def is_turn(v0, v1):
-    """v changes sign over an interval (v0 > 0 >= v1: maximum; v0 < 0 <= v1: minimum)."""
-    return (v0 > 0.0 and v1 <= 0.0) or (v0 < 0.0 and v1 >= 0.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -555,8 +548,26 @@ def _bad(u, v, ulim):
 ) = range(41)
 
 
-@njit(cache=True, error_model="numpy")
-def _run_lanes(
+# state-element modes of the lane kernel (constants inside the lane loops)
+_ZM_NONE = 0  # no state element: the stage force is p - frozen Coulomb force
+_ZM_JENKINS_EXACT = 1  # Jenkins with s = 0 in every lane: the exact return map
+_ZM_JENKINS = 2
+_ZM_VALANIS = 3
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_zforce(zmode, q0, q1, q2, q3, z, u, du):
+    """Force of a lane's state element (parameters q0..q3) after an increment
+    du from (u, z); zmode a constant (not _ZM_NONE)."""
+    if zmode == _ZM_JENKINS_EXACT:
+        return jenkins_update(q0, q1, 0.0, z, du, 0.0)
+    if zmode == _ZM_JENKINS:
+        return jenkins_update(q0, q1, q2, z, du, 0.0)
+    return valanis_update(q0, q1, q2, q3, u, z, du)
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_setup(
     idx,
     kinds,
     sidx,
@@ -576,33 +587,16 @@ def _run_lanes(
     v_init,
     z_init,
     u_limit,
-    out,
-    status,
-    steps,
+    Q,
+    W,
+    tr,
+    nl,
 ):
-    """nl = _L systems in lock step (same n_steps), SIMD over the systems.
-
-    idx: int64[_L] system indices, -1 = padding lane (kept at rest, discarded).
-    Each element loop is specialised by kind (the kind is a constant of the
-    inlined element law of elements.py) around a lane loop of run-time length
-    that LLVM vectorises. Every lane runs the same operations on its own data
-    (no cross-lane arithmetic, no FMA contraction), so a system's result does
-    not depend on its lane or on the other lanes. Written as one function on
-    purpose: array-passing helpers would put reference counting in the loop."""
-    nl = _L  # a compile-time constant: the rows of W are at constant offsets
+    """Fill the lane parameters Q[n_el, 4, nl], work rows W[_NW, nl] (zeros on
+    entry) and tracker rows tr[nl, _NT] of a group; padding lanes copy the
+    first system's parameters and stay at rest."""
     i0 = idx[0]
-    # lanes may have different step counts: the group runs to the largest,
-    # a lane is finalised and parked at its own end
-    n = 0
-    for l in range(nl):
-        if idx[l] >= 0 and n_steps[idx[l]] > n:
-            n = n_steps[idx[l]]
     n_el = kinds.shape[0]
-    zk = kinds[iz] if iz >= 0 else -1
-    jz = iz if iz >= 0 else 0
-    Q = np.zeros((n_el, 4, nl))
-    W = np.zeros((_NW, nl))
-    tr = np.empty((nl, _NT))
     for l in range(nl):
         i = idx[l]
         src = i if i >= 0 else i0
@@ -638,10 +632,16 @@ def _run_lanes(
             W[_CS, l] = cs
             W[_FF, l] = cs * Q[ic, 0, l]
             W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, W[_U, l], 0.0) + 0.0
-    # SPRING, VISCOUS and QUADRATIC elements are evaluated inside the fused
-    # stage loops (their laws are linear in the parameter: several elements of
-    # a kind act as one with the summed parameter); the other static elements
-    # (CUBIC, ARCTAN, stops) get one lane loop each
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_fuse(W, Q, kinds, sidx, ridx, nl):
+    """Sum the SPRING, VISCOUS and QUADRATIC parameters into W[_KS], W[_CV],
+    W[_CQ] (their laws are linear in the parameter: several elements of a
+    kind act as one with the summed parameter). Returns (oidx, no, e1, k1):
+    the other static elements oidx[:no] (CUBIC, ARCTAN, stops), and the first
+    of them, e1 of kind k1, if it is fused into the stage finish (a CUBIC or
+    a stop; k1 = -1 otherwise)."""
     oidx = np.empty(sidx.shape[0], np.int64)
     no = 0
     for j in range(sidx.shape[0]):
@@ -657,39 +657,356 @@ def _run_lanes(
         row = _CV if kinds[e] == _VISCOUS else _CQ
         for l in range(nl):
             W[row, l] += Q[e, 0, l]
-    # the first of them is fused into the finish loop of each stage if it is
-    # a CUBIC or a stop (kind k1 of element e1; j0 = 1 then)
     e1 = oidx[0] if no > 0 else 0
     k1 = kinds[e1] if no > 0 else -1
     if k1 != _CUBIC and k1 != _STOP_UP and k1 != _STOP_DOWN:
         k1 = -1
+    return oidx, no, e1, k1
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_excite(W, k, cpa, cpc, cz, nl):
+    """Excitation at t + h/2 (W[_PB]) and t + h (W[cpc]) of step k (closed-form
+    phase); stage 1 starts with W[_A1] = p(t) - z - frozen Coulomb force."""
+    for l in range(nl):
+        hl = W[_H, l]
+        tb = (k + 0.5) * hl
+        tc = (k + 1.0) * hl
+        W[_PB, l] = W[_AMP, l] * sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb))
+        W[cpc, l] = W[_AMP, l] * sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
+        W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
+
+
+@njit(inline="always", error_model="numpy")
+def _stage_accel(k1, q0, q1, ks, cv, cq, minv, f, u, v):
+    """Acceleration of a stage at (u, v): (f - force of the fused element, kind
+    k1 with parameters q0, q1 (k1 = -1: none; its force is then 0.0, and
+    x - 0.0 is x) - summed springs ks u - rate forces) / m, f = p - z_stage -
+    the other static forces. Called with k1 a constant, so that the law folds
+    and the lane loop around it vectorises."""
+    return (
+        f
+        - static_force(k1, q0, q1, u)
+        - static_force(_SPRING, ks, 0.0, u)
+        - rate_force(_VISCOUS, cv, v)
+        - rate_force(_QUADRATIC, cq, v)
+    ) * minv
+
+
+@njit(inline="always", error_model="numpy")
+def _stage_next(zmode, q0, q1, q2, q3, hf, u, v, z, ff, p, vs, acc):
+    """Start of the next stage from the step start (u, v, z) along the current
+    stage's (vs, acc) over hf = frac h: (u_s, v_s, p - z_stage), z_stage from
+    the step-start state (the frozen Coulomb force ff without a state
+    element). Called with zmode a constant."""
+    us = u + hf * vs
+    vn = v + hf * acc
+    if zmode == _ZM_NONE:
+        return us, vn, p - ff
+    return us, vn, p - _lane_zforce(zmode, q0, q1, q2, q3, z, u, us - u)
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_combine(W, cu, cv, ou, ov, nl):
+    """RK4 combination: the new state goes into rows (ou, ov), the old one stays
+    in (cu, cv); two loops, each touching few rows, so that each vectorises."""
+    for l in range(nl):
+        W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
+    for l in range(nl):
+        W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl):
+    """Coulomb lanes: the vectorised step froze the friction at s Fc. Lanes
+    that are stuck or whose velocity reached zero redo the step from its
+    start (ou, ov) with the scalar automaton (crossing, stick test,
+    breakaway), which also registers their samples; W[_FX] flags them."""
+    for l in range(nl):
+        fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0)
+        W[_FX, l] = 1.0 if fix else 0.0
+        if not fix:
+            continue
+        i = idx[l]
+        fc = Q[ic, 0, l]
+        if W[_STK, l] != 0.0 and abs(W[cpa, l] - W[_CST, l]) <= fc:
+            # stays stuck through the step: the automaton's own test with
+            # p(t + h) and the held force (cached at the stick)
+            W[cu, l] = W[ou, l]
+            W[cv, l] = 0.0
+            continue
+        _lane_to_tracker(W, tr, l)
+        un, vn, _, stk, cs, st = _coulomb_step(
+            kinds,
+            pars[i],
+            sidx,
+            ridx,
+            -1,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            fc,
+            W[_MINV, l],
+            W[_AMP, l],
+            W[_F0, l],
+            W[_HB, l],
+            k,
+            W[_H, l],
+            W[_TS, l],
+            W[ou, l],
+            W[ov, l],
+            0.0,
+            W[_STK, l] != 0.0,
+            W[_CS, l],
+            W[_ULIM, l],
+            tr,
+            l,
+        )
+        _tracker_to_lane(W, tr, l)
+        W[cu, l] = un
+        W[cv, l] = vn
+        W[_STK, l] = 1.0 if stk else 0.0
+        W[_CS, l] = cs
+        W[_FF, l] = 0.0 if stk else cs * fc
+        if stk:
+            W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, un, 0.0) + 0.0
+        # st != 0: the state (beyond u_limit or non-finite) is flagged by the checks
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_to_tracker(W, tr, l):
+    """Copy lane l's running sample extremes into its tracker row."""
+    tr[l, 20] = W[_SMAX, l]
+    tr[l, 21] = W[_TMAX, l]
+    tr[l, 22] = W[_SMIN, l]
+    tr[l, 23] = W[_TMIN, l]
+
+
+@njit(inline="always", error_model="numpy")
+def _tracker_to_lane(W, tr, l):
+    """Copy tracker row l's sample extremes back into the lane rows."""
+    W[_SMAX, l] = tr[l, 20]
+    W[_TMAX, l] = tr[l, 21]
+    W[_SMIN, l] = tr[l, 22]
+    W[_TMIN, l] = tr[l, 23]
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_check(W, k, cu, cv, ov, nl):
+    """After step k: count the lanes with a bad state (beyond u_limit or not
+    finite), update the sample extremes, and flag in W[_EV] the lanes whose
+    velocity changed sign (a peak to refine; not for lanes the scalar
+    automaton registered itself). Several small branch-free loops, each
+    touching few rows, so that each vectorises (LLVM limits the run-time alias
+    checks per loop). Returns (n_bad, n_events)."""
+    nbad = 0
+    for l in range(nl):
+        ax = abs(W[cu, l])
+        ok = (ax <= W[_ULIM, l]) & (ax < _INF) & (abs(W[cv, l]) < _INF)
+        nbad += 0 if ok else 1
+    for l in range(nl):
+        t1 = (k + 1.0) * W[_H, l]
+        y = W[cu, l] if t1 >= W[_TS, l] else -_INF
+        W[_SMAX, l], W[_TMAX, l] = sample_update(W[_SMAX, l], W[_TMAX, l], y, t1)
+    for l in range(nl):
+        t1 = (k + 1.0) * W[_H, l]
+        y = -W[cu, l] if t1 >= W[_TS, l] else -_INF
+        W[_SMIN, l], W[_TMIN, l] = sample_update(W[_SMIN, l], W[_TMIN, l], y, t1)
+    nev = 0
+    for l in range(nl):
+        v = W[ov, l]
+        y = W[cv, l]
+        ev = (
+            ((k + 1.0) * W[_H, l] >= W[_TS, l])
+            & (W[_FX, l] == 0.0)
+            & (((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
+        )
+        nev += 1 if ev else 0
+        W[_EV, l] = 1.0 if ev else 0.0
+    return nbad, nev
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, nl):
+    """Commit the state element with the accepted increment (vectorised) into
+    W[nz]; across a turn of the motion the increment is then split at the
+    turning point (the Hermite extremum of the step, as in the peak tracker)
+    so that each part is monotone, as the return map and the Valanis update
+    require. Call it with zmode a constant."""
+    for l in range(nl):
+        W[nz, l] = _lane_zforce(
+            zmode, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cz, l], W[ou, l], W[cu, l] - W[ou, l]
+        )
+    zgen = _ZM_VALANIS if zmode == _ZM_VALANIS else _ZM_JENKINS
+    for l in range(nl):
+        if W[ov, l] * W[cv, l] < 0.0:
+            u0 = W[ou, l]
+            _, um = hermite_extremum(W[_H, l], u0, W[ov, l], W[cu, l], W[cv, l])
+            zm = _lane_zforce(zgen, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cz, l], u0, um - u0)
+            W[nz, l] = _lane_zforce(
+                zgen, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], zm, um, W[cu, l] - um
+            )
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_park(W, l, cu, cv, cz, cpa):
+    """Take lane l out of the integration: at rest, no force, not alive."""
+    W[_ALIVE, l] = 0.0
+    W[_AMP, l] = 0.0
+    W[cu, l] = 0.0
+    W[cv, l] = 0.0
+    W[cz, l] = 0.0
+    W[_FF, l] = 0.0
+    W[_STK, l] = 0.0
+    W[cpa, l] = 0.0
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl):
+    """Flag and park the alive lanes with a bad state after step k; returns
+    the number of lanes still alive."""
+    nalive = 0
+    for l in range(nl):
+        if W[_ALIVE, l] != 0.0:
+            st = _bad(W[cu, l], W[cv, l], W[_ULIM, l])
+            if st != 0:
+                i = idx[l]
+                status[i] = st
+                steps[i] = k + 1
+                _lane_park(W, l, cu, cv, cz, cpa)
+                W[_ULIM, l] = _INF
+                W[_EV, l] = 0.0
+            else:
+                nalive += 1
+    return nalive
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl):
+    """Lanes at their last step k + 1: results out, lane parked at rest.
+    Returns the next step count at which a lane ends (n + 1: none alive)."""
+    kend = n + 1
+    for l in range(nl):
+        if W[_ALIVE, l] == 0.0:
+            continue
+        if W[_NS, l] == k + 1:
+            i = idx[l]
+            status[i] = 0
+            steps[i] = k + 1
+            _lane_to_tracker(W, tr, l)
+            a, b, c = tracker_result(tr, l)
+            out[i, 0] = a
+            out[i, 1] = b
+            out[i, 2] = c
+            W[_DONE, l] = 1.0
+            _lane_park(W, l, cu, cv, cz, cpa)
+        elif W[_NS, l] < kend:
+            kend = int(W[_NS, l])
+    return kend
+
+
+@njit(cache=True, error_model="numpy")
+def _run_lanes(
+    idx,
+    kinds,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    n_steps,
+    h,
+    t_settle,
+    u_init,
+    v_init,
+    z_init,
+    u_limit,
+    out,
+    status,
+    steps,
+):
+    """nl = _L systems in lock step (same n_steps), SIMD over the systems.
+
+    idx: int64[_L] system indices, -1 = padding lane (kept at rest, discarded).
+    Each element loop is specialised by kind (the kind is a constant of the
+    inlined element law of elements.py) around a lane loop of run-time length
+    that LLVM vectorises. Every lane runs the same operations on its own data
+    (no cross-lane arithmetic, no FMA contraction), so a system's result does
+    not depend on its lane or on the other lanes. The pieces are
+    ``inline="always"`` helpers (``_lanes_*``), called with the element kind
+    and the state mode as constants: numba inlines them into this one
+    function (no calls, no reference counting in the loops) and the constant
+    arguments fold as in one hand-written function."""
+    nl = _L  # a compile-time constant: the rows of W are at constant offsets
+    # lanes may have different step counts: the group runs to the largest,
+    # a lane is finalised and parked at its own end
+    n = 0
+    kend = n_steps[idx[0]]
+    for l in range(nl):
+        if idx[l] >= 0:
+            n = max(n, n_steps[idx[l]])
+            kend = min(kend, n_steps[idx[l]])
+    Q = np.zeros((kinds.shape[0], 4, nl))
+    W = np.zeros((_NW, nl))
+    tr = np.empty((nl, _NT))
+    _lanes_setup(
+        idx,
+        kinds,
+        sidx,
+        ridx,
+        iz,
+        ic,
+        pars,
+        m,
+        p_amp,
+        f_start,
+        f_end,
+        duration,
+        n_steps,
+        h,
+        t_settle,
+        u_init,
+        v_init,
+        z_init,
+        u_limit,
+        Q,
+        W,
+        tr,
+        nl,
+    )
+    oidx, no, e1, k1 = _lanes_fuse(W, Q, kinds, sidx, ridx, nl)
     j0 = 1 if k1 >= 0 else 0
-    # Jenkins with s = 0 in every lane: the exact return map (constant s)
-    exact = zk == _JENKINS
-    if exact:
+    zk = kinds[iz] if iz >= 0 else -1
+    jz = iz if iz >= 0 else 0
+    zmode = _ZM_NONE
+    if zk == _VALANIS:
+        zmode = _ZM_VALANIS
+    elif zk == _JENKINS:
+        zmode = _ZM_JENKINS_EXACT
         for l in range(nl):
             if Q[jz, 2, l] != 0.0:
-                exact = False
+                zmode = _ZM_JENKINS
     # rows of the current / previous state and of p(t) / p(t + h) (rotated)
     cu, cv, ou, ov, cpa, cpc, cz, nz = _U, _V, _UO, _VO, _PA, _PC, _Z, _ZN
-    kend = n
-    for l in range(nl):
-        if idx[l] >= 0 and n_steps[idx[l]] < kend:
-            kend = n_steps[idx[l]]
     for k in range(n):
-        # excitation at t + h/2 and t + h (closed-form phase); stage 1 starts
-        for l in range(nl):
-            hl = W[_H, l]
-            tb = (k + 0.5) * hl
-            tc = (k + 1.0) * hl
-            W[_PB, l] = W[_AMP, l] * sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb))
-            W[cpc, l] = W[_AMP, l] * sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
-            W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
+        _lanes_excite(W, k, cpa, cpc, cz, nl)
         for s in range(4):
             # stage s at (W[ru], W[rv]); W[ra] holds p - z_stage
             ra = _A1 + s
             ru = cu if s == 0 else _US
             rv = cv if s == 0 else _V2 + s - 1
+            # the static elements other than springs (each in its own lane loop
+            # with the kind a constant), then the stage finish (fused element,
+            # springs, rate forces, / m) and the start of the next stage. These
+            # per-stage loops are written in this function around scalar
+            # helpers: helpers taking the arrays cost ~10 % (reference counting
+            # of the array arguments at every stage)
             for j in range(j0, no):
                 e = oidx[j]
                 kd = kinds[e]
@@ -705,244 +1022,153 @@ def _run_lanes(
                 else:
                     for l in range(nl):
                         W[ra, l] -= static_force(kd, Q[e, 0, l], Q[e, 1, l], W[ru, l])
-            # finish stage s: (first other element,) springs and rate forces, / m
             if k1 == _CUBIC:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_CUBIC, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        _CUBIC,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             elif k1 == _STOP_UP:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_STOP_UP, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        _STOP_UP,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             elif k1 == _STOP_DOWN:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_STOP_DOWN, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        _STOP_DOWN,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             else:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        -1,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             if s == 3:
                 break
-            # start stage s+1 at u + f h v_s, v + f h a_s; its force starts as
-            # p - z_stage, z_stage from the step-start state
             frac = 1.0 if s == 2 else 0.5
             rp = cpc if s == 2 else _PB
             rn = _V2 + s
-            if zk == _JENKINS and exact:
-                for l in range(nl):  # s = 0 as a constant: the exact map, vectorised
-                    hf = frac * W[_H, l]
-                    us = W[cu, l] + hf * W[rv, l]
-                    W[_US, l] = us
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - jenkins_update(
-                        Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], us - W[cu, l], 0.0
-                    )
-            elif zk == _JENKINS:
+            if zmode == _ZM_JENKINS_EXACT:
                 for l in range(nl):
-                    hf = frac * W[_H, l]
-                    us = W[cu, l] + hf * W[rv, l]
-                    W[_US, l] = us
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - jenkins_update(
-                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], us - W[cu, l], 0.0
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_JENKINS_EXACT,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
                     )
-            elif zk == _VALANIS:
+            elif zmode == _ZM_JENKINS:
                 for l in range(nl):
-                    hf = frac * W[_H, l]
-                    us = W[cu, l] + hf * W[rv, l]
-                    W[_US, l] = us
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - valanis_update(
-                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cu, l], W[cz, l], us - W[cu, l]
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_JENKINS,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
+                    )
+            elif zmode == _ZM_VALANIS:
+                for l in range(nl):
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_VALANIS,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
                     )
             else:
                 for l in range(nl):
-                    hf = frac * W[_H, l]
-                    W[_US, l] = W[cu, l] + hf * W[rv, l]
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - W[_FF, l]
-        # combine the step, check it, update the sample extremes, flag turns:
-        # several small branch-free loops, each touching few rows, so that
-        # each one vectorises (LLVM limits the run-time alias checks per loop)
-        for l in range(nl):
-            W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
-        for l in range(nl):
-            W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_NONE,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
+                    )
+        _lanes_combine(W, cu, cv, ou, ov, nl)
         # the new state went into the rows of the previous one: swap the roles
         cu, ou = ou, cu
         cv, ov = ov, cv
         cpa, cpc = cpc, cpa
         if ic >= 0:
-            # Coulomb lanes: the vectorised step above froze the friction at
-            # s Fc. Lanes that are stuck or whose velocity reached zero redo
-            # the step from its start with the scalar automaton (crossing,
-            # stick test, breakaway), which also registers their samples
-            for l in range(nl):
-                fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0)
-                W[_FX, l] = 1.0 if fix else 0.0
-                if not fix:
-                    continue
-                i = idx[l]
-                fc = Q[ic, 0, l]
-                if W[_STK, l] != 0.0 and abs(W[cpa, l] - W[_CST, l]) <= fc:
-                    # stays stuck through the step: the automaton's own test with
-                    # p(t + h) and the held force (cached at the stick)
-                    W[cu, l] = W[ou, l]
-                    W[cv, l] = 0.0
-                    continue
-                tr[l, 20] = W[_SMAX, l]
-                tr[l, 21] = W[_TMAX, l]
-                tr[l, 22] = W[_SMIN, l]
-                tr[l, 23] = W[_TMIN, l]
-                un, vn, _, stk, cs, st = _coulomb_step(
-                    kinds,
-                    pars[i],
-                    sidx,
-                    ridx,
-                    -1,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    fc,
-                    W[_MINV, l],
-                    W[_AMP, l],
-                    W[_F0, l],
-                    W[_HB, l],
-                    k,
-                    W[_H, l],
-                    W[_TS, l],
-                    W[ou, l],
-                    W[ov, l],
-                    0.0,
-                    W[_STK, l] != 0.0,
-                    W[_CS, l],
-                    W[_ULIM, l],
-                    tr,
-                    l,
-                )
-                W[_SMAX, l] = tr[l, 20]
-                W[_TMAX, l] = tr[l, 21]
-                W[_SMIN, l] = tr[l, 22]
-                W[_TMIN, l] = tr[l, 23]
-                W[cu, l] = un
-                W[cv, l] = vn
-                W[_STK, l] = 1.0 if stk else 0.0
-                W[_CS, l] = cs
-                W[_FF, l] = 0.0 if stk else cs * fc
-                if stk:
-                    W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, un, 0.0) + 0.0
-                # st != 0: the state (beyond u_limit or non-finite) is flagged below
-        nbad = 0
-        for l in range(nl):
-            ax = abs(W[cu, l])
-            ok = (ax <= W[_ULIM, l]) & (ax < _INF) & (abs(W[cv, l]) < _INF)
-            nbad += 0 if ok else 1
-        for l in range(nl):
-            t1 = (k + 1.0) * W[_H, l]
-            y = W[cu, l] if t1 >= W[_TS, l] else -_INF
-            W[_SMAX, l], W[_TMAX, l] = sample_update(W[_SMAX, l], W[_TMAX, l], y, t1)
-        for l in range(nl):
-            t1 = (k + 1.0) * W[_H, l]
-            y = -W[cu, l] if t1 >= W[_TS, l] else -_INF
-            W[_SMIN, l], W[_TMIN, l] = sample_update(W[_SMIN, l], W[_TMIN, l], y, t1)
-        nev = 0
-        for l in range(nl):
-            v = W[ov, l]
-            y = W[cv, l]
-            ev = (
-                ((k + 1.0) * W[_H, l] >= W[_TS, l])
-                & (W[_FX, l] == 0.0)
-                & (((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
-            )
-            nev += 1 if ev else 0
-            W[_EV, l] = 1.0 if ev else 0.0
-        # commit the state element with the accepted increment (vectorised);
-        # across a turn of the motion the increment is then split at the
-        # turning point (the Hermite extremum of the step, as in the peak
-        # tracker) so that each part is monotone, as the return map and the
-        # Valanis update require
-        if zk == _JENKINS and exact:
-            for l in range(nl):
-                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], W[cu, l] - W[ou, l], 0.0)
-        elif zk == _JENKINS:
-            for l in range(nl):
-                W[nz, l] = jenkins_update(
-                    Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], W[cu, l] - W[ou, l], 0.0
-                )
-        elif zk == _VALANIS:
-            for l in range(nl):
-                W[nz, l] = valanis_update(
-                    Q[jz, 0, l],
-                    Q[jz, 1, l],
-                    Q[jz, 2, l],
-                    Q[jz, 3, l],
-                    W[ou, l],
-                    W[cz, l],
-                    W[cu, l] - W[ou, l],
-                )
-        if zk >= 0:
-            for l in range(nl):
-                if W[ov, l] * W[cv, l] < 0.0:
-                    u0 = W[ou, l]
-                    _, um = hermite_extremum(W[_H, l], u0, W[ov, l], W[cu, l], W[cv, l])
-                    if zk == _JENKINS:
-                        zm = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], um - u0, 0.0)
-                        W[nz, l] = jenkins_update(
-                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], zm, W[cu, l] - um, 0.0
-                        )
-                    else:
-                        zm = valanis_update(
-                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], u0, W[cz, l], um - u0
-                        )
-                        W[nz, l] = valanis_update(
-                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], um, zm, W[cu, l] - um
-                        )
+            _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl)
+        nbad, nev = _lanes_check(W, k, cu, cv, ov, nl)
+        if zmode != _ZM_NONE:
+            if zmode == _ZM_JENKINS_EXACT:
+                _lanes_commit(W, Q, _ZM_JENKINS_EXACT, jz, cu, cv, ou, ov, cz, nz, nl)
+            elif zmode == _ZM_JENKINS:
+                _lanes_commit(W, Q, _ZM_JENKINS, jz, cu, cv, ou, ov, cz, nz, nl)
+            else:
+                _lanes_commit(W, Q, _ZM_VALANIS, jz, cu, cv, ou, ov, cz, nz, nl)
             cz, nz = nz, cz
-        if nbad > 0:
-            for l in range(nl):
-                if W[_ALIVE, l] != 0.0:
-                    st = _bad(W[cu, l], W[cv, l], W[_ULIM, l])
-                    if st != 0:
-                        i = idx[l]
-                        status[i] = st
-                        steps[i] = k + 1
-                        W[_ALIVE, l] = 0.0
-                        W[_AMP, l] = 0.0
-                        W[_ULIM, l] = _INF
-                        W[cu, l] = 0.0
-                        W[cv, l] = 0.0
-                        W[cz, l] = 0.0
-                        W[_FF, l] = 0.0
-                        W[_STK, l] = 0.0
-                        W[cpa, l] = 0.0
-                        W[_EV, l] = 0.0
-            nalive = 0
-            for l in range(nl):
-                if W[_ALIVE, l] != 0.0:
-                    nalive += 1
-            if nalive == 0:
-                break
+        if nbad > 0 and _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl) == 0:
+            break
         if nev > 0:
             for l in range(nl):
                 if W[_EV, l] != 0.0 and W[_ALIVE, l] != 0.0:
@@ -951,42 +1177,8 @@ def _run_lanes(
                         tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l], (k + 1.0) * hl, W[cu, l], W[cv, l]
                     )
         if k + 1 == kend:
-            # lanes at their last step: results out, lane parked at rest
-            kend = n + 1
-            for l in range(nl):
-                if W[_ALIVE, l] == 0.0:
-                    continue
-                if W[_NS, l] == k + 1:
-                    i = idx[l]
-                    status[i] = 0
-                    steps[i] = k + 1
-                    tr[l, 20] = W[_SMAX, l]
-                    tr[l, 21] = W[_TMAX, l]
-                    tr[l, 22] = W[_SMIN, l]
-                    tr[l, 23] = W[_TMIN, l]
-                    a, b, c = tracker_result(tr, l)
-                    out[i, 0] = a
-                    out[i, 1] = b
-                    out[i, 2] = c
-                    W[_DONE, l] = 1.0
-                    W[_ALIVE, l] = 0.0
-                    W[_AMP, l] = 0.0
-                    W[cu, l] = 0.0
-                    W[cv, l] = 0.0
-                    W[cz, l] = 0.0
-                    W[_FF, l] = 0.0
-                    W[_STK, l] = 0.0
-                    W[cpa, l] = 0.0
-                elif W[_NS, l] < kend:
-                    kend = int(W[_NS, l])
-        if kend == n + 1:
-            nalive = 0
-            for l in range(nl):
-                if W[_ALIVE, l] != 0.0:
-                    nalive += 1
-                    if W[_NS, l] < kend:
-                        kend = int(W[_NS, l])
-            if nalive == 0:
+            kend = _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl)
+            if kend == n + 1:
                 break
     for l in range(nl):
         i = idx[l]
