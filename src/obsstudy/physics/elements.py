@@ -77,15 +77,33 @@ def static_force(kind, p0, p1, u):
     """Force [N] of a static (elastic) element at displacement u [m]."""
     if kind == SPRING:
         return p0 * u
-    if kind == STOP_UP:
-        return p0 * (u - p1) if u > p1 else 0.0
-    if kind == STOP_DOWN:
-        return p0 * (u - p1) if u < p1 else 0.0
+    if kind == STOP_UP or kind == STOP_DOWN:
+        return stop_branch_force(p0, p1, u, stop_engaged(kind, p1, u))
     if kind == CUBIC:
         return p0 * u * u * u
     if kind == ARCTAN:
         return p0 * math.atan(p1 * u)
     return 0.0
+
+
+@njit(cache=True)
+def stop_engaged(kind, a, u):
+    """True where the stop at a [m] acts: u > a (STOP_UP), u < a (STOP_DOWN).
+
+    The force of a stop has a slope discontinuity (kink) at u = a, where this
+    flag changes; the engine integrates each side as a smooth law of its own
+    (``stop_branch_force`` with the flag frozen) and stops a time step at
+    the crossing."""
+    if kind == STOP_UP:
+        return u > a
+    return u < a
+
+
+@njit(cache=True)
+def stop_branch_force(dk, a, u, engaged):
+    """Force [N] of a stop (dk [N/m], a [m]) at u [m] on one branch of its law:
+    dk (u - a) if engaged, else 0, continued smoothly beyond the kink at u = a."""
+    return dk * (u - a) if engaged else 0.0
 
 
 @njit(cache=True)

@@ -61,6 +61,33 @@ Integration
     further sub-steps (at most ``_MAX_SUB`` per step). Against an
     event-driven solve_ivp reference the error falls like h^5 (7e-5 in u_amp
     at 40 steps per period, 5e-8 at 160): the events cost no order.
+* Kinks (STOP_UP / STOP_DOWN, force dk (u - a) beyond u = a: a slope
+  discontinuity at u = a). A fixed RK4 step across a kink loses the fourth
+  order, and near a fold, where the upper branch attracts weakly, that error
+  decides where a sweep jumps (saturation down sweep at 40 steps per period:
+  u_amp 0.134 m instead of 0.142 m). No step crosses a kink:
+
+  - each (sub-)step is integrated with every stop frozen on the branch of
+    its start (``elements.stop_branch_force``, the branch continued beyond
+    the kink; at u exactly on a kink the branch v moves to), a smooth law;
+  - a stop whose flag (``elements.stop_engaged``) differs at an RK4 stage
+    point or at the end from its frozen branch was crossed. The crossing is
+    the first point where the cubic Hermite interpolant of the sub-step
+    leaves the branch (16-point scan, bisection), refined by Newton
+    iterations on the length of an RK4 sub-step from the sub-step start
+    (d u / d h = v; to 1e-13 of the step). The sub-step ends there with
+    u = a, and the rest of the step restarts on the other branch (at most
+    ``_MAX_SUB`` crossings per step). A crossing seen only at stage points
+    and not by the interpolant (a graze) is accepted as it is;
+  - the state element is committed per sub-step (split at a turning point
+    as above); the tracker registers every sub-step;
+  - in the Coulomb automaton each slip sub-step is also ended at a kink
+    crossing (unless v reaches zero first, on the frozen branch).
+
+  The observed order is four again: clearance, 2 -> 5 Hz in 30 s at 20 N,
+  u_amp errors 3.3e-6, 2.6e-7, 1.7e-8 (relative, against a 8x finer step)
+  at dt = 1 / (N 7.5 Hz), N = 40, 80, 160 (ratios 13, 15); figures in
+  docs/physics.md.
 
 Kernels
 -------
@@ -83,6 +110,14 @@ step from its start with the scalar automaton (``_coulomb_step``), so the
 vector speed is kept in slip and the events cost scalar work only where they
 happen. A model with both a COULOMB and a state element runs the automaton
 alone (``_run_coulomb``, one system at a time).
+
+With stops, the lane step records the range of u over its stage points;
+lanes where a stop's flag changes within the step (``_lanes_kinks``) redo
+the step from its start in scalar kink-aware sub-steps (``_kink_step``; with
+Coulomb, the automaton). A lane whose step stays on one side of every kink
+keeps the vector result unchanged: a stop model that never reaches its kinks
+gives bit for bit the result of the same model without the stops, and
+models without stops run the same code as before.
 
 ``threads > 1`` runs the groups in a ``parallel=True`` kernel (prange over
 groups, ``numba.set_num_threads``), ``threads=1`` the serial one;
@@ -151,7 +186,9 @@ def _inlined(dispatcher, **callees):
     return njit(inline="always", error_model="numpy")(py)
 
 
-static_force = _inlined(el.static_force)
+stop_engaged = _inlined(el.stop_engaged)
+stop_branch_force = _inlined(el.stop_branch_force)
+static_force = _inlined(el.static_force, stop_engaged=stop_engaged, stop_branch_force=stop_branch_force)
 rate_force = _inlined(el.rate_force)
 jenkins_update = _inlined(el.jenkins_update, _jenkins_smooth_slope=_inlined(el._jenkins_smooth_slope))
 # the engine's Valanis increment: one RK4 step in u for small relaxations,
@@ -440,16 +477,99 @@ def _excite(p_amp, f0, half_beta, t):
 
 
 @njit(cache=True, error_model="numpy")
-def _elastic_rate(kinds, P, sidx, ridx, u, v):
-    """Static element forces at u plus rate forces (without Coulomb) at v."""
+def _elastic_rate(kinds, P, sidx, ridx, u, v, rm=-1):
+    """Static element forces at u plus rate forces (without Coulomb) at v.
+
+    rm: -1 = the element laws; else a bit mask over sidx (bit j for sidx[j])
+    of the engaged stops: each stop is evaluated on that branch of its law,
+    continued beyond its kink (the frozen branches of a kink-free sub-step)."""
     f = 0.0
     for j in range(sidx.shape[0]):
         e = sidx[j]
-        f += static_force(kinds[e], P[e, 0], P[e, 1], u)
+        kd = kinds[e]
+        if rm >= 0 and (kd == _STOP_UP or kd == _STOP_DOWN):
+            f += stop_branch_force(P[e, 0], P[e, 1], u, (rm >> j) & 1 != 0)
+        else:
+            f += static_force(kd, P[e, 0], P[e, 1], u)
     for j in range(ridx.shape[0]):
         e = ridx[j]
         f += rate_force(kinds[e], P[e, 0], v)
     return f
+
+
+@njit(cache=True, error_model="numpy")
+def _branches(kinds, P, sidx, u, v):
+    """Bit mask (bit j for sidx[j]) of the stops engaged at (u, v): the law's
+    flag, or at u exactly on a kink the side v moves to (a step restarts
+    there after a crossing)."""
+    rm = 0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if kd == _STOP_UP or kd == _STOP_DOWN:
+            a = P[e, 1]
+            if u == a:
+                on = stop_engaged(kd, 0.0, v)  # the direction of motion
+            else:
+                on = stop_engaged(kd, a, u)
+            if on:
+                rm |= 1 << j
+    return rm
+
+
+@njit(cache=True, error_model="numpy")
+def _hermite_u(h, u0, v0, u1, v1, s):
+    """Cubic Hermite interpolant on [0, h] through (u0, v0), (u1, v1) at fraction s."""
+    d0 = h * v0
+    dd = u1 - u0
+    b3 = 3.0 * dd - 2.0 * d0 - h * v1
+    c3 = d0 + h * v1 - 2.0 * dd
+    return u0 + s * (d0 + s * (b3 + s * c3))
+
+
+@njit(cache=True, error_model="numpy")
+def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
+    """First kink crossing of a sub-step integrated on the branches rm.
+
+    umin, umax: range of u over the RK4 stage points and the end. A stop
+    whose flag differs at some stage point from its branch was crossed; its
+    crossing is the first s in (0, 1] where the Hermite interpolant of the
+    sub-step leaves the branch (a 16-point scan, then bisection). Returns
+    (s, j) of the earliest crossing, (2.0, -1) if none (also when only a
+    stage point left the branch but the interpolant does not: a graze)."""
+    s_best = 2.0
+    j_best = -1
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if not (kd == _STOP_UP or kd == _STOP_DOWN) or P[e, 0] == 0.0:
+            continue
+        a = P[e, 1]
+        on = (rm >> j) & 1 != 0
+        if on == stop_engaged(kd, a, umin) and on == stop_engaged(kd, a, umax):
+            continue
+        lo = 0.0
+        hi = -1.0
+        for q in range(1, 17):
+            sq = q / 16.0
+            if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, sq)) != on:
+                hi = sq
+                break
+            lo = sq
+        if hi < 0.0 or lo >= s_best:
+            continue
+        for _ in range(60):
+            if hi - lo <= 1e-15:
+                break
+            mid = 0.5 * (lo + hi)
+            if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, mid)) != on:
+                hi = mid
+            else:
+                lo = mid
+        if hi < s_best:
+            s_best = hi
+            j_best = j
+    return s_best, j_best
 
 
 @njit(cache=True, error_model="numpy")
@@ -463,28 +583,161 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
+def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm=-1):
     """One classical RK4 step of length h; pa, pb, pc = p(t), p(t+h/2), p(t+h);
-    ffric = frozen Coulomb force. Returns (u, v, z) at t+h."""
+    ffric = frozen Coulomb force; rm: stop branches (see ``_elastic_rate``).
+    Returns (u, v, z) at t+h and the range (umin, umax) of u over the stage
+    points after the first and the end."""
     hh = 0.5 * h
-    a1 = (pa - _elastic_rate(kinds, P, sidx, ridx, u, v) - z - ffric) * minv
+    a1 = (pa - _elastic_rate(kinds, P, sidx, ridx, u, v, rm) - z - ffric) * minv
     u2 = u + hh * v
     v2 = v + hh * a1
     zs = _state_update(zk, z0, z1, z2, z3, z, u, u2 - u)
-    a2 = (pb - _elastic_rate(kinds, P, sidx, ridx, u2, v2) - zs - ffric) * minv
+    a2 = (pb - _elastic_rate(kinds, P, sidx, ridx, u2, v2, rm) - zs - ffric) * minv
     u3 = u + hh * v2
     v3 = v + hh * a2
     zs = _state_update(zk, z0, z1, z2, z3, z, u, u3 - u)
-    a3 = (pb - _elastic_rate(kinds, P, sidx, ridx, u3, v3) - zs - ffric) * minv
+    a3 = (pb - _elastic_rate(kinds, P, sidx, ridx, u3, v3, rm) - zs - ffric) * minv
     u4 = u + h * v3
     v4 = v + h * a3
     zs = _state_update(zk, z0, z1, z2, z3, z, u, u4 - u)
-    a4 = (pc - _elastic_rate(kinds, P, sidx, ridx, u4, v4) - zs - ffric) * minv
+    a4 = (pc - _elastic_rate(kinds, P, sidx, ridx, u4, v4, rm) - zs - ffric) * minv
     h6 = h / 6.0
     un = u + h6 * (v + 2.0 * (v2 + v3) + v4)
     vn = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
     zn = _state_update(zk, z0, z1, z2, z3, z, u, un - u)
-    return un, vn, zn
+    umin = min(min(u2, u3), min(u4, un))
+    umax = max(max(u2, u3), max(u4, un))
+    return un, vn, zn, umin, umax
+
+
+@njit(cache=True, error_model="numpy")
+def _kink_locate(
+    kinds,
+    P,
+    sidx,
+    ridx,
+    zk,
+    z0,
+    z1,
+    z2,
+    z3,
+    minv,
+    ffric,
+    u,
+    v,
+    z,
+    hs,
+    hx,
+    a,
+    p_amp,
+    f0,
+    half_beta,
+    ta,
+    pa,
+    rm,
+):
+    """Sub-step length hx in (0, hs] at which the sub-step on the branches rm
+    reaches the kink u = a: Newton iterations on the length of an RK4
+    sub-step started at ta (d u / d hx = v), from the Hermite estimate hx,
+    to 1e-13 of hs. Returns (hx, u, v, z) there (u = a exactly)."""
+    ux = a
+    vx = v
+    zx = z
+    for _ in range(8):
+        pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
+        pcx = _excite(p_amp, f0, half_beta, ta + hx)
+        ux, vx, zx, _, _ = _rk4(
+            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx, rm
+        )
+        if vx == 0.0:
+            break
+        hn = hx - (ux - a) / vx
+        if hn > hs:
+            hn = hs
+        if hn <= 0.0:
+            hn = 0.5 * hx
+        if abs(hn - hx) <= 1e-13 * hs:
+            break
+        hx = hn
+    return hx, a, vx, zx
+
+
+@njit(cache=True, error_model="numpy")
+def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
+    """State element force after a (sub-)step of length h from (u0, v0, z) to
+    (u1, v1): the increment u1 - u0, split at the turning point (Hermite
+    extremum) if v changes sign, so that each part is monotone."""
+    if zk < 0:
+        return 0.0
+    if v0 * v1 < 0.0:
+        _, um = hermite_extremum(h, u0, v0, u1, v1)
+        zm = _state_update(zk, z0, z1, z2, z3, z, u0, um - u0)
+        return _state_update(zk, z0, z1, z2, z3, zm, um, u1 - um)
+    return _state_update(zk, z0, z1, z2, z3, z, u0, u1 - u0)
+
+
+@njit(cache=True, error_model="numpy")
+def _kink_step(
+    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j
+):
+    """Step n (t = n h to (n+1) h) without crossing a kink: sub-steps on
+    frozen stop branches, each ended at the first kink crossing (located by
+    ``_kink_cross`` and ``_kink_locate``) and restarted there on the other
+    branch; at most _MAX_SUB crossings per step. Registers every sub-step in
+    tracker row j and commits the state element per sub-step. Returns
+    (u, v, z)."""
+    ta = n * h
+    tc = (n + 1.0) * h
+    pa = _excite(p_amp, f0, half_beta, ta)
+    pb = _excite(p_amp, f0, half_beta, (n + 0.5) * h)
+    pc = _excite(p_amp, f0, half_beta, tc)
+    for nsub in range(_MAX_SUB + 1):
+        hs = tc - ta
+        rm = _branches(kinds, P, sidx, u, v)
+        un, vn, zn, umin, umax = _rk4(
+            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
+        )
+        sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
+        if jx < 0 or nsub == _MAX_SUB:
+            zn = _z_commit(zk, z0, z1, z2, z3, z, hs, u, v, un, vn)
+            tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
+            return un, vn, zn
+        hx, ux, vx, _ = _kink_locate(
+            kinds,
+            P,
+            sidx,
+            ridx,
+            zk,
+            z0,
+            z1,
+            z2,
+            z3,
+            minv,
+            0.0,
+            u,
+            v,
+            z,
+            hs,
+            sx * hs,
+            P[sidx[jx], 1],
+            p_amp,
+            f0,
+            half_beta,
+            ta,
+            pa,
+            rm,
+        )
+        zx = _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
+        tx = ta + hx
+        tracker_step(tr, j, t_settle, ta, u, v, tx, ux, vx)
+        u = ux
+        v = vx
+        z = zx
+        ta = tx
+        pa = _excite(p_amp, f0, half_beta, ta)
+        pb = _excite(p_amp, f0, half_beta, ta + 0.5 * (tc - ta))
+    return u, v, z
 
 
 @njit(cache=True, error_model="numpy")
@@ -544,8 +797,12 @@ def _bad(u, v, ulim):
     _CST,
     _NS,
     _DONE,
+    _UMN,
+    _UMX,
+    _KX,
+    _ZK,
     _NW,
-) = range(41)
+) = range(45)
 
 
 # state-element modes of the lane kernel (constants inside the lane loops)
@@ -721,9 +978,10 @@ def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov
     """Coulomb lanes: the vectorised step froze the friction at s Fc. Lanes
     that are stuck or whose velocity reached zero redo the step from its
     start (ou, ov) with the scalar automaton (crossing, stick test,
-    breakaway), which also registers their samples; W[_FX] flags them."""
+    breakaway, kink crossings), which also registers their samples; W[_FX]
+    flags them."""
     for l in range(nl):
-        fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0)
+        fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0 or W[_KX, l] != 0.0)
         W[_FX, l] = 1.0 if fix else 0.0
         if not fix:
             continue
@@ -793,6 +1051,87 @@ def _tracker_to_lane(W, tr, l):
 
 
 @njit(inline="always", error_model="numpy")
+def _lanes_range(W, ru, first, nl):
+    """Range of u over the stage points of a step in W[_UMN], W[_UMX]: reset
+    to W[ru] if first, else widened by it (models with stops only)."""
+    if first:
+        for l in range(nl):
+            W[_UMN, l] = W[ru, l]
+            W[_UMX, l] = W[ru, l]
+    else:
+        for l in range(nl):
+            W[_UMN, l] = min(W[_UMN, l], W[ru, l])
+            W[_UMX, l] = max(W[_UMX, l], W[ru, l])
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_kinks(W, Q, kinds, sidx, ou, nl):
+    """Flag in W[_KX] the lanes whose step evaluated a stop on both sides of
+    its kink (its flag at a stage point or the end differs from the one at
+    the step start W[ou]); returns their number. One loop per stop."""
+    for l in range(nl):
+        W[_KX, l] = 0.0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if kd == _STOP_UP:
+            for l in range(nl):
+                a = Q[e, 1, l]
+                x = (W[_UMN, l] <= a) if W[ou, l] > a else (W[_UMX, l] > a)
+                W[_KX, l] = 1.0 if (x and Q[e, 0, l] != 0.0) else W[_KX, l]
+        elif kd == _STOP_DOWN:
+            for l in range(nl):
+                a = Q[e, 1, l]
+                x = (W[_UMX, l] >= a) if W[ou, l] < a else (W[_UMN, l] < a)
+                W[_KX, l] = 1.0 if (x and Q[e, 0, l] != 0.0) else W[_KX, l]
+    nk = 0
+    for l in range(nl):
+        nk += 1 if W[_KX, l] != 0.0 and W[_ALIVE, l] != 0.0 else 0
+    return nk
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl):
+    """Lanes flagged in W[_KX] (no Coulomb element) redo the step from its
+    start with ``_kink_step`` (sub-steps ended at each kink crossing), which
+    registers their samples and peaks (W[_FX] = 1) and leaves the committed
+    state element force in W[_ZK]."""
+    for l in range(nl):
+        fix = W[_KX, l] != 0.0 and W[_ALIVE, l] != 0.0
+        W[_FX, l] = 1.0 if fix else 0.0
+        if not fix:
+            continue
+        _lane_to_tracker(W, tr, l)
+        un, vn, zn = _kink_step(
+            kinds,
+            pars[idx[l]],
+            sidx,
+            ridx,
+            zk,
+            Q[jz, 0, l],
+            Q[jz, 1, l],
+            Q[jz, 2, l],
+            Q[jz, 3, l],
+            W[_MINV, l],
+            W[_AMP, l],
+            W[_F0, l],
+            W[_HB, l],
+            k,
+            W[_H, l],
+            W[_TS, l],
+            W[ou, l],
+            W[ov, l],
+            W[cz, l],
+            tr,
+            l,
+        )
+        _tracker_to_lane(W, tr, l)
+        W[cu, l] = un
+        W[cv, l] = vn
+        W[_ZK, l] = zn
+
+
+@njit(inline="always", error_model="numpy")
 def _lanes_check(W, k, cu, cv, ov, nl):
     """After step k: count the lanes with a bad state (beyond u_limit or not
     finite), update the sample extremes, and flag in W[_EV] the lanes whose
@@ -828,12 +1167,13 @@ def _lanes_check(W, k, cu, cv, ov, nl):
 
 
 @njit(inline="always", error_model="numpy")
-def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, nl):
+def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, kinky, nl):
     """Commit the state element with the accepted increment (vectorised) into
     W[nz]; across a turn of the motion the increment is then split at the
     turning point (the Hermite extremum of the step, as in the peak tracker)
     so that each part is monotone, as the return map and the Valanis update
-    require. Call it with zmode a constant."""
+    require; lanes redone by the kink step (kinky models) take its force.
+    Call it with zmode a constant."""
     for l in range(nl):
         W[nz, l] = _lane_zforce(
             zmode, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cz, l], W[ou, l], W[cu, l] - W[ou, l]
@@ -847,6 +1187,10 @@ def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, nl):
             W[nz, l] = _lane_zforce(
                 zgen, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], zm, um, W[cu, l] - um
             )
+    if kinky:
+        for l in range(nl):
+            if W[_FX, l] != 0.0:  # redone by the kink step, which committed z itself
+                W[nz, l] = W[_ZK, l]
 
 
 @njit(inline="always", error_model="numpy")
@@ -992,10 +1336,18 @@ def _run_lanes(
         for l in range(nl):
             if Q[jz, 2, l] != 0.0:
                 zmode = _ZM_JENKINS
+    # stops have a kink: lanes whose step crossed one redo it in scalar sub-steps
+    kinky = False
+    for j in range(sidx.shape[0]):
+        if kinds[sidx[j]] == _STOP_UP or kinds[sidx[j]] == _STOP_DOWN:
+            kinky = True
+    nfix = 0
     # rows of the current / previous state and of p(t) / p(t + h) (rotated)
     cu, cv, ou, ov, cpa, cpc, cz, nz = _U, _V, _UO, _VO, _PA, _PC, _Z, _ZN
     for k in range(n):
         _lanes_excite(W, k, cpa, cpc, cz, nl)
+        if kinky:
+            _lanes_range(W, cu, True, nl)
         for s in range(4):
             # stage s at (W[ru], W[rv]); W[ra] holds p - z_stage
             ra = _A1 + s
@@ -1151,21 +1503,29 @@ def _run_lanes(
                         W[rv, l],
                         W[ra, l],
                     )
+            if kinky:
+                _lanes_range(W, _US, False, nl)
         _lanes_combine(W, cu, cv, ou, ov, nl)
+        if kinky:
+            _lanes_range(W, ou, False, nl)
         # the new state went into the rows of the previous one: swap the roles
         cu, ou = ou, cu
         cv, ov = ov, cv
         cpa, cpc = cpc, cpa
+        nk = _lanes_kinks(W, Q, kinds, sidx, ou, nl) if kinky else 0
         if ic >= 0:
             _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl)
+        elif nk > 0 or nfix > 0:
+            _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl)
+            nfix = nk
         nbad, nev = _lanes_check(W, k, cu, cv, ov, nl)
         if zmode != _ZM_NONE:
             if zmode == _ZM_JENKINS_EXACT:
-                _lanes_commit(W, Q, _ZM_JENKINS_EXACT, jz, cu, cv, ou, ov, cz, nz, nl)
+                _lanes_commit(W, Q, _ZM_JENKINS_EXACT, jz, cu, cv, ou, ov, cz, nz, kinky, nl)
             elif zmode == _ZM_JENKINS:
-                _lanes_commit(W, Q, _ZM_JENKINS, jz, cu, cv, ou, ov, cz, nz, nl)
+                _lanes_commit(W, Q, _ZM_JENKINS, jz, cu, cv, ou, ov, cz, nz, kinky, nl)
             else:
-                _lanes_commit(W, Q, _ZM_VALANIS, jz, cu, cv, ou, ov, cz, nz, nl)
+                _lanes_commit(W, Q, _ZM_VALANIS, jz, cu, cv, ou, ov, cz, nz, kinky, nl)
             cz, nz = nz, cz
         if nbad > 0 and _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl) == 0:
             break
@@ -1265,8 +1625,9 @@ def _coulomb_step(
     j,
 ):
     """Step n (from t = n h to (n+1) h) of the stick/slip automaton (module
-    docstring) from (u, v, z, stuck, s); registers every sub-step in tracker
-    row j. Returns (u, v, z, stuck, s, status)."""
+    docstring) from (u, v, z, stuck, s); slip sub-steps run on frozen stop
+    branches and end at kink crossings too. Registers every sub-step in
+    tracker row j. Returns (u, v, z, stuck, s, status)."""
     ta = n * h
     tc = (n + 1.0) * h
     p_ta = _excite(p_amp, f0, half_beta, ta)
@@ -1297,10 +1658,57 @@ def _coulomb_step(
         else:
             pb = _excite(p_amp, f0, half_beta, ta + 0.5 * hs)
         ffric = cs * fc
-        un, vn, zn = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc)
+        rm = _branches(kinds, P, sidx, u, v if v != 0.0 else cs)
+        un, vn, zn, umin, umax = _rk4(
+            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc, rm
+        )
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
+        if nsub < _MAX_SUB:
+            sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
+            if jx >= 0:
+                # a kink inside the sub-step: end it there (unless the
+                # velocity reaches zero first, on this branch)
+                hk, uk, vk, zq = _kink_locate(
+                    kinds,
+                    P,
+                    sidx,
+                    ridx,
+                    zk,
+                    z0,
+                    z1,
+                    z2,
+                    z3,
+                    minv,
+                    ffric,
+                    u,
+                    v,
+                    z,
+                    hs,
+                    sx * hs,
+                    P[sidx[jx], 1],
+                    p_amp,
+                    f0,
+                    half_beta,
+                    ta,
+                    p_ta,
+                    rm,
+                )
+                if cs * vk > 0.0:
+                    tx = ta + hk
+                    tracker_step(tr, j, t_settle, ta, u, v, tx, uk, vk)
+                    u = uk
+                    v = vk
+                    z = zq
+                    ta = tx
+                    p_ta = _excite(p_amp, f0, half_beta, ta)
+                    nsub += 1
+                    continue
+                hs = hk
+                un = uk
+                vn = vk
+                zn = zq
         if cs * vn > 0.0 or nsub >= _MAX_SUB:
             tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
             u = un
@@ -1316,10 +1724,10 @@ def _coulomb_step(
             for _ in range(8):
                 pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
                 pcx = _excite(p_amp, f0, half_beta, ta + hx)
-                ux, vx, zx = _rk4(
-                    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx
+                ux, vx, zx, _, _ = _rk4(
+                    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx, rm
                 )
-                ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx) - zx - ffric) * minv
+                ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx, rm) - zx - ffric) * minv
                 if vx == 0.0 or ax == 0.0:
                     break
                 dh = -vx / ax
