@@ -61,6 +61,33 @@ Integration
     further sub-steps (at most ``_MAX_SUB`` per step). Against an
     event-driven solve_ivp reference the error falls like h^5 (7e-5 in u_amp
     at 40 steps per period, 5e-8 at 160): the events cost no order.
+* Kinks (STOP_UP / STOP_DOWN, force dk (u - a) beyond u = a: a slope
+  discontinuity at u = a). A fixed RK4 step across a kink loses the fourth
+  order, and near a fold, where the upper branch attracts weakly, that error
+  decides where a sweep jumps (saturation down sweep at 40 steps per period:
+  u_amp 0.134 m instead of 0.142 m). No step crosses a kink:
+
+  - each (sub-)step is integrated with every stop frozen on the branch of
+    its start (``elements.stop_branch_force``, the branch continued beyond
+    the kink; at u exactly on a kink the branch v moves to), a smooth law;
+  - a stop whose flag (``elements.stop_engaged``) differs at an RK4 stage
+    point or at the end from its frozen branch was crossed. The crossing is
+    the first point where the cubic Hermite interpolant of the sub-step
+    leaves the branch (16-point scan, bisection), refined by Newton
+    iterations on the length of an RK4 sub-step from the sub-step start
+    (d u / d h = v; to 1e-13 of the step). The sub-step ends there with
+    u = a, and the rest of the step restarts on the other branch (at most
+    ``_MAX_SUB`` crossings per step). A crossing seen only at stage points
+    and not by the interpolant (a graze) is accepted as it is;
+  - the state element is committed per sub-step (split at a turning point
+    as above); the tracker registers every sub-step;
+  - in the Coulomb automaton each slip sub-step is also ended at a kink
+    crossing (unless v reaches zero first, on the frozen branch).
+
+  The observed order is four again: clearance, 2 -> 5 Hz in 30 s at 20 N,
+  u_amp errors 3.3e-6, 2.6e-7, 1.7e-8 (relative, against a 8x finer step)
+  at dt = 1 / (N 7.5 Hz), N = 40, 80, 160 (ratios 13, 15); figures in
+  docs/physics.md.
 
 Kernels
 -------
@@ -83,6 +110,14 @@ step from its start with the scalar automaton (``_coulomb_step``), so the
 vector speed is kept in slip and the events cost scalar work only where they
 happen. A model with both a COULOMB and a state element runs the automaton
 alone (``_run_coulomb``, one system at a time).
+
+With stops, the lane step records the range of u over its stage points;
+lanes where a stop's flag changes within the step (``_lanes_kinks``) redo
+the step from its start in scalar kink-aware sub-steps (``_kink_step``; with
+Coulomb, the automaton). A lane whose step stays on one side of every kink
+keeps the vector result unchanged: a stop model that never reaches its kinks
+gives bit for bit the result of the same model without the stops, and
+models without stops run the same code as before.
 
 ``threads > 1`` runs the groups in a ``parallel=True`` kernel (prange over
 groups, ``numba.set_num_threads``), ``threads=1`` the serial one;
@@ -151,7 +186,9 @@ def _inlined(dispatcher, **callees):
     return njit(inline="always", error_model="numpy")(py)
 
 
-static_force = _inlined(el.static_force)
+stop_engaged = _inlined(el.stop_engaged)
+stop_branch_force = _inlined(el.stop_branch_force)
+static_force = _inlined(el.static_force, stop_engaged=stop_engaged, stop_branch_force=stop_branch_force)
 rate_force = _inlined(el.rate_force)
 jenkins_update = _inlined(el.jenkins_update, _jenkins_smooth_slope=_inlined(el._jenkins_smooth_slope))
 # the engine's Valanis increment: one RK4 step in u for small relaxations,
@@ -197,7 +234,6 @@ _VISCOUS = el.VISCOUS
 _QUADRATIC = el.QUADRATIC
 _JENKINS = el.JENKINS
 _VALANIS = el.VALANIS
-_COULOMB = el.COULOMB
 
 # --------------------------------------------------------------------------
 # peak / envelope tracker (shared by the kernel and extract_series)
@@ -291,12 +327,6 @@ def hermite_extremum(h, u0, v0, u1, v1):
             s = d0 / den if den != 0.0 else 1.0
             s = min(max(s, 0.0), 1.0)
     return s, u0 + s * (d0 + s * (b3 + s * c3))
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def is_turn(v0, v1):
-    """v changes sign over an interval (v0 > 0 >= v1: maximum; v0 < 0 <= v1: minimum)."""
-    return (v0 > 0.0 and v1 <= 0.0) or (v0 < 0.0 and v1 >= 0.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -447,16 +477,99 @@ def _excite(p_amp, f0, half_beta, t):
 
 
 @njit(cache=True, error_model="numpy")
-def _elastic_rate(kinds, P, sidx, ridx, u, v):
-    """Static element forces at u plus rate forces (without Coulomb) at v."""
+def _elastic_rate(kinds, P, sidx, ridx, u, v, rm=-1):
+    """Static element forces at u plus rate forces (without Coulomb) at v.
+
+    rm: -1 = the element laws; else a bit mask over sidx (bit j for sidx[j])
+    of the engaged stops: each stop is evaluated on that branch of its law,
+    continued beyond its kink (the frozen branches of a kink-free sub-step)."""
     f = 0.0
     for j in range(sidx.shape[0]):
         e = sidx[j]
-        f += static_force(kinds[e], P[e, 0], P[e, 1], u)
+        kd = kinds[e]
+        if rm >= 0 and (kd == _STOP_UP or kd == _STOP_DOWN):
+            f += stop_branch_force(P[e, 0], P[e, 1], u, (rm >> j) & 1 != 0)
+        else:
+            f += static_force(kd, P[e, 0], P[e, 1], u)
     for j in range(ridx.shape[0]):
         e = ridx[j]
         f += rate_force(kinds[e], P[e, 0], v)
     return f
+
+
+@njit(cache=True, error_model="numpy")
+def _branches(kinds, P, sidx, u, v):
+    """Bit mask (bit j for sidx[j]) of the stops engaged at (u, v): the law's
+    flag, or at u exactly on a kink the side v moves to (a step restarts
+    there after a crossing)."""
+    rm = 0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if kd == _STOP_UP or kd == _STOP_DOWN:
+            a = P[e, 1]
+            if u == a:
+                on = stop_engaged(kd, 0.0, v)  # the direction of motion
+            else:
+                on = stop_engaged(kd, a, u)
+            if on:
+                rm |= 1 << j
+    return rm
+
+
+@njit(cache=True, error_model="numpy")
+def _hermite_u(h, u0, v0, u1, v1, s):
+    """Cubic Hermite interpolant on [0, h] through (u0, v0), (u1, v1) at fraction s."""
+    d0 = h * v0
+    dd = u1 - u0
+    b3 = 3.0 * dd - 2.0 * d0 - h * v1
+    c3 = d0 + h * v1 - 2.0 * dd
+    return u0 + s * (d0 + s * (b3 + s * c3))
+
+
+@njit(cache=True, error_model="numpy")
+def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
+    """First kink crossing of a sub-step integrated on the branches rm.
+
+    umin, umax: range of u over the RK4 stage points and the end. A stop
+    whose flag differs at some stage point from its branch was crossed; its
+    crossing is the first s in (0, 1] where the Hermite interpolant of the
+    sub-step leaves the branch (a 16-point scan, then bisection). Returns
+    (s, j) of the earliest crossing, (2.0, -1) if none (also when only a
+    stage point left the branch but the interpolant does not: a graze)."""
+    s_best = 2.0
+    j_best = -1
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if not (kd == _STOP_UP or kd == _STOP_DOWN) or P[e, 0] == 0.0:
+            continue
+        a = P[e, 1]
+        on = (rm >> j) & 1 != 0
+        if on == stop_engaged(kd, a, umin) and on == stop_engaged(kd, a, umax):
+            continue
+        lo = 0.0
+        hi = -1.0
+        for q in range(1, 17):
+            sq = q / 16.0
+            if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, sq)) != on:
+                hi = sq
+                break
+            lo = sq
+        if hi < 0.0 or lo >= s_best:
+            continue
+        for _ in range(60):
+            if hi - lo <= 1e-15:
+                break
+            mid = 0.5 * (lo + hi)
+            if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, mid)) != on:
+                hi = mid
+            else:
+                lo = mid
+        if hi < s_best:
+            s_best = hi
+            j_best = j
+    return s_best, j_best
 
 
 @njit(cache=True, error_model="numpy")
@@ -470,28 +583,161 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
+def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm=-1):
     """One classical RK4 step of length h; pa, pb, pc = p(t), p(t+h/2), p(t+h);
-    ffric = frozen Coulomb force. Returns (u, v, z) at t+h."""
+    ffric = frozen Coulomb force; rm: stop branches (see ``_elastic_rate``).
+    Returns (u, v, z) at t+h and the range (umin, umax) of u over the stage
+    points after the first and the end."""
     hh = 0.5 * h
-    a1 = (pa - _elastic_rate(kinds, P, sidx, ridx, u, v) - z - ffric) * minv
+    a1 = (pa - _elastic_rate(kinds, P, sidx, ridx, u, v, rm) - z - ffric) * minv
     u2 = u + hh * v
     v2 = v + hh * a1
     zs = _state_update(zk, z0, z1, z2, z3, z, u, u2 - u)
-    a2 = (pb - _elastic_rate(kinds, P, sidx, ridx, u2, v2) - zs - ffric) * minv
+    a2 = (pb - _elastic_rate(kinds, P, sidx, ridx, u2, v2, rm) - zs - ffric) * minv
     u3 = u + hh * v2
     v3 = v + hh * a2
     zs = _state_update(zk, z0, z1, z2, z3, z, u, u3 - u)
-    a3 = (pb - _elastic_rate(kinds, P, sidx, ridx, u3, v3) - zs - ffric) * minv
+    a3 = (pb - _elastic_rate(kinds, P, sidx, ridx, u3, v3, rm) - zs - ffric) * minv
     u4 = u + h * v3
     v4 = v + h * a3
     zs = _state_update(zk, z0, z1, z2, z3, z, u, u4 - u)
-    a4 = (pc - _elastic_rate(kinds, P, sidx, ridx, u4, v4) - zs - ffric) * minv
+    a4 = (pc - _elastic_rate(kinds, P, sidx, ridx, u4, v4, rm) - zs - ffric) * minv
     h6 = h / 6.0
     un = u + h6 * (v + 2.0 * (v2 + v3) + v4)
     vn = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
     zn = _state_update(zk, z0, z1, z2, z3, z, u, un - u)
-    return un, vn, zn
+    umin = min(min(u2, u3), min(u4, un))
+    umax = max(max(u2, u3), max(u4, un))
+    return un, vn, zn, umin, umax
+
+
+@njit(cache=True, error_model="numpy")
+def _kink_locate(
+    kinds,
+    P,
+    sidx,
+    ridx,
+    zk,
+    z0,
+    z1,
+    z2,
+    z3,
+    minv,
+    ffric,
+    u,
+    v,
+    z,
+    hs,
+    hx,
+    a,
+    p_amp,
+    f0,
+    half_beta,
+    ta,
+    pa,
+    rm,
+):
+    """Sub-step length hx in (0, hs] at which the sub-step on the branches rm
+    reaches the kink u = a: Newton iterations on the length of an RK4
+    sub-step started at ta (d u / d hx = v), from the Hermite estimate hx,
+    to 1e-13 of hs. Returns (hx, u, v, z) there (u = a exactly)."""
+    ux = a
+    vx = v
+    zx = z
+    for _ in range(8):
+        pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
+        pcx = _excite(p_amp, f0, half_beta, ta + hx)
+        ux, vx, zx, _, _ = _rk4(
+            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx, rm
+        )
+        if vx == 0.0:
+            break
+        hn = hx - (ux - a) / vx
+        if hn > hs:
+            hn = hs
+        if hn <= 0.0:
+            hn = 0.5 * hx
+        if abs(hn - hx) <= 1e-13 * hs:
+            break
+        hx = hn
+    return hx, a, vx, zx
+
+
+@njit(cache=True, error_model="numpy")
+def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
+    """State element force after a (sub-)step of length h from (u0, v0, z) to
+    (u1, v1): the increment u1 - u0, split at the turning point (Hermite
+    extremum) if v changes sign, so that each part is monotone."""
+    if zk < 0:
+        return 0.0
+    if v0 * v1 < 0.0:
+        _, um = hermite_extremum(h, u0, v0, u1, v1)
+        zm = _state_update(zk, z0, z1, z2, z3, z, u0, um - u0)
+        return _state_update(zk, z0, z1, z2, z3, zm, um, u1 - um)
+    return _state_update(zk, z0, z1, z2, z3, z, u0, u1 - u0)
+
+
+@njit(cache=True, error_model="numpy")
+def _kink_step(
+    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j
+):
+    """Step n (t = n h to (n+1) h) without crossing a kink: sub-steps on
+    frozen stop branches, each ended at the first kink crossing (located by
+    ``_kink_cross`` and ``_kink_locate``) and restarted there on the other
+    branch; at most _MAX_SUB crossings per step. Registers every sub-step in
+    tracker row j and commits the state element per sub-step. Returns
+    (u, v, z)."""
+    ta = n * h
+    tc = (n + 1.0) * h
+    pa = _excite(p_amp, f0, half_beta, ta)
+    pb = _excite(p_amp, f0, half_beta, (n + 0.5) * h)
+    pc = _excite(p_amp, f0, half_beta, tc)
+    for nsub in range(_MAX_SUB + 1):
+        hs = tc - ta
+        rm = _branches(kinds, P, sidx, u, v)
+        un, vn, zn, umin, umax = _rk4(
+            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
+        )
+        sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
+        if jx < 0 or nsub == _MAX_SUB:
+            zn = _z_commit(zk, z0, z1, z2, z3, z, hs, u, v, un, vn)
+            tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
+            return un, vn, zn
+        hx, ux, vx, _ = _kink_locate(
+            kinds,
+            P,
+            sidx,
+            ridx,
+            zk,
+            z0,
+            z1,
+            z2,
+            z3,
+            minv,
+            0.0,
+            u,
+            v,
+            z,
+            hs,
+            sx * hs,
+            P[sidx[jx], 1],
+            p_amp,
+            f0,
+            half_beta,
+            ta,
+            pa,
+            rm,
+        )
+        zx = _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
+        tx = ta + hx
+        tracker_step(tr, j, t_settle, ta, u, v, tx, ux, vx)
+        u = ux
+        v = vx
+        z = zx
+        ta = tx
+        pa = _excite(p_amp, f0, half_beta, ta)
+        pb = _excite(p_amp, f0, half_beta, ta + 0.5 * (tc - ta))
+    return u, v, z
 
 
 @njit(cache=True, error_model="numpy")
@@ -551,12 +797,34 @@ def _bad(u, v, ulim):
     _CST,
     _NS,
     _DONE,
+    _UMN,
+    _UMX,
+    _KX,
+    _ZK,
     _NW,
-) = range(41)
+) = range(45)
 
 
-@njit(cache=True, error_model="numpy")
-def _run_lanes(
+# state-element modes of the lane kernel (constants inside the lane loops)
+_ZM_NONE = 0  # no state element: the stage force is p - frozen Coulomb force
+_ZM_JENKINS_EXACT = 1  # Jenkins with s = 0 in every lane: the exact return map
+_ZM_JENKINS = 2
+_ZM_VALANIS = 3
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_zforce(zmode, q0, q1, q2, q3, z, u, du):
+    """Force of a lane's state element (parameters q0..q3) after an increment
+    du from (u, z); zmode a constant (not _ZM_NONE)."""
+    if zmode == _ZM_JENKINS_EXACT:
+        return jenkins_update(q0, q1, 0.0, z, du, 0.0)
+    if zmode == _ZM_JENKINS:
+        return jenkins_update(q0, q1, q2, z, du, 0.0)
+    return valanis_update(q0, q1, q2, q3, u, z, du)
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_setup(
     idx,
     kinds,
     sidx,
@@ -576,33 +844,16 @@ def _run_lanes(
     v_init,
     z_init,
     u_limit,
-    out,
-    status,
-    steps,
+    Q,
+    W,
+    tr,
+    nl,
 ):
-    """nl = _L systems in lock step (same n_steps), SIMD over the systems.
-
-    idx: int64[_L] system indices, -1 = padding lane (kept at rest, discarded).
-    Each element loop is specialised by kind (the kind is a constant of the
-    inlined element law of elements.py) around a lane loop of run-time length
-    that LLVM vectorises. Every lane runs the same operations on its own data
-    (no cross-lane arithmetic, no FMA contraction), so a system's result does
-    not depend on its lane or on the other lanes. Written as one function on
-    purpose: array-passing helpers would put reference counting in the loop."""
-    nl = _L  # a compile-time constant: the rows of W are at constant offsets
+    """Fill the lane parameters Q[n_el, 4, nl], work rows W[_NW, nl] (zeros on
+    entry) and tracker rows tr[nl, _NT] of a group; padding lanes copy the
+    first system's parameters and stay at rest."""
     i0 = idx[0]
-    # lanes may have different step counts: the group runs to the largest,
-    # a lane is finalised and parked at its own end
-    n = 0
-    for l in range(nl):
-        if idx[l] >= 0 and n_steps[idx[l]] > n:
-            n = n_steps[idx[l]]
     n_el = kinds.shape[0]
-    zk = kinds[iz] if iz >= 0 else -1
-    jz = iz if iz >= 0 else 0
-    Q = np.zeros((n_el, 4, nl))
-    W = np.zeros((_NW, nl))
-    tr = np.empty((nl, _NT))
     for l in range(nl):
         i = idx[l]
         src = i if i >= 0 else i0
@@ -638,10 +889,16 @@ def _run_lanes(
             W[_CS, l] = cs
             W[_FF, l] = cs * Q[ic, 0, l]
             W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, W[_U, l], 0.0) + 0.0
-    # SPRING, VISCOUS and QUADRATIC elements are evaluated inside the fused
-    # stage loops (their laws are linear in the parameter: several elements of
-    # a kind act as one with the summed parameter); the other static elements
-    # (CUBIC, ARCTAN, stops) get one lane loop each
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_fuse(W, Q, kinds, sidx, ridx, nl):
+    """Sum the SPRING, VISCOUS and QUADRATIC parameters into W[_KS], W[_CV],
+    W[_CQ] (their laws are linear in the parameter: several elements of a
+    kind act as one with the summed parameter). Returns (oidx, no, e1, k1):
+    the other static elements oidx[:no] (CUBIC, ARCTAN, stops), and the first
+    of them, e1 of kind k1, if it is fused into the stage finish (a CUBIC or
+    a stop; k1 = -1 otherwise)."""
     oidx = np.empty(sidx.shape[0], np.int64)
     no = 0
     for j in range(sidx.shape[0]):
@@ -657,39 +914,451 @@ def _run_lanes(
         row = _CV if kinds[e] == _VISCOUS else _CQ
         for l in range(nl):
             W[row, l] += Q[e, 0, l]
-    # the first of them is fused into the finish loop of each stage if it is
-    # a CUBIC or a stop (kind k1 of element e1; j0 = 1 then)
     e1 = oidx[0] if no > 0 else 0
     k1 = kinds[e1] if no > 0 else -1
     if k1 != _CUBIC and k1 != _STOP_UP and k1 != _STOP_DOWN:
         k1 = -1
+    return oidx, no, e1, k1
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_excite(W, k, cpa, cpc, cz, nl):
+    """Excitation at t + h/2 (W[_PB]) and t + h (W[cpc]) of step k (closed-form
+    phase); stage 1 starts with W[_A1] = p(t) - z - frozen Coulomb force."""
+    for l in range(nl):
+        hl = W[_H, l]
+        tb = (k + 0.5) * hl
+        tc = (k + 1.0) * hl
+        W[_PB, l] = W[_AMP, l] * sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb))
+        W[cpc, l] = W[_AMP, l] * sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
+        W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
+
+
+@njit(inline="always", error_model="numpy")
+def _stage_accel(k1, q0, q1, ks, cv, cq, minv, f, u, v):
+    """Acceleration of a stage at (u, v): (f - force of the fused element, kind
+    k1 with parameters q0, q1 (k1 = -1: none; its force is then 0.0, and
+    x - 0.0 is x) - summed springs ks u - rate forces) / m, f = p - z_stage -
+    the other static forces. Called with k1 a constant, so that the law folds
+    and the lane loop around it vectorises."""
+    return (
+        f
+        - static_force(k1, q0, q1, u)
+        - static_force(_SPRING, ks, 0.0, u)
+        - rate_force(_VISCOUS, cv, v)
+        - rate_force(_QUADRATIC, cq, v)
+    ) * minv
+
+
+@njit(inline="always", error_model="numpy")
+def _stage_next(zmode, q0, q1, q2, q3, hf, u, v, z, ff, p, vs, acc):
+    """Start of the next stage from the step start (u, v, z) along the current
+    stage's (vs, acc) over hf = frac h: (u_s, v_s, p - z_stage), z_stage from
+    the step-start state (the frozen Coulomb force ff without a state
+    element). Called with zmode a constant."""
+    us = u + hf * vs
+    vn = v + hf * acc
+    if zmode == _ZM_NONE:
+        return us, vn, p - ff
+    return us, vn, p - _lane_zforce(zmode, q0, q1, q2, q3, z, u, us - u)
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_combine(W, cu, cv, ou, ov, nl):
+    """RK4 combination: the new state goes into rows (ou, ov), the old one stays
+    in (cu, cv); two loops, each touching few rows, so that each vectorises."""
+    for l in range(nl):
+        W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
+    for l in range(nl):
+        W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl):
+    """Coulomb lanes: the vectorised step froze the friction at s Fc. Lanes
+    that are stuck or whose velocity reached zero redo the step from its
+    start (ou, ov) with the scalar automaton (crossing, stick test,
+    breakaway, kink crossings), which also registers their samples; W[_FX]
+    flags them."""
+    for l in range(nl):
+        fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0 or W[_KX, l] != 0.0)
+        W[_FX, l] = 1.0 if fix else 0.0
+        if not fix:
+            continue
+        i = idx[l]
+        fc = Q[ic, 0, l]
+        if W[_STK, l] != 0.0 and abs(W[cpa, l] - W[_CST, l]) <= fc:
+            # stays stuck through the step: the automaton's own test with
+            # p(t + h) and the held force (cached at the stick)
+            W[cu, l] = W[ou, l]
+            W[cv, l] = 0.0
+            continue
+        _lane_to_tracker(W, tr, l)
+        un, vn, _, stk, cs, st = _coulomb_step(
+            kinds,
+            pars[i],
+            sidx,
+            ridx,
+            -1,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            fc,
+            W[_MINV, l],
+            W[_AMP, l],
+            W[_F0, l],
+            W[_HB, l],
+            k,
+            W[_H, l],
+            W[_TS, l],
+            W[ou, l],
+            W[ov, l],
+            0.0,
+            W[_STK, l] != 0.0,
+            W[_CS, l],
+            W[_ULIM, l],
+            tr,
+            l,
+        )
+        _tracker_to_lane(W, tr, l)
+        W[cu, l] = un
+        W[cv, l] = vn
+        W[_STK, l] = 1.0 if stk else 0.0
+        W[_CS, l] = cs
+        W[_FF, l] = 0.0 if stk else cs * fc
+        if stk:
+            W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, un, 0.0) + 0.0
+        # st != 0: the state (beyond u_limit or non-finite) is flagged by the checks
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_to_tracker(W, tr, l):
+    """Copy lane l's running sample extremes into its tracker row."""
+    tr[l, 20] = W[_SMAX, l]
+    tr[l, 21] = W[_TMAX, l]
+    tr[l, 22] = W[_SMIN, l]
+    tr[l, 23] = W[_TMIN, l]
+
+
+@njit(inline="always", error_model="numpy")
+def _tracker_to_lane(W, tr, l):
+    """Copy tracker row l's sample extremes back into the lane rows."""
+    W[_SMAX, l] = tr[l, 20]
+    W[_TMAX, l] = tr[l, 21]
+    W[_SMIN, l] = tr[l, 22]
+    W[_TMIN, l] = tr[l, 23]
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_range(W, ru, first, nl):
+    """Range of u over the stage points of a step in W[_UMN], W[_UMX]: reset
+    to W[ru] if first, else widened by it (models with stops only)."""
+    if first:
+        for l in range(nl):
+            W[_UMN, l] = W[ru, l]
+            W[_UMX, l] = W[ru, l]
+    else:
+        for l in range(nl):
+            W[_UMN, l] = min(W[_UMN, l], W[ru, l])
+            W[_UMX, l] = max(W[_UMX, l], W[ru, l])
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_kinks(W, Q, kinds, sidx, ou, nl):
+    """Flag in W[_KX] the lanes whose step evaluated a stop on both sides of
+    its kink (its flag at a stage point or the end differs from the one at
+    the step start W[ou]); returns their number. One loop per stop."""
+    for l in range(nl):
+        W[_KX, l] = 0.0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if kd == _STOP_UP:
+            for l in range(nl):
+                a = Q[e, 1, l]
+                x = (W[_UMN, l] <= a) if W[ou, l] > a else (W[_UMX, l] > a)
+                W[_KX, l] = 1.0 if (x and Q[e, 0, l] != 0.0) else W[_KX, l]
+        elif kd == _STOP_DOWN:
+            for l in range(nl):
+                a = Q[e, 1, l]
+                x = (W[_UMX, l] >= a) if W[ou, l] < a else (W[_UMN, l] < a)
+                W[_KX, l] = 1.0 if (x and Q[e, 0, l] != 0.0) else W[_KX, l]
+    nk = 0
+    for l in range(nl):
+        nk += 1 if W[_KX, l] != 0.0 and W[_ALIVE, l] != 0.0 else 0
+    return nk
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl):
+    """Lanes flagged in W[_KX] (no Coulomb element) redo the step from its
+    start with ``_kink_step`` (sub-steps ended at each kink crossing), which
+    registers their samples and peaks (W[_FX] = 1) and leaves the committed
+    state element force in W[_ZK]."""
+    for l in range(nl):
+        fix = W[_KX, l] != 0.0 and W[_ALIVE, l] != 0.0
+        W[_FX, l] = 1.0 if fix else 0.0
+        if not fix:
+            continue
+        _lane_to_tracker(W, tr, l)
+        un, vn, zn = _kink_step(
+            kinds,
+            pars[idx[l]],
+            sidx,
+            ridx,
+            zk,
+            Q[jz, 0, l],
+            Q[jz, 1, l],
+            Q[jz, 2, l],
+            Q[jz, 3, l],
+            W[_MINV, l],
+            W[_AMP, l],
+            W[_F0, l],
+            W[_HB, l],
+            k,
+            W[_H, l],
+            W[_TS, l],
+            W[ou, l],
+            W[ov, l],
+            W[cz, l],
+            tr,
+            l,
+        )
+        _tracker_to_lane(W, tr, l)
+        W[cu, l] = un
+        W[cv, l] = vn
+        W[_ZK, l] = zn
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_check(W, k, cu, cv, ov, nl):
+    """After step k: count the lanes with a bad state (beyond u_limit or not
+    finite), update the sample extremes, and flag in W[_EV] the lanes whose
+    velocity changed sign (a peak to refine; not for lanes the scalar
+    automaton registered itself). Several small branch-free loops, each
+    touching few rows, so that each vectorises (LLVM limits the run-time alias
+    checks per loop). Returns (n_bad, n_events)."""
+    nbad = 0
+    for l in range(nl):
+        ax = abs(W[cu, l])
+        ok = (ax <= W[_ULIM, l]) & (ax < _INF) & (abs(W[cv, l]) < _INF)
+        nbad += 0 if ok else 1
+    for l in range(nl):
+        t1 = (k + 1.0) * W[_H, l]
+        y = W[cu, l] if t1 >= W[_TS, l] else -_INF
+        W[_SMAX, l], W[_TMAX, l] = sample_update(W[_SMAX, l], W[_TMAX, l], y, t1)
+    for l in range(nl):
+        t1 = (k + 1.0) * W[_H, l]
+        y = -W[cu, l] if t1 >= W[_TS, l] else -_INF
+        W[_SMIN, l], W[_TMIN, l] = sample_update(W[_SMIN, l], W[_TMIN, l], y, t1)
+    nev = 0
+    for l in range(nl):
+        v = W[ov, l]
+        y = W[cv, l]
+        ev = (
+            ((k + 1.0) * W[_H, l] >= W[_TS, l])
+            & (W[_FX, l] == 0.0)
+            & (((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
+        )
+        nev += 1 if ev else 0
+        W[_EV, l] = 1.0 if ev else 0.0
+    return nbad, nev
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, kinky, nl):
+    """Commit the state element with the accepted increment (vectorised) into
+    W[nz]; across a turn of the motion the increment is then split at the
+    turning point (the Hermite extremum of the step, as in the peak tracker)
+    so that each part is monotone, as the return map and the Valanis update
+    require; lanes redone by the kink step (kinky models) take its force.
+    Call it with zmode a constant."""
+    for l in range(nl):
+        W[nz, l] = _lane_zforce(
+            zmode, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cz, l], W[ou, l], W[cu, l] - W[ou, l]
+        )
+    zgen = _ZM_VALANIS if zmode == _ZM_VALANIS else _ZM_JENKINS
+    for l in range(nl):
+        if W[ov, l] * W[cv, l] < 0.0:
+            u0 = W[ou, l]
+            _, um = hermite_extremum(W[_H, l], u0, W[ov, l], W[cu, l], W[cv, l])
+            zm = _lane_zforce(zgen, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cz, l], u0, um - u0)
+            W[nz, l] = _lane_zforce(
+                zgen, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], zm, um, W[cu, l] - um
+            )
+    if kinky:
+        for l in range(nl):
+            if W[_FX, l] != 0.0:  # redone by the kink step, which committed z itself
+                W[nz, l] = W[_ZK, l]
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_park(W, l, cu, cv, cz, cpa):
+    """Take lane l out of the integration: at rest, no force, not alive."""
+    W[_ALIVE, l] = 0.0
+    W[_AMP, l] = 0.0
+    W[cu, l] = 0.0
+    W[cv, l] = 0.0
+    W[cz, l] = 0.0
+    W[_FF, l] = 0.0
+    W[_STK, l] = 0.0
+    W[cpa, l] = 0.0
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl):
+    """Flag and park the alive lanes with a bad state after step k; returns
+    the number of lanes still alive."""
+    nalive = 0
+    for l in range(nl):
+        if W[_ALIVE, l] != 0.0:
+            st = _bad(W[cu, l], W[cv, l], W[_ULIM, l])
+            if st != 0:
+                i = idx[l]
+                status[i] = st
+                steps[i] = k + 1
+                _lane_park(W, l, cu, cv, cz, cpa)
+                W[_ULIM, l] = _INF
+                W[_EV, l] = 0.0
+            else:
+                nalive += 1
+    return nalive
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl):
+    """Lanes at their last step k + 1: results out, lane parked at rest.
+    Returns the next step count at which a lane ends (n + 1: none alive)."""
+    kend = n + 1
+    for l in range(nl):
+        if W[_ALIVE, l] == 0.0:
+            continue
+        if W[_NS, l] == k + 1:
+            i = idx[l]
+            status[i] = 0
+            steps[i] = k + 1
+            _lane_to_tracker(W, tr, l)
+            a, b, c = tracker_result(tr, l)
+            out[i, 0] = a
+            out[i, 1] = b
+            out[i, 2] = c
+            W[_DONE, l] = 1.0
+            _lane_park(W, l, cu, cv, cz, cpa)
+        elif W[_NS, l] < kend:
+            kend = int(W[_NS, l])
+    return kend
+
+
+@njit(cache=True, error_model="numpy")
+def _run_lanes(
+    idx,
+    kinds,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    pars,
+    m,
+    p_amp,
+    f_start,
+    f_end,
+    duration,
+    n_steps,
+    h,
+    t_settle,
+    u_init,
+    v_init,
+    z_init,
+    u_limit,
+    out,
+    status,
+    steps,
+):
+    """nl = _L systems in lock step (same n_steps), SIMD over the systems.
+
+    idx: int64[_L] system indices, -1 = padding lane (kept at rest, discarded).
+    Each element loop is specialised by kind (the kind is a constant of the
+    inlined element law of elements.py) around a lane loop of run-time length
+    that LLVM vectorises. Every lane runs the same operations on its own data
+    (no cross-lane arithmetic, no FMA contraction), so a system's result does
+    not depend on its lane or on the other lanes. The pieces are
+    ``inline="always"`` helpers (``_lanes_*``), called with the element kind
+    and the state mode as constants: numba inlines them into this one
+    function (no calls, no reference counting in the loops) and the constant
+    arguments fold as in one hand-written function."""
+    nl = _L  # a compile-time constant: the rows of W are at constant offsets
+    # lanes may have different step counts: the group runs to the largest,
+    # a lane is finalised and parked at its own end
+    n = 0
+    kend = n_steps[idx[0]]
+    for l in range(nl):
+        if idx[l] >= 0:
+            n = max(n, n_steps[idx[l]])
+            kend = min(kend, n_steps[idx[l]])
+    Q = np.zeros((kinds.shape[0], 4, nl))
+    W = np.zeros((_NW, nl))
+    tr = np.empty((nl, _NT))
+    _lanes_setup(
+        idx,
+        kinds,
+        sidx,
+        ridx,
+        iz,
+        ic,
+        pars,
+        m,
+        p_amp,
+        f_start,
+        f_end,
+        duration,
+        n_steps,
+        h,
+        t_settle,
+        u_init,
+        v_init,
+        z_init,
+        u_limit,
+        Q,
+        W,
+        tr,
+        nl,
+    )
+    oidx, no, e1, k1 = _lanes_fuse(W, Q, kinds, sidx, ridx, nl)
     j0 = 1 if k1 >= 0 else 0
-    # Jenkins with s = 0 in every lane: the exact return map (constant s)
-    exact = zk == _JENKINS
-    if exact:
+    zk = kinds[iz] if iz >= 0 else -1
+    jz = iz if iz >= 0 else 0
+    zmode = _ZM_NONE
+    if zk == _VALANIS:
+        zmode = _ZM_VALANIS
+    elif zk == _JENKINS:
+        zmode = _ZM_JENKINS_EXACT
         for l in range(nl):
             if Q[jz, 2, l] != 0.0:
-                exact = False
+                zmode = _ZM_JENKINS
+    # stops have a kink: lanes whose step crossed one redo it in scalar sub-steps
+    kinky = False
+    for j in range(sidx.shape[0]):
+        if kinds[sidx[j]] == _STOP_UP or kinds[sidx[j]] == _STOP_DOWN:
+            kinky = True
+    nfix = 0
     # rows of the current / previous state and of p(t) / p(t + h) (rotated)
     cu, cv, ou, ov, cpa, cpc, cz, nz = _U, _V, _UO, _VO, _PA, _PC, _Z, _ZN
-    kend = n
-    for l in range(nl):
-        if idx[l] >= 0 and n_steps[idx[l]] < kend:
-            kend = n_steps[idx[l]]
     for k in range(n):
-        # excitation at t + h/2 and t + h (closed-form phase); stage 1 starts
-        for l in range(nl):
-            hl = W[_H, l]
-            tb = (k + 0.5) * hl
-            tc = (k + 1.0) * hl
-            W[_PB, l] = W[_AMP, l] * sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb))
-            W[cpc, l] = W[_AMP, l] * sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
-            W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
+        _lanes_excite(W, k, cpa, cpc, cz, nl)
+        if kinky:
+            _lanes_range(W, cu, True, nl)
         for s in range(4):
             # stage s at (W[ru], W[rv]); W[ra] holds p - z_stage
             ra = _A1 + s
             ru = cu if s == 0 else _US
             rv = cv if s == 0 else _V2 + s - 1
+            # the static elements other than springs (each in its own lane loop
+            # with the kind a constant), then the stage finish (fused element,
+            # springs, rate forces, / m) and the start of the next stage. These
+            # per-stage loops are written in this function around scalar
+            # helpers: helpers taking the arrays cost ~10 % (reference counting
+            # of the array arguments at every stage)
             for j in range(j0, no):
                 e = oidx[j]
                 kd = kinds[e]
@@ -705,244 +1374,161 @@ def _run_lanes(
                 else:
                     for l in range(nl):
                         W[ra, l] -= static_force(kd, Q[e, 0, l], Q[e, 1, l], W[ru, l])
-            # finish stage s: (first other element,) springs and rate forces, / m
             if k1 == _CUBIC:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_CUBIC, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        _CUBIC,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             elif k1 == _STOP_UP:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_STOP_UP, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        _STOP_UP,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             elif k1 == _STOP_DOWN:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_STOP_DOWN, Q[e1, 0, l], Q[e1, 1, l], W[ru, l])
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        _STOP_DOWN,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             else:
                 for l in range(nl):
-                    W[ra, l] = (
-                        W[ra, l]
-                        - static_force(_SPRING, W[_KS, l], 0.0, W[ru, l])
-                        - rate_force(_VISCOUS, W[_CV, l], W[rv, l])
-                        - rate_force(_QUADRATIC, W[_CQ, l], W[rv, l])
-                    ) * W[_MINV, l]
+                    W[ra, l] = _stage_accel(
+                        -1,
+                        Q[e1, 0, l],
+                        Q[e1, 1, l],
+                        W[_KS, l],
+                        W[_CV, l],
+                        W[_CQ, l],
+                        W[_MINV, l],
+                        W[ra, l],
+                        W[ru, l],
+                        W[rv, l],
+                    )
             if s == 3:
                 break
-            # start stage s+1 at u + f h v_s, v + f h a_s; its force starts as
-            # p - z_stage, z_stage from the step-start state
             frac = 1.0 if s == 2 else 0.5
             rp = cpc if s == 2 else _PB
             rn = _V2 + s
-            if zk == _JENKINS and exact:
-                for l in range(nl):  # s = 0 as a constant: the exact map, vectorised
-                    hf = frac * W[_H, l]
-                    us = W[cu, l] + hf * W[rv, l]
-                    W[_US, l] = us
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - jenkins_update(
-                        Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], us - W[cu, l], 0.0
-                    )
-            elif zk == _JENKINS:
+            if zmode == _ZM_JENKINS_EXACT:
                 for l in range(nl):
-                    hf = frac * W[_H, l]
-                    us = W[cu, l] + hf * W[rv, l]
-                    W[_US, l] = us
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - jenkins_update(
-                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], us - W[cu, l], 0.0
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_JENKINS_EXACT,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
                     )
-            elif zk == _VALANIS:
+            elif zmode == _ZM_JENKINS:
                 for l in range(nl):
-                    hf = frac * W[_H, l]
-                    us = W[cu, l] + hf * W[rv, l]
-                    W[_US, l] = us
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - valanis_update(
-                        Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cu, l], W[cz, l], us - W[cu, l]
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_JENKINS,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
+                    )
+            elif zmode == _ZM_VALANIS:
+                for l in range(nl):
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_VALANIS,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
                     )
             else:
                 for l in range(nl):
-                    hf = frac * W[_H, l]
-                    W[_US, l] = W[cu, l] + hf * W[rv, l]
-                    W[rn, l] = W[cv, l] + hf * W[ra, l]
-                    W[ra + 1, l] = W[rp, l] - W[_FF, l]
-        # combine the step, check it, update the sample extremes, flag turns:
-        # several small branch-free loops, each touching few rows, so that
-        # each one vectorises (LLVM limits the run-time alias checks per loop)
-        for l in range(nl):
-            W[ov, l] = W[cv, l] + W[_H, l] / 6.0 * (W[_A1, l] + 2.0 * (W[_A2, l] + W[_A3, l]) + W[_A4, l])
-        for l in range(nl):
-            W[ou, l] = W[cu, l] + W[_H, l] / 6.0 * (W[cv, l] + 2.0 * (W[_V2, l] + W[_V3, l]) + W[_V4, l])
+                    W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
+                        _ZM_NONE,
+                        Q[jz, 0, l],
+                        Q[jz, 1, l],
+                        Q[jz, 2, l],
+                        Q[jz, 3, l],
+                        frac * W[_H, l],
+                        W[cu, l],
+                        W[cv, l],
+                        W[cz, l],
+                        W[_FF, l],
+                        W[rp, l],
+                        W[rv, l],
+                        W[ra, l],
+                    )
+            if kinky:
+                _lanes_range(W, _US, False, nl)
+        _lanes_combine(W, cu, cv, ou, ov, nl)
+        if kinky:
+            _lanes_range(W, ou, False, nl)
         # the new state went into the rows of the previous one: swap the roles
         cu, ou = ou, cu
         cv, ov = ov, cv
         cpa, cpc = cpc, cpa
+        nk = _lanes_kinks(W, Q, kinds, sidx, ou, nl) if kinky else 0
         if ic >= 0:
-            # Coulomb lanes: the vectorised step above froze the friction at
-            # s Fc. Lanes that are stuck or whose velocity reached zero redo
-            # the step from its start with the scalar automaton (crossing,
-            # stick test, breakaway), which also registers their samples
-            for l in range(nl):
-                fix = W[_ALIVE, l] != 0.0 and (W[_STK, l] != 0.0 or W[_CS, l] * W[cv, l] <= 0.0)
-                W[_FX, l] = 1.0 if fix else 0.0
-                if not fix:
-                    continue
-                i = idx[l]
-                fc = Q[ic, 0, l]
-                if W[_STK, l] != 0.0 and abs(W[cpa, l] - W[_CST, l]) <= fc:
-                    # stays stuck through the step: the automaton's own test with
-                    # p(t + h) and the held force (cached at the stick)
-                    W[cu, l] = W[ou, l]
-                    W[cv, l] = 0.0
-                    continue
-                tr[l, 20] = W[_SMAX, l]
-                tr[l, 21] = W[_TMAX, l]
-                tr[l, 22] = W[_SMIN, l]
-                tr[l, 23] = W[_TMIN, l]
-                un, vn, _, stk, cs, st = _coulomb_step(
-                    kinds,
-                    pars[i],
-                    sidx,
-                    ridx,
-                    -1,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    fc,
-                    W[_MINV, l],
-                    W[_AMP, l],
-                    W[_F0, l],
-                    W[_HB, l],
-                    k,
-                    W[_H, l],
-                    W[_TS, l],
-                    W[ou, l],
-                    W[ov, l],
-                    0.0,
-                    W[_STK, l] != 0.0,
-                    W[_CS, l],
-                    W[_ULIM, l],
-                    tr,
-                    l,
-                )
-                W[_SMAX, l] = tr[l, 20]
-                W[_TMAX, l] = tr[l, 21]
-                W[_SMIN, l] = tr[l, 22]
-                W[_TMIN, l] = tr[l, 23]
-                W[cu, l] = un
-                W[cv, l] = vn
-                W[_STK, l] = 1.0 if stk else 0.0
-                W[_CS, l] = cs
-                W[_FF, l] = 0.0 if stk else cs * fc
-                if stk:
-                    W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, un, 0.0) + 0.0
-                # st != 0: the state (beyond u_limit or non-finite) is flagged below
-        nbad = 0
-        for l in range(nl):
-            ax = abs(W[cu, l])
-            ok = (ax <= W[_ULIM, l]) & (ax < _INF) & (abs(W[cv, l]) < _INF)
-            nbad += 0 if ok else 1
-        for l in range(nl):
-            t1 = (k + 1.0) * W[_H, l]
-            y = W[cu, l] if t1 >= W[_TS, l] else -_INF
-            W[_SMAX, l], W[_TMAX, l] = sample_update(W[_SMAX, l], W[_TMAX, l], y, t1)
-        for l in range(nl):
-            t1 = (k + 1.0) * W[_H, l]
-            y = -W[cu, l] if t1 >= W[_TS, l] else -_INF
-            W[_SMIN, l], W[_TMIN, l] = sample_update(W[_SMIN, l], W[_TMIN, l], y, t1)
-        nev = 0
-        for l in range(nl):
-            v = W[ov, l]
-            y = W[cv, l]
-            ev = (
-                ((k + 1.0) * W[_H, l] >= W[_TS, l])
-                & (W[_FX, l] == 0.0)
-                & (((v > 0.0) & (y <= 0.0)) | ((v < 0.0) & (y >= 0.0)))
-            )
-            nev += 1 if ev else 0
-            W[_EV, l] = 1.0 if ev else 0.0
-        # commit the state element with the accepted increment (vectorised);
-        # across a turn of the motion the increment is then split at the
-        # turning point (the Hermite extremum of the step, as in the peak
-        # tracker) so that each part is monotone, as the return map and the
-        # Valanis update require
-        if zk == _JENKINS and exact:
-            for l in range(nl):
-                W[nz, l] = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], 0.0, W[cz, l], W[cu, l] - W[ou, l], 0.0)
-        elif zk == _JENKINS:
-            for l in range(nl):
-                W[nz, l] = jenkins_update(
-                    Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], W[cu, l] - W[ou, l], 0.0
-                )
-        elif zk == _VALANIS:
-            for l in range(nl):
-                W[nz, l] = valanis_update(
-                    Q[jz, 0, l],
-                    Q[jz, 1, l],
-                    Q[jz, 2, l],
-                    Q[jz, 3, l],
-                    W[ou, l],
-                    W[cz, l],
-                    W[cu, l] - W[ou, l],
-                )
-        if zk >= 0:
-            for l in range(nl):
-                if W[ov, l] * W[cv, l] < 0.0:
-                    u0 = W[ou, l]
-                    _, um = hermite_extremum(W[_H, l], u0, W[ov, l], W[cu, l], W[cv, l])
-                    if zk == _JENKINS:
-                        zm = jenkins_update(Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], W[cz, l], um - u0, 0.0)
-                        W[nz, l] = jenkins_update(
-                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], zm, W[cu, l] - um, 0.0
-                        )
-                    else:
-                        zm = valanis_update(
-                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], u0, W[cz, l], um - u0
-                        )
-                        W[nz, l] = valanis_update(
-                            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], um, zm, W[cu, l] - um
-                        )
+            _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl)
+        elif nk > 0 or nfix > 0:
+            _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl)
+            nfix = nk
+        nbad, nev = _lanes_check(W, k, cu, cv, ov, nl)
+        if zmode != _ZM_NONE:
+            if zmode == _ZM_JENKINS_EXACT:
+                _lanes_commit(W, Q, _ZM_JENKINS_EXACT, jz, cu, cv, ou, ov, cz, nz, kinky, nl)
+            elif zmode == _ZM_JENKINS:
+                _lanes_commit(W, Q, _ZM_JENKINS, jz, cu, cv, ou, ov, cz, nz, kinky, nl)
+            else:
+                _lanes_commit(W, Q, _ZM_VALANIS, jz, cu, cv, ou, ov, cz, nz, kinky, nl)
             cz, nz = nz, cz
-        if nbad > 0:
-            for l in range(nl):
-                if W[_ALIVE, l] != 0.0:
-                    st = _bad(W[cu, l], W[cv, l], W[_ULIM, l])
-                    if st != 0:
-                        i = idx[l]
-                        status[i] = st
-                        steps[i] = k + 1
-                        W[_ALIVE, l] = 0.0
-                        W[_AMP, l] = 0.0
-                        W[_ULIM, l] = _INF
-                        W[cu, l] = 0.0
-                        W[cv, l] = 0.0
-                        W[cz, l] = 0.0
-                        W[_FF, l] = 0.0
-                        W[_STK, l] = 0.0
-                        W[cpa, l] = 0.0
-                        W[_EV, l] = 0.0
-            nalive = 0
-            for l in range(nl):
-                if W[_ALIVE, l] != 0.0:
-                    nalive += 1
-            if nalive == 0:
-                break
+        if nbad > 0 and _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl) == 0:
+            break
         if nev > 0:
             for l in range(nl):
                 if W[_EV, l] != 0.0 and W[_ALIVE, l] != 0.0:
@@ -951,42 +1537,8 @@ def _run_lanes(
                         tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l], (k + 1.0) * hl, W[cu, l], W[cv, l]
                     )
         if k + 1 == kend:
-            # lanes at their last step: results out, lane parked at rest
-            kend = n + 1
-            for l in range(nl):
-                if W[_ALIVE, l] == 0.0:
-                    continue
-                if W[_NS, l] == k + 1:
-                    i = idx[l]
-                    status[i] = 0
-                    steps[i] = k + 1
-                    tr[l, 20] = W[_SMAX, l]
-                    tr[l, 21] = W[_TMAX, l]
-                    tr[l, 22] = W[_SMIN, l]
-                    tr[l, 23] = W[_TMIN, l]
-                    a, b, c = tracker_result(tr, l)
-                    out[i, 0] = a
-                    out[i, 1] = b
-                    out[i, 2] = c
-                    W[_DONE, l] = 1.0
-                    W[_ALIVE, l] = 0.0
-                    W[_AMP, l] = 0.0
-                    W[cu, l] = 0.0
-                    W[cv, l] = 0.0
-                    W[cz, l] = 0.0
-                    W[_FF, l] = 0.0
-                    W[_STK, l] = 0.0
-                    W[cpa, l] = 0.0
-                elif W[_NS, l] < kend:
-                    kend = int(W[_NS, l])
-        if kend == n + 1:
-            nalive = 0
-            for l in range(nl):
-                if W[_ALIVE, l] != 0.0:
-                    nalive += 1
-                    if W[_NS, l] < kend:
-                        kend = int(W[_NS, l])
-            if nalive == 0:
+            kend = _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl)
+            if kend == n + 1:
                 break
     for l in range(nl):
         i = idx[l]
@@ -1073,8 +1625,9 @@ def _coulomb_step(
     j,
 ):
     """Step n (from t = n h to (n+1) h) of the stick/slip automaton (module
-    docstring) from (u, v, z, stuck, s); registers every sub-step in tracker
-    row j. Returns (u, v, z, stuck, s, status)."""
+    docstring) from (u, v, z, stuck, s); slip sub-steps run on frozen stop
+    branches and end at kink crossings too. Registers every sub-step in
+    tracker row j. Returns (u, v, z, stuck, s, status)."""
     ta = n * h
     tc = (n + 1.0) * h
     p_ta = _excite(p_amp, f0, half_beta, ta)
@@ -1105,10 +1658,57 @@ def _coulomb_step(
         else:
             pb = _excite(p_amp, f0, half_beta, ta + 0.5 * hs)
         ffric = cs * fc
-        un, vn, zn = _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc)
+        rm = _branches(kinds, P, sidx, u, v if v != 0.0 else cs)
+        un, vn, zn, umin, umax = _rk4(
+            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc, rm
+        )
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
+        if nsub < _MAX_SUB:
+            sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
+            if jx >= 0:
+                # a kink inside the sub-step: end it there (unless the
+                # velocity reaches zero first, on this branch)
+                hk, uk, vk, zq = _kink_locate(
+                    kinds,
+                    P,
+                    sidx,
+                    ridx,
+                    zk,
+                    z0,
+                    z1,
+                    z2,
+                    z3,
+                    minv,
+                    ffric,
+                    u,
+                    v,
+                    z,
+                    hs,
+                    sx * hs,
+                    P[sidx[jx], 1],
+                    p_amp,
+                    f0,
+                    half_beta,
+                    ta,
+                    p_ta,
+                    rm,
+                )
+                if cs * vk > 0.0:
+                    tx = ta + hk
+                    tracker_step(tr, j, t_settle, ta, u, v, tx, uk, vk)
+                    u = uk
+                    v = vk
+                    z = zq
+                    ta = tx
+                    p_ta = _excite(p_amp, f0, half_beta, ta)
+                    nsub += 1
+                    continue
+                hs = hk
+                un = uk
+                vn = vk
+                zn = zq
         if cs * vn > 0.0 or nsub >= _MAX_SUB:
             tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
             u = un
@@ -1124,10 +1724,10 @@ def _coulomb_step(
             for _ in range(8):
                 pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
                 pcx = _excite(p_amp, f0, half_beta, ta + hx)
-                ux, vx, zx = _rk4(
-                    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx
+                ux, vx, zx, _, _ = _rk4(
+                    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx, rm
                 )
-                ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx) - zx - ffric) * minv
+                ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx, rm) - zx - ffric) * minv
                 if vx == 0.0 or ax == 0.0:
                     break
                 dh = -vx / ax
