@@ -88,13 +88,14 @@ methods: [hb, time]
 sweep:
   lag: 0.15                     # peak lag in half-bandwidths zeta f (default 0.05)
   lag_rel: 0.001                # and relative to f (default 2e-4)
-  points_per_cycle: 24          # RK4 steps per period of the fastest motion (default 40)
+  points_per_cycle: 40          # RK4 steps per period of the fastest motion (the default; 24 moved
+                                # the up-sweep jump of cubic_hardening by 0.4 % in f_res: the gate failed)
   max_cycles: 100000            # cap on excitation cycles per simulation (default 4e5)
 
 # convergence gate (results/convergence*.csv; obsstudy.study.convergence): per model the
 # most nonlinear and the median grid point, the top 3 levels of each design, both sweeps,
 # rerun with a 4x finer step and a 3x slower rate; tolerances and sample size (defaults
-# used here): workflow/schemas/config.schema.yaml, section convergence
+# used here): src/obsstudy/study/config.schema.yaml, section convergence
 convergence: {}
 
 # parameter sets per simulation job

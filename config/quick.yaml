@@ -32,13 +32,8 @@ forces:
 
 methods: [hb, time]
 
-# faster sweeps than the default study: amplitudes within about 3 %, frequencies
-# within 0.5 % of converged sweeps
-sweep:
-  lag: 0.3
-  lag_rel: 0.002
-  points_per_cycle: 20
-  max_cycles: 20000
+# the default study's sweep settings (sweep:), so that the quick study's plots pass
+# the same convergence gate (results/convergence.csv)
 
 chunk_size: {hb: 64, time: 3}
 
