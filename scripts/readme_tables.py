@@ -36,6 +36,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: committed snapshot of the default study's results/observability.md
 OBSERVABILITY_SNAPSHOT = "docs/results/observability.md"
+#: committed snapshot of the same run's results/convergence.md (README block "convergence")
+CONVERGENCE_SNAPSHOT = "docs/results/convergence.md"
 #: files whose blocks the CLI renders (besides docs/*.md)
 TARGETS = ("README.md",)
 #: display name of a method in the README
@@ -255,6 +257,9 @@ def update_snapshot(root: Path = ROOT, results: Path | None = None) -> Path:
     dst = Path(root) / OBSERVABILITY_SNAPSHOT
     dst.parent.mkdir(parents=True, exist_ok=True)
     dst.write_text(snapshot_header(run_date) + md, encoding="utf-8")
+    conv = src.with_name("convergence.md")
+    if conv.is_file():  # the convergence gate's summary of the same run, verbatim
+        (Path(root) / CONVERGENCE_SNAPSHOT).write_text(conv.read_text(encoding="utf-8"), encoding="utf-8")
     return dst
 
 

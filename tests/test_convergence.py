@@ -263,3 +263,26 @@ def test_small_case_against_independent_rerun(small_gate):
     # the coarse study (12 steps per cycle, lag 0.5) is measurably off on this smooth model
     step = out[out["refinement"] == "step"]
     assert step["du"].abs().max() > 1e-4
+
+
+def test_markdown_summary_states_each_models_worst_figures():
+    """results/convergence.md: one row per model, figures as percentages, verdict words."""
+    summ = pd.DataFrame(
+        {
+            "model": ["linear", "clearance", "cubic_hardening"],
+            "step_du": [0.001, 0.0117, 0.0004],
+            "step_df": [1e-5, 0.00085, 0.0002],
+            "step_du_jump": [np.nan, 0.0176, 0.0039],
+            "step_df_jump": [np.nan, 0.096, 0.0036],
+            "rate_du": [0.0074, np.nan, np.nan],
+            "rate_df": [0.0013, np.nan, np.nan],
+            "rate_du_jump": [np.nan, 0.02, 0.01],
+            "rate_df_jump": [np.nan, 0.05, 0.004],
+            "converged": pd.array([True, False, pd.NA], dtype="boolean"),
+        }
+    )
+    md = convergence.to_markdown(summ, {"u": 0.005, "f": 0.001}, {"u": 0.01, "f": 0.003})
+    assert "Converged: 1 of 3 models; not converged: 1; rate not checked" in md
+    assert "| `linear` | 0.1 %, 0.001 % |  | 0.74 %, 0.13 % |  | yes |" in md
+    assert "| `clearance` | 1.2 %, 0.085 % | 1.8 %, 9.6 % |  | 2 %, 5 % | **no** |" in md
+    assert md.rstrip().endswith("| not checked |")

@@ -14,7 +14,7 @@ def convergence_outputs():
     """The gate's study-wide outputs (none if it is disabled or there is no time method)."""
     if not convergence_enabled():
         return []
-    return ["results/convergence.csv", "results/convergence_summary.csv"]
+    return ["results/convergence.csv", "results/convergence_summary.csv", "results/convergence.md"]
 
 
 def model_time_linearity_files(wildcards):
@@ -47,6 +47,7 @@ rule convergence_summary:
     output:
         rows="results/convergence.csv",
         summary="results/convergence_summary.csv",
+        md="results/convergence.md",
     log:
         "results/logs/convergence_summary.log",
     conda:
@@ -55,5 +56,7 @@ rule convergence_summary:
     resources:
         mem_mb=1000,
         runtime=5,
+    params:
+        convergence=config["convergence"],
     script:
         "../scripts/convergence.py"

@@ -13,8 +13,10 @@ if snakemake.rule == "convergence":
     )
 else:
     jobs.run_convergence_summary(
+        snakemake.params.convergence,
         list(snakemake.input),
         snakemake.output.rows,
         snakemake.output.summary,
+        snakemake.output.md,
         log_path=snakemake.log[0],
     )

@@ -263,6 +263,42 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def _pct(x) -> str:
+    return "" if pd.isna(x) else f"{100 * float(x):.2g} %"
+
+
+def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str:
+    """``results/convergence.md``: per model the worst deviations and the verdict (markdown).
+
+    ``summ``: :func:`summarize`; ``tol_step``, ``tol_rate``: ``{"u": .., "f": ..}`` (relative).
+    """
+    n = len(summ)
+    conv = summ["converged"]
+    n_ok, n_bad = int((conv == True).sum()), int((conv == False).sum())  # noqa: E712 (nullable)
+    lines = [
+        "Convergence gate of the swept sines (`results/convergence_summary.csv`): worst relative "
+        f"deviation from the study's own rows when the step is refined 4x (tolerance "
+        f"{_pct(tol_step['u'])} in u_amp, {_pct(tol_step['f'])} in f_res, jumps included) and when "
+        f"the sweep is 3x slower (tolerance {_pct(tol_rate['u'])} / {_pct(tol_rate['f'])} away from "
+        "jumps; at jump levels the delayed-jump shift is reported, not gated).",
+        "",
+        f"Converged: {n_ok} of {n} models; not converged: {n_bad}; rate not checked (every sampled "
+        f"level a jump): {n - n_ok - n_bad}.",
+        "",
+        "| model | step: du, df | step at jumps: du, df | rate: du, df | rate at jumps: du, df | converged |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in summ.itertuples(index=False):
+        cells = [
+            f"{_pct(getattr(r, f'{ref}_du{tag}'))}, {_pct(getattr(r, f'{ref}_df{tag}'))}".strip(", ")
+            for ref in REFINEMENTS
+            for tag in ("", "_jump")
+        ]
+        v = "not checked" if pd.isna(r.converged) else ("yes" if r.converged else "**no**")
+        lines.append(f"| `{r.model}` | " + " | ".join(cells) + f" | {v} |")
+    return "\n".join(lines) + "\n"
+
+
 def summary(path: str | os.PathLike) -> pd.DataFrame:
     """The per-model convergence summary (``results/convergence_summary.csv``)."""
     df = pd.read_csv(path)

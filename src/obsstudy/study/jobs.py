@@ -344,12 +344,15 @@ def run_convergence(
         write_text(out_csv, out.to_csv(index=False))
 
 
-def run_convergence_summary(model_csvs: Sequence, out_csv, out_summary, *, log_path=None) -> None:
-    """``results/convergence.csv`` (all models' rows) and ``results/convergence_summary.csv``."""
+def run_convergence_summary(
+    cfg_convergence: Mapping, model_csvs: Sequence, out_csv, out_summary, out_md, *, log_path=None
+) -> None:
+    """``results/convergence.csv`` (all models' rows), ``results/convergence_summary.csv`` and
+    its markdown ``results/convergence.md`` (``convergence.to_markdown``)."""
     from . import convergence
 
     with job_log(log_path):
-        clear_stale_temp(out_csv, out_summary)
+        clear_stale_temp(out_csv, out_summary, out_md)
         rows = pd.concat([pd.read_csv(p) for p in model_csvs], ignore_index=True)
         summ = convergence.summarize(rows)
         for r in summ.itertuples(index=False):
@@ -364,6 +367,8 @@ def run_convergence_summary(model_csvs: Sequence, out_csv, out_summary, *, log_p
             )
         write_text(out_csv, rows.to_csv(index=False))
         write_text(out_summary, summ.to_csv(index=False))
+        c = dict(cfg_convergence)
+        write_text(out_md, convergence.to_markdown(summ, c["tol_step"], c["tol_rate"]))
 
 
 # --------------------------------------------------------------------------
