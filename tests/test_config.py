@@ -231,13 +231,14 @@ def test_package_writes_no_study_default_of_its_own():
 def test_vocabularies_are_written_once():
     import dataclasses
 
+    from obsstudy import io as obs_io
     from obsstudy.physics import engine, linearity, simulate
     from obsstudy.study import jobs
 
     schema = study_config.schema()["properties"]
     assert schema["methods"]["items"]["enum"] == list(grid.METHODS)
-    assert grid.METHODS is linearity.METHODS is simulate.METHODS
-    assert simulate.SWEEPS is linearity.SWEEPS
+    assert grid.METHODS is obs_io.METHODS is simulate.METHODS
+    assert simulate.SWEEPS is linearity.SWEEPS is obs_io.SWEEPS
     assert set(schema["chunk_size"]["oneOf"][1]["properties"]) == set(grid.METHODS)
     assert set(schema["scaling"]["properties"]) == {
         f.name for f in dataclasses.fields(models.HysteresisScaling)

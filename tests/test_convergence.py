@@ -28,11 +28,11 @@ def test_cfg_matches_the_schema_defaults():
     """The tolerances of these tests are the schema's (written once, there)."""
     from snakemake.utils import validate
 
-    from conftest import ROOT
+    from obsstudy.study import config as study_config
 
     c = {}
-    validate(c, str(ROOT / "workflow" / "schemas" / "config.schema.yaml"))
-    assert c["convergence"] == CFG
+    validate(c, str(study_config.SCHEMA_PATH))
+    assert c["convergence"] == CFG == study_config.defaults()["convergence"]
 
 
 # --------------------------------------------------------------------------
@@ -214,8 +214,8 @@ STUDY = {
 
 @pytest.fixture(scope="module")
 def small_gate():
-    rows = jobs.simulate_job(STUDY, "cubic_hardening", "time", 0, threads=1)
-    table = json.loads(json.dumps(jobs.grid_table(STUDY, "cubic_hardening"), default=jobs._jsonable))
+    table = json.loads(json.dumps(grid.table(STUDY, "cubic_hardening")))
+    rows = jobs.simulate_job(table, "time", 0, threads=1)
     return rows, convergence.check_model(table, rows, CFG, threads=1)
 
 

@@ -183,6 +183,9 @@ def test_failing_model_save_leaves_no_partial_file(tmp_path, monkeypatch):
 
     lin = synthetic_linearity(["linear", "cubic_hardening"], n_params=4, levels=6, seed=1)
     feats = F.build_features(lin, {"noise": [0.0], "n_levels": [6]}, seed=1)
+    # the synthetic laws are scale-invariant (one distinct curve per label): group by
+    # parameter set, as this test is about the writer, not the validation design
+    feats = feats.drop(columns=F.GROUP_COLUMN)
     _, bundle = classify.fit_evaluate(feats, {"candidates": ["logreg"], "folds": 2}, seed=1)
     d = tmp_path / "model"
     classify.save_model(bundle, d)

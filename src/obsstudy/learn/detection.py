@@ -39,9 +39,8 @@ from ..study.config import defaults as study_defaults
 from . import features as fx
 
 #: false_alarm, calibration_trials, detection_replicates: the study schema's verdict defaults
-DEFAULT_CFG = {
-    k: study_defaults()["verdict"][k] for k in ("false_alarm", "calibration_trials", "detection_replicates")
-}
+DETECTION_KEYS = ("false_alarm", "calibration_trials", "detection_replicates")
+DEFAULT_CFG = dict((k, study_defaults()["verdict"][k]) for k in DETECTION_KEYS)
 #: floor of the calibration medians (noise 0: spreads are rounding-level)
 _SCALE_FLOOR = 1e-15
 _EXP_KEYS = ["model", "param_id", "design", "method"]
