@@ -14,7 +14,11 @@ def convergence_outputs():
     """The gate's study-wide outputs (none if it is disabled or there is no time method)."""
     if not convergence_enabled():
         return []
-    return ["results/convergence.csv", "results/convergence_summary.csv", "results/convergence.md"]
+    return [
+        "results/convergence.csv",
+        "results/convergence_summary.csv",
+        "results/convergence.md",
+    ]
 
 
 def model_time_linearity_files(wildcards):
