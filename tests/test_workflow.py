@@ -256,13 +256,23 @@ def test_saved_classifier(run):
 # --------------------------------------------------------------------------
 
 
+def _train_only_labels(d) -> set[tuple[str, str]]:
+    """(method, label) pairs never held out in the CV (model.json cv_scores.train_only_labels)."""
+    meta = json.loads((d / "results" / "model" / "model.json").read_text())
+    return {(m, x) for m, mm in meta["methods"].items() for x in mm["cv_scores"]["train_only_labels"]}
+
+
 def test_observability_table_has_every_model(run):
     d, cfg, _ = run
     t = pd.read_csv(d / "results" / "observability.csv")
     for meth in cfg["methods"]:
         got = set(t.loc[t["method"] == meth, "model"])
         assert got == set(grid.model_ids(cfg)), (meth, set(grid.model_ids(cfg)) - got)
-    assert t["verdict"].isin(["possible", "not possible"]).all()
+    # "not measured" exactly for the labels the classifier never held out (one duplicate group)
+    train_only = _train_only_labels(d)
+    measured = [(m, x) not in train_only for m, x in zip(t["method"], t["model"])]
+    assert t.loc[measured, "verdict"].isin(["possible", "not possible"]).all()
+    assert (t.loc[[not x for x in measured], "verdict"] == "not measured").all()
     for c in (
         "n_curves",
         "detectability",
@@ -301,7 +311,9 @@ def test_confusion_matrices(run):
         assert ((cm.to_numpy() >= 0) & (cm.to_numpy() <= 1)).all()
         assert Path(f).with_suffix(".png").stat().st_size > 1000
         if os.path.basename(f).startswith("model-"):
-            assert set(cm.index) == set(grid.model_ids(cfg))
+            meth = os.path.basename(f).split("-")[1]
+            tested = set(grid.model_ids(cfg)) - {x for m, x in _train_only_labels(d) if m == meth}
+            assert set(cm.index) == tested
 
 
 # --------------------------------------------------------------------------
