@@ -286,7 +286,9 @@ def test_observability_table_has_every_model(run):
         "agreement",
     ):
         assert c in t.columns
-    assert ((t["recall_lo"] <= t["recall"] + 1e-12) & (t["recall"] <= t["recall_hi"] + 1e-12)).all()
+    tm = t[measured]
+    assert ((tm["recall_lo"] <= tm["recall"] + 1e-12) & (tm["recall"] <= tm["recall_hi"] + 1e-12)).all()
+    assert t.loc[[not x for x in measured], "recall"].isna().all()
     paper = pd.read_csv(ROOT / "workflow" / "resources" / "paper_table2.csv")
     has = t[t["model"].isin(paper["model"])]
     assert has["paper_verdict"].notna().all()
