@@ -15,68 +15,55 @@ scaling:
 
 # Parameter grid: per model, lists of scale factors of the default value
 # (or {values: [...]} in SI units); cartesian product over the parameters.
-# Single models: 5 values of the nonlinearity parameter x 3 of c (15 sets);
-# combinations: their stiffness part's 5 values at the default c (5 sets; the
-# damping part at its default), within the 20-minute budget of the study.
+# The grid spans what changes a normalised linearity plot: the damping ratio
+# (c) and, where the law has one, its shape group (a stiffness ratio, the
+# preload or asymmetry ratio, arctan's alpha beta / k); a parameter that only
+# rescales the plot (a stop's b, a cubic knl, a friction force) is listed
+# where the law has no shape group, and then acts as independent window draws
+# (the blind design places every window by its strength, not by the
+# parameter). Combinations: the damping element's strength relative to its
+# host (x 0.1, 0.3, 1 of the default) at the default c.
 grid:
-  combinations: stiffness
+  combinations: damping
   default:
     c: [0.5, 1.0, 2.0]          # viscous damping 0.8 N s/m (elasto-slip: 1.0) x 0.5, 1, 2
   combination_default:
     c: [1.0]
   models:
-    linear:                     {k: [0.8, 1.0, 1.25], c: [0.5, 0.75, 1.0, 1.5, 2.0]}
-    piecewise_linear:           {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    preloaded_piecewise_linear: {b: [0.5, 0.75, 1.0, 1.25, 1.5]}   # needs b < g = 0.1 m
-    bilinear:                   {k2: [0.5, 0.75, 1.0, 1.25, 1.5]}
-    bilinear_offset:            {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    clearance:                  {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    offcenter_clearance:        {g: [0.5, 0.75, 1.0, 1.25, 1.5]}
-    saturation:                 {b: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    cubic_softening:            {knl: [0.5, 0.75, 1.0, 1.25, 1.5], c: [0.75, 1.0, 2.0]}  # below the fold (see forces)
-    cubic_hardening:            {knl: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    arctan_pos:                 {alpha: [1.0, 3.0, 10.0, 25.0, 50.0]}  # paper's alpha = 1 barely shows
-    arctan_neg:                 {alpha: [1.0, 3.0, 10.0, 25.0, 50.0]}  # k + alpha beta > 0 up to 150
-    quadratic_damping:          {cnl: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    coulomb_friction:           {Fc: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    elasto_slip:                {Nf: [0.5, 0.7, 1.0, 1.4, 2.0]}       # slip force mu Nf
-    valanis:                    {sigma0: [0.5, 0.7, 1.0, 1.4, 2.0]}
-    # softening combinations: the same absolute forces must stay below every grid
-    # point's fold; less damping (cnl x 0.5) or a later slip (Nf, sigma0 x 2)
-    # lowers the maximum phase-resonance force below the design's top force;
-    # c x 0.5 does too, so these keep c at its default (own entry)
-    cubic_softening+quadratic_damping: {c: [1.0], cnl: [1.0, 1.5, 2.0]}
-    cubic_softening+coulomb_friction:  {c: [1.0]}
-    cubic_softening+elasto_slip:       {c: [1.0], Nf: [0.5, 0.75, 1.0]}
-    cubic_softening+valanis:           {c: [1.0], sigma0: [0.5, 0.75, 1.0]}
+    linear:                     {c: [0.5, 1.0, 2.0]}
+    piecewise_linear:           {k2: [0.5, 1.0, 2.0]}           # k2 / k1
+    preloaded_piecewise_linear: {b: [0.5, 1.0, 1.5]}            # preload b / g (needs b < g)
+    bilinear:                   {k2: [0.5, 1.0, 1.5]}           # k2 / k1
+    bilinear_offset:            {k2: [0.5, 1.0, 2.0]}           # k2 / k1
+    clearance:                  {b: [0.5, 1.0, 2.0]}            # scale only
+    offcenter_clearance:        {g: [0.5, 1.0, 1.5]}            # asymmetry g / b
+    saturation:                 {k2: {values: [0.0, 1000.0, 2500.0]}}  # k2 / k1 after saturation
+    cubic_softening:            {knl: [0.5, 1.0, 2.0]}          # scale only
+    cubic_hardening:            {knl: [0.5, 1.0, 2.0]}          # scale only
+    arctan_pos:                 {alpha: [1.0, 10.0, 50.0]}      # alpha beta / k
+    arctan_neg:                 {alpha: [1.0, 10.0, 50.0]}      # k + alpha beta > 0 up to 150
+    quadratic_damping:          {cnl: [0.1, 0.3, 1.0]}          # scale only; in combinations: strength
+    coulomb_friction:           {Fc: [0.1, 0.3, 1.0]}
+    elasto_slip:                {Nf: [0.1, 0.3, 1.0]}           # slip force mu Nf
+    valanis:                    {sigma0: [0.1, 0.3, 1.0]}
 
-# Excitation: `levels` forces per design, from lo*p_ref to hi*p_ref, where
-# p_ref = HB phase-resonance force at the model's characteristic amplitude u_ref.
+# Excitation: the blind design (obsstudy.study.windows). No model has a force
+# window of its own: per grid point and design, a window of `span` decades
+# (drawn uniformly) whose most nonlinear end has the HB strength
+# s = |dln f_res/dln p| + |dln(u/p)/dln p| drawn log-uniformly from the
+# design's range (0: linear; a cubic spring far above onset: 1), with `levels`
+# forces across it. onset: a nonlinearity an engineer may just see; strong: clearly
+# bent plots. The same distribution for all 60 ids; the draws are recorded in the
+# rows (window_*) and checked (results/leakage.csv).
 forces:
   levels: 10
   spacing: log
-  reference: default            # p_ref of the default parameters: same forces on every grid point
+  rule: blind
   designs:
-    low: [0.05, 1.0]
-    high: [0.25, 5.0]
-  models:
-    # softening cubic: the backbone folds at A = 1.15 u_ref (keq = 0) and the
-    # potential barrier is at u_ref; keep the top force well below the maximum
-    # phase-resonance force (1.15 p_ref at default knl, less for knl x 1.5)
-    cubic_softening: {low: [0.02, 0.3], high: [0.1, 0.6]}
-    # with Coulomb friction the window is between the stick limit 4 Fc/pi
-    # (0.52 p_ref) and the fold (1.07 p_ref at the default knl, 0.98 at x 1.5)
-    cubic_softening+coulomb_friction: {low: [0.55, 0.8], high: [0.6, 0.95]}
-    # p_ref = 8 Fc/pi: 4 Fc/pi = 0.5 p_ref is the stick limit; the low design
-    # starts below it, the high design is viscous-dominated (friction adds
-    # 33 % to 3 % of c). Combinations with friction (stick limit 0.1-0.5 of
-    # their p_ref) inherit this range unless their stiffness part has one.
-    coulomb_friction: {low: [0.4, 5.0], high: [2.0, 20.0]}
-    # u_ref = mu Nf / k1 is the onset of slip (linear below it)
-    elasto_slip: {low: [0.5, 8.0], high: [4.0, 40.0]}
-    # no contact below A = b: start where the stops act
-    clearance: {low: [0.2, 2.0], high: [1.0, 20.0]}
-    offcenter_clearance: {low: [0.2, 2.0], high: [1.0, 20.0]}
+    onset: [0.02, 0.15]
+    strong: [0.15, 0.6]
+  span: [1.0, 1.5]
+  seed: 1
 
 methods: [hb, time]
 

@@ -75,7 +75,8 @@ def test_quick_config_is_valid_and_small():
 def test_empty_config_gets_schema_defaults():
     c = check({})
     assert c["models"] == "all"
-    assert c["forces"]["designs"] == {"low": [0.05, 1.0], "high": [0.25, 5.0]}
+    assert c["forces"]["designs"] == {"onset": [0.02, 0.15], "strong": [0.15, 0.6]}
+    assert c["forces"]["rule"] == "blind" and c["forces"]["span"] == [1.0, 1.5]
     assert c["features"]["n_levels"] == [4, 7, 10]
     assert c["seed"] == 20050101
     # no grid: one parameter set (the defaults) per model
@@ -168,7 +169,7 @@ def test_grid_on_a_partial_config_is_the_grid_of_the_filled_config(partial):
         assert grid.grid_points(partial, mid) == grid.grid_points(full, mid)
     assert grid.sweep_settings(partial) == grid.sweep_settings(full)
     assert grid.scaling(partial) == grid.scaling(full) == models.HysteresisScaling()
-    lo, hi = full["forces"]["designs"]["low"]
+    lo, hi = full["forces"]["designs"]["onset"]
     np.testing.assert_array_equal(grid.force_factors(partial, lo, hi), grid.force_factors(full, lo, hi))
     assert grid.force_factors(partial, lo, hi).size == full["forces"]["levels"]
 
@@ -306,15 +307,29 @@ BAD = [
     ),
     ("negative force", _set("forces.designs.low", [-0.1, 1.0]), ["['forces']['designs']['low'][0]", "-0.1"]),
     (
+        "per-model window with the blind rule",
+        _set("forces.models.clearance.onset", [0.1, 1.0]),
+        ["forces.models", "clearance", "not allowed with forces.rule blind", "forces.rule: reference"],
+    ),
+    (
+        "reversed span",
+        _set("forces.span", [1.5, 1.0]),
+        ["forces.span", "0 < lo <= hi"],
+    ),
+    (
         "zero force in a model override",
         _set("forces.models.clearance.low", [0.0, 1.0]),
         ["['forces']['models']['clearance']['low'][0]"],
     ),
-    ("force range reversed", _set("forces.designs.high", [5.0, 1.0]), ["forces.designs.high", "0 < lo < hi"]),
+    (
+        "force range reversed",
+        _set("forces.designs.strong", [0.6, 0.15]),
+        ["forces.designs.strong", "0 < lo < hi", "HB strengths"],
+    ),
     (
         "unknown design in override",
-        _set("forces.models.clearance.mid", [0.5, 1.0]),
-        ["forces.models.clearance", "unknown force design 'mid'", "allowed: low, high"],
+        {"forces": {"rule": "reference", "models": {"clearance": {"mid": [0.5, 1.0]}}}},
+        ["forces.models.clearance", "unknown force design 'mid'", "allowed: onset, strong"],
     ),
     (
         "empty grid list",
@@ -485,15 +500,15 @@ def test_snakemake_dry_run_of_default_study(workflow_copy):
 def test_grid_points_are_the_cartesian_product_in_order():
     c = check(load())
     pts = grid.grid_points(c, "cubic_hardening")
-    assert [p.index for p in pts] == list(range(15))
+    assert [p.index for p in pts] == list(range(9))
     d = models.defaults("cubic_hardening")
-    knl = (0.5, 0.7, 1.0, 1.4, 2.0)
+    knl = (0.5, 1.0, 2.0)
     assert [(p.coords["c"], p.coords["knl"]) for p in pts] == [
         (cc, kk) for cc in (0.5, 1.0, 2.0) for kk in knl
     ]  # first parameter slowest
-    assert pts[14].params == {"c": 2.0 * d["c"], "knl": 2.0 * d["knl"]}
-    assert pts[7].param_id == models.get_model("cubic_hardening").param_id  # defaults
-    assert len({p.param_id for p in pts}) == 15
+    assert pts[8].params == {"c": 2.0 * d["c"], "knl": 2.0 * d["knl"]}
+    assert pts[4].param_id == models.get_model("cubic_hardening").param_id  # defaults
+    assert len({p.param_id for p in pts}) == 9
 
 
 def test_grid_ids_are_stable_across_calls_and_configs():
@@ -509,21 +524,23 @@ def test_grid_ids_are_stable_across_calls_and_configs():
 
 def test_combination_inherits_the_grids_of_its_parts():
     c = check(load())
-    # default study: the stiffness part's grid, c from grid.combination_default
+    # default study: the damping part's strength grid, c from grid.combination_default
     spec = grid.grid_spec(c, "cubic_hardening+elasto_slip")
-    assert spec == {"c": ("scale", (1.0,)), "knl": ("scale", (0.5, 0.7, 1.0, 1.4, 2.0))}
+    assert spec == {"c": ("scale", (1.0,)), "Nf": ("scale", (0.1, 0.3, 1.0))}
     c2 = check(load({"grid": {"combinations": "both"}}))
-    assert grid.grid_spec(c2, "cubic_hardening+elasto_slip") == dict(
-        spec, Nf=("scale", (0.5, 0.7, 1.0, 1.4, 2.0))
-    )
+    assert grid.grid_spec(c2, "cubic_hardening+elasto_slip") == dict(spec, knl=("scale", (0.5, 1.0, 2.0)))
+    c6 = check(load({"grid": {"combinations": "stiffness"}}))
+    assert grid.grid_spec(c6, "cubic_hardening+elasto_slip") == {
+        "c": ("scale", (1.0,)),
+        "knl": ("scale", (0.5, 1.0, 2.0)),
+    }
     # grid.combination_default applies to combinations only, over grid.default
     assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (0.5, 1.0, 2.0))
     c5 = check(load({"grid": {"combination_default": {"c": [3.0]}}}))
     assert grid.grid_spec(c5, "clearance+valanis")["c"] == ("scale", (3.0,))
     # an own entry takes precedence over the parts'
-    assert grid.grid_spec(c, "cubic_softening+elasto_slip")["Nf"] == ("scale", (0.5, 0.75, 1.0))
-    c3 = check(load(_set("grid.models.cubic_hardening+elasto_slip", {"knl": [1.0]})))
-    assert grid.grid_spec(c3, "cubic_hardening+elasto_slip")["knl"] == ("scale", (1.0,))
+    c3 = check(load(_set("grid.models.cubic_hardening+elasto_slip", {"Nf": [1.0]})))
+    assert grid.grid_spec(c3, "cubic_hardening+elasto_slip")["Nf"] == ("scale", (1.0,))
     # elasto-slip's stick stiffness is k1 alone but k1_es in a combination
     c4 = check(load({"grid": {"combinations": "both", "models": {"elasto_slip": {"k1": [1.0, 2.0]}}}}))
     assert "k1_es" in grid.grid_spec(c4, "piecewise_linear+elasto_slip")
@@ -536,16 +553,28 @@ def test_values_entries_are_absolute():
 
 
 def test_designs_precedence():
+    # rule blind: the same designs for every model, no override exists
     c = check(load())
-    assert grid.designs(c, "linear") == {"low": (0.05, 1.0), "high": (0.25, 5.0)}
-    assert grid.designs(c, "coulomb_friction")["low"] == (0.4, 5.0)
-    # a combination takes its stiffness part's override before its damping part's
-    assert grid.designs(c, "cubic_softening+elasto_slip") == grid.designs(c, "cubic_softening")
-    assert grid.designs(c, "cubic_softening+coulomb_friction") == {
-        "low": (0.55, 0.8),
-        "high": (0.6, 0.95),
-    }  # own
-    assert grid.designs(c, "cubic_hardening+coulomb_friction") == grid.designs(c, "coulomb_friction")
+    assert grid.designs(c, "linear") == {"onset": (0.02, 0.15), "strong": (0.15, 0.6)}
+    assert all(grid.designs(c, m) == grid.designs(c, "linear") for m in models.ALL_IDS)
+    # rule reference: per-model overrides, a combination takes its stiffness part's before its damping part's
+    ref = {
+        "forces": {
+            "rule": "reference",
+            "designs": {"low": [0.05, 1.0], "high": [0.25, 5.0]},
+            "models": {
+                "coulomb_friction": {"low": [0.4, 5.0]},
+                "cubic_softening": {"low": [0.02, 0.3]},
+                "cubic_softening+coulomb_friction": {"low": [0.55, 0.8], "high": [0.6, 0.95]},
+            },
+        }
+    }
+    r = check(copy.deepcopy(ref))  # not merged over config.yaml: its designs are strengths
+    assert grid.designs(r, "linear") == {"low": (0.05, 1.0), "high": (0.25, 5.0)}
+    assert grid.designs(r, "coulomb_friction")["low"] == (0.4, 5.0)
+    assert grid.designs(r, "cubic_softening+elasto_slip") == grid.designs(r, "cubic_softening")
+    assert grid.designs(r, "cubic_softening+coulomb_friction") == {"low": (0.55, 0.8), "high": (0.6, 0.95)}
+    assert grid.designs(r, "cubic_hardening+coulomb_friction") == grid.designs(r, "coulomb_friction")
 
 
 def test_chunks_cover_the_grid_exactly_once():
@@ -562,13 +591,18 @@ def test_chunks_cover_the_grid_exactly_once():
         grid.batch(t, "time", grid.n_chunks(c, mid, "time"))
 
 
-def test_batch_forces_are_multiples_of_p_ref():
-    c = check(load())
+def test_reference_rule_forces_are_multiples_of_p_ref():
+    ref = {
+        "grid": load()["grid"],
+        "forces": {"rule": "reference", "designs": {"low": [0.4, 5.0], "high": [2.0, 20.0]}},
+    }
+    c = check(copy.deepcopy(ref))  # not merged over config.yaml: its designs are strengths
     b = grid.batch(grid.table(c, "coulomb_friction"), "time", 0)
     assert [d.name for d in b.designs] == ["low", "high"]
     low = b.designs[0]
     assert low.p_amp.shape == (len(b.points), 10)
-    np.testing.assert_allclose(low.factors, np.geomspace(0.4, 5.0, 10))
+    np.testing.assert_allclose(low.factors, np.tile(np.geomspace(0.4, 5.0, 10), (len(b.points), 1)))
+    assert np.isnan(low.window["strength"]).all()  # no window figures under this rule
     # reference 'default': one p_ref for all points = HB force at u_ref of the defaults
     assert np.ptp(low.p_ref) == 0
     m = models.get_model("coulomb_friction")
@@ -577,11 +611,11 @@ def test_batch_forces_are_multiples_of_p_ref():
     np.testing.assert_allclose(low.p_ref[0], 8 * fc / np.pi, rtol=1e-6)
     assert low.p_amp[0, 0] < 4 * fc / np.pi < low.p_amp[0, 2]
     assert m.u_ref > 0
-    own = check(load(_set("forces.reference", "own")))
+    own = check({"grid": load()["grid"], "forces": dict(ref["forces"], reference="own")})
     b2 = grid.batch(grid.table(own, "coulomb_friction"), "time", 0)
     assert np.ptp(b2.designs[0].p_ref) > 0
     for d in b2.designs:  # p_amp = p_ref x factors, per grid point
-        np.testing.assert_array_equal(d.p_amp, d.p_ref[:, None] * d.factors[None, :])
+        np.testing.assert_allclose(d.p_amp, d.p_ref[:, None] * d.factors, rtol=1e-15)
 
 
 def test_simulation_job_takes_everything_from_the_grid_table(monkeypatch):
@@ -609,20 +643,21 @@ def test_simulation_job_takes_everything_from_the_grid_table(monkeypatch):
 
 
 def test_cubic_softening_forces_stay_below_the_fold():
-    """Every softening grid point's top force is below its maximum HB phase-resonance force."""
+    """Every softening grid point's top force is below its maximum HB phase-resonance force
+    (the blind rule's fold clip, the same rule for every model)."""
     from obsstudy.physics import hb
 
     c = check(load())
-    for mid in ("cubic_softening", "cubic_softening+quadratic_damping"):
+    for mid in ("cubic_softening", "cubic_softening+quadratic_damping", "cubic_softening+coulomb_friction"):
         t = grid.table(c, mid)
         for ch in range(grid.n_chunks(c, mid, "time")):
             b = grid.batch(t, "time", ch)
             for i, p in enumerate(b.points):
                 m = models.get_model(mid, p.params)
-                A = np.linspace(0.01, 1.15, 400) * m.u_ref
-                p_max = np.nanmax(hb.phase_resonance(m, A)["p_amp"])
+                A = np.geomspace(1e-3, 1.2, 2000) * m.u_ref
+                p_max = np.nanmax(hb.phase_resonance(m, A, with_bias=True)["p_amp"])
                 top = max(d.p_amp[i].max() for d in b.designs)
-                assert top < 0.9 * p_max, (mid, p.coords, top, p_max)
+                assert top < 0.99 * p_max, (mid, p.coords, top, p_max)
 
 
 def test_model_config_reproduces_the_batches():

@@ -21,6 +21,8 @@ rule observability:
         # duplicate noise-free curves and labels indistinguishable by construction
         duplicates="results/duplicates.csv",
         equivalence="results/equivalence.csv",
+        # can the force design alone tell the labels apart? (learn.leakage)
+        leakage="results/leakage.csv",
         noise=report(
             jobs.trend_path("noise"),
             caption="../report/trend_table.rst",
@@ -43,6 +45,7 @@ rule observability:
         runtime=10,
     params:
         verdict=config["verdict"],
+        seed=config["seed"],
     script:
         "../scripts/observability.py"
 

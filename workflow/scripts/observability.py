@@ -14,5 +14,7 @@ jobs.run_observability(
     convergence_path=(list(snakemake.input.convergence) or [None])[0],
     duplicates_csv=snakemake.output.duplicates,
     equivalence_csv=snakemake.output.equivalence,
+    leakage_csv=snakemake.output.leakage,
+    seed=snakemake.params.seed,
     log_path=snakemake.log[0],
 )

@@ -125,10 +125,49 @@ def _detection_section(detection) -> list[str]:
     return lines
 
 
-def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None, detection=None) -> str:
+def _leakage_section(leakage) -> list[str]:
+    """The leakage check of the force design (``learn.leakage.leakage_table``)."""
+    if leakage is None or len(leakage) == 0:
+        return []
+    from .leakage import passed
+
+    ok = passed(leakage)
+    r0 = leakage.iloc[0]
+    lines = [
+        "## Leakage check of the force design",
+        "",
+        f"{'Passed' if ok else '**Failed**'}: over {r0['n_experiments']} experiments of "
+        f"{r0['n_labels']} labels, the drawn window variables have the same distribution for "
+        "every label, and a classifier of the label from the design alone does no better than "
+        "the permutation null (gated rows; `results/leakage.csv`, docs/analysis.md).",
+        "",
+    ]
+    rows = []
+    for r in leakage.itertuples(index=False):
+        stat = f"H = {r.statistic:.3g}" if r.test == "variable" else f"accuracy {_pct(r.statistic)}"
+        extra = "" if r.test == "variable" else f"chance {_pct(r.chance)}, null q99 {_pct(r.null_q99)}"
+        rows.append(
+            [
+                r.test,
+                r.variable,
+                stat,
+                extra,
+                f"{r.p_value:.3g}",
+                "yes" if r.gated else "no",
+                "yes" if r.passed else "**no**",
+            ]
+        )
+    lines += [_md_table(["test", "variable", "statistic", "reference", "p", "gated", "passed"], rows), ""]
+    return lines
+
+
+def to_markdown(
+    df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None, detection=None, leakage=None
+) -> str:
     """Markdown of an observability table, the paper's verdict beside the measured one.
 
-    ``detection``: ``(power, calibration)`` of ``detection.detection_table`` (a section).
+    ``detection``: ``(power, calibration)`` of ``detection.detection_table`` (a section);
+    ``leakage``: ``learn.leakage.leakage_table`` (a section).
     """
     lines = ["# Observability of nonlinearities in linearity plots", ""]
     if len(df):
@@ -216,6 +255,7 @@ def to_markdown(df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = No
         lines += [_md_table(header, rows), ""]
     lines += _exclusion_section(df)
     lines += _detection_section(detection)
+    lines += _leakage_section(leakage)
     for by, t in (trends or {}).items():
         if t is None or t.empty:
             continue
@@ -235,8 +275,9 @@ def write_table(
     md_path=None,
     trends: Mapping[str, pd.DataFrame] | None = None,
     detection=None,
+    leakage=None,
 ) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
     write_text(csv_path, df.to_csv(index=False))
     if md_path is not None:
-        write_text(md_path, to_markdown(df, trends, detection))
+        write_text(md_path, to_markdown(df, trends, detection, leakage))

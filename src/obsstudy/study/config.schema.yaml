@@ -9,7 +9,8 @@ description: >
   force-design names). Keys of sweep and scaling without a default here keep
   those of obsstudy.physics.sweep.SweepSettings and
   obsstudy.physics.models.HysteresisScaling. Units: SI; force designs are
-  multiples of the reference force p_ref (see docs/workflow.md).
+  strength ranges (rule blind) or multiples of the reference force p_ref
+  (rule reference; see docs/workflow.md).
 type: object
 additionalProperties: false
 
@@ -54,7 +55,7 @@ $defs:
     propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
     additionalProperties: {$ref: "#/$defs/grid_entry"}
   force_range:
-    description: "[lo, hi] multiples of p_ref, 0 < lo < hi"
+    description: "[lo, hi], 0 < lo < hi: strengths (rule blind) or multiples of p_ref (rule reference)"
     type: array
     minItems: 2
     maxItems: 2
@@ -127,7 +128,10 @@ properties:
         default: {}
 
   forces:
-    description: excitation design; levels per design, designs as multiples of p_ref
+    description: >
+      excitation design: levels per design; with rule blind, designs are ranges
+      of the HB strength of a window's most nonlinear end (obsstudy.study.windows),
+      with rule reference, multiples of p_ref
     type: object
     additionalProperties: false
     default: {}
@@ -139,17 +143,36 @@ properties:
         maximum: 100
         default: 10
       spacing: {enum: [log, linear], default: log}
-      reference:
+      rule:
         description: >
-          default: p_ref of the model at its default parameters (the same forces
-          for every grid point); own: p_ref of each grid point
-        enum: [default, own]
-        default: default
+          blind: every model's windows from one rule and one distribution
+          (designs = strength ranges, span and seed below); reference: designs
+          are multiples of p_ref, optionally per model (forces.models)
+        enum: [blind, reference]
+        default: blind
       designs:
         $ref: "#/$defs/design_set"
-        default: {low: [0.05, 1.0], high: [0.25, 5.0]}
+        default: {onset: [0.02, 0.15], strong: [0.15, 0.6]}
+      span:
+        description: "rule blind: [lo, hi] decades of force of a window (drawn uniformly)"
+        type: array
+        minItems: 2
+        maxItems: 2
+        items: {type: number, exclusiveMinimum: 0, maximum: 6}
+        default: [1.0, 1.5]
+      seed:
+        description: "rule blind: seed of the window draws"
+        type: integer
+        minimum: 0
+        default: 1
+      reference:
+        description: >
+          rule reference: default: p_ref of the model at its default parameters
+          (the same forces for every grid point); own: p_ref of each grid point
+        enum: [default, own]
+        default: default
       models:
-        description: "model id -> {design: [lo, hi]}, overriding forces.designs"
+        description: "rule reference: model id -> {design: [lo, hi]}, overriding forces.designs"
         type: object
         propertyNames: {$ref: "#/$defs/model_id"}
         additionalProperties: {$ref: "#/$defs/design_set"}

@@ -29,16 +29,21 @@ form one simulation job. The ids are stable: the point index and the
 parameter hash (:func:`obsstudy.models.param_id`) depend only on the
 configuration.
 
-Forces. Each force design ``NAME: [lo, hi]`` gives ``forces.levels`` force
-amplitudes from ``lo * p_ref`` to ``hi * p_ref`` (log or linear spacing).
-``p_ref`` [N] is the harmonic-balance phase-resonance force that holds the
-model at its characteristic amplitude ``u_ref`` (``Model.u_ref``): computed
-once per model at its default parameters (``forces.reference: default``, the
-same absolute forces for every grid point, as on one test rig, so that the
-grid changes how nonlinear the response is), or per grid point
-(``reference: own``, every point in the same relative regime). Per-model
-ranges (``forces.models.ID.NAME``) override the global ones; a combination
-without its own entry takes its stiffness part's, else its damping part's.
+Forces. ``forces.rule: blind`` (the default): every model gets its windows
+from one rule and one distribution (:mod:`obsstudy.study.windows`): per grid
+point and design ``NAME: [s_lo, s_hi]`` a window of ``forces.span`` decades
+whose most nonlinear end has an HB strength drawn from [s_lo, s_hi], with
+``forces.levels`` force amplitudes across it (log or linear spacing); no
+per-model choice. ``forces.rule: reference``: each force design
+``NAME: [lo, hi]`` gives the levels from ``lo * p_ref`` to ``hi * p_ref``,
+with ``p_ref`` computed once per model at its default parameters
+(``forces.reference: default``) or per grid point (``own``), and per-model
+ranges (``forces.models.ID.NAME``) override the global ones (a combination
+without its own entry takes its stiffness part's, else its damping
+part's). ``p_ref`` [N] is the harmonic-balance phase-resonance force that
+holds the model at its characteristic amplitude ``u_ref``
+(``Model.u_ref``); under both rules the rows record ``force_factor`` =
+p_amp / p_ref.
 """
 
 from __future__ import annotations
@@ -242,8 +247,10 @@ def grid_points(config: Mapping, model_id: str) -> list[GridPoint]:
 
 
 def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
-    """Design name -> (lo, hi) multiples of p_ref for ``model_id``."""
+    """Design name -> (lo, hi) for ``model_id``: strengths (rule blind) or multiples of p_ref."""
     out = {k: (float(v[0]), float(v[1])) for k, v in (setting(config, "forces", "designs") or {}).items()}
+    if setting(config, "forces", "rule") == "blind":
+        return out
     per_model = setting(config, "forces", "models") or {}
     chain = [model_id]
     if "+" in model_id:
@@ -256,20 +263,27 @@ def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
 
 
 def force_factors(config: Mapping, lo: float, hi: float) -> np.ndarray:
-    """The ``forces.levels`` multiples of p_ref from lo to hi (ascending)."""
+    """The ``forces.levels`` values from lo to hi (ascending; ``forces.spacing``)."""
     n = int(setting(config, "forces", "levels"))
     if setting(config, "forces", "spacing") == "linear":
         return np.linspace(lo, hi, n)
     return np.geomspace(lo, hi, n)
 
 
-def reference_force(config: Mapping, model_id: str, params: Mapping[str, float] | None = None) -> float:
-    """p_ref [N]: HB phase-resonance force at the model's u_ref (``params``: None = defaults)."""
+def reference_force(
+    config: Mapping, model_id: str, params: Mapping[str, float] | None = None, strict: bool = True
+) -> float:
+    """p_ref [N]: HB phase-resonance force at the model's u_ref (``params``: None = defaults).
+
+    ``strict``: raise ConfigError if there is no phase resonance at u_ref, else return NaN.
+    """
     from ..physics import hb
 
     model = mdl.get_model(model_id, params, scaling(config))
     pr = hb.phase_resonance(model, np.array([model.u_ref]), with_bias=sweep_settings(config).hb_bias)
     p = float(np.asarray(pr["p_amp"])[0])
+    if not (math.isfinite(p) and p > 0) and not strict:
+        return math.nan
     if not (math.isfinite(p) and p > 0):
         raise ConfigError(
             f"model {model_id!r}: no phase resonance at u_ref = {model.u_ref:g} m "
@@ -278,10 +292,15 @@ def reference_force(config: Mapping, model_id: str, params: Mapping[str, float] 
     return p
 
 
+#: per-point window figures of a blind design (grid table and rows ``window_*``)
+WINDOW_KEYS = ("strength_target", "span_target", "strength", "span")
+
+
 @dataclass
 class ForceDesign:
-    """One force design of a batch: factors (n_levels,), p_ref (n_points,) [N],
-    p_amp (n_points, n_levels) [N]."""
+    """One force design of a batch: p_ref (n_points,) [N], p_amp and factors =
+    p_amp / p_ref (n_points, n_levels) [N], [-]; window: WINDOW_KEYS -> (n_points,)
+    (rule blind; NaN under rule reference)."""
 
     name: str
     lo: float
@@ -289,6 +308,30 @@ class ForceDesign:
     factors: np.ndarray
     p_ref: np.ndarray
     p_amp: np.ndarray
+    window: dict = field(default_factory=dict)
+
+
+def blind_windows(config: Mapping, model_id: str, points: Sequence[GridPoint], p_ref: np.ndarray) -> dict:
+    """Design name -> {``p_amp`` (n_points, n_levels) [N], WINDOW_KEYS -> (n_points,)}
+    of rule blind (:mod:`obsstudy.study.windows`)."""
+    from . import windows
+
+    span_range = tuple(float(x) for x in setting(config, "forces", "span"))
+    seed = int(setting(config, "forces", "seed"))
+    bias = sweep_settings(config).hb_bias
+    sc = scaling(config)
+    curves = [windows.strength(mdl.get_model(model_id, p.params, sc), with_bias=bias) for p in points]
+    out = {}
+    for name, rng_s in designs(config, model_id).items():
+        rows = {k: [] for k in ("p_amp", *WINDOW_KEYS)}
+        for p, st, pr in zip(points, curves, p_ref):
+            s_t, span = windows.draw(windows.rng(seed, model_id, name, p.index), rng_s, span_range)
+            w = windows.window(st, s_t, span, float(pr))
+            rows["p_amp"].append(force_factors(config, w.p_lo, w.p_hi).tolist())
+            for k, v in zip(WINDOW_KEYS, (s_t, span, w.s_max, w.span)):
+                rows[k].append(float(v))
+        out[name] = rows
+    return out
 
 
 @dataclass
@@ -378,6 +421,9 @@ def model_config(config: Mapping, model_id: str) -> dict:
         "forces": {
             "levels": int(setting(config, "forces", "levels")),
             "spacing": setting(config, "forces", "spacing"),
+            "rule": setting(config, "forces", "rule"),
+            "span": [float(x) for x in setting(config, "forces", "span")],
+            "seed": int(setting(config, "forces", "seed")),
             "reference": setting(config, "forces", "reference"),
             "designs": {k: list(v) for k, v in designs(config, model_id).items()},
             "models": {},
@@ -403,20 +449,29 @@ def table(config: Mapping, model_id: str) -> dict:
     """
     mc = model_config(config, model_id)
     points = grid_points(mc, model_id)
-    if mc["forces"]["reference"] == "default":
+    blind = mc["forces"]["rule"] == "blind"
+    if mc["forces"]["reference"] == "default" and not blind:
         p_ref = np.full(len(points), reference_force(mc, model_id))
     else:
-        p_ref = np.array([reference_force(mc, model_id, p.params) for p in points])
+        # rule blind: p_ref only scales force_factor (NaN where u_ref has no resonance)
+        p_ref = np.array([reference_force(mc, model_id, p.params, strict=not blind) for p in points])
     sweep = dataclasses.asdict(sweep_settings(mc))
     del sweep["threads"]
     out_designs = {}
+    windows = blind_windows(mc, model_id, points, p_ref) if blind else {}
     for name, (lo, hi) in designs(mc, model_id).items():
-        fac = force_factors(mc, lo, hi)
+        if blind:
+            p_amp = np.array(windows[name]["p_amp"])
+            extra = {k: windows[name][k] for k in WINDOW_KEYS}
+        else:
+            p_amp = p_ref[:, None] * force_factors(mc, lo, hi)[None, :]
+            extra = {}
         out_designs[name] = {
             "lo": lo,
             "hi": hi,
-            "factors": fac.tolist(),
-            "p_amp": (p_ref[:, None] * fac[None, :]).tolist(),
+            "factors": (p_amp / p_ref[:, None]).tolist(),
+            "p_amp": p_amp.tolist(),
+            **extra,
         }
     return {
         "model": model_id,
@@ -461,9 +516,13 @@ def batch(grid_table: Mapping, method: str, chunk: int) -> Batch:
                 name,
                 float(d["lo"]),
                 float(d["hi"]),
-                np.asarray(d["factors"], dtype=float),
+                np.asarray(d["factors"], dtype=float)[rows],
                 p_ref,
                 np.asarray(d["p_amp"], dtype=float)[rows],
+                {
+                    k: np.asarray(d.get(k, [math.nan] * len(grid_table["points"])), dtype=float)[rows]
+                    for k in WINDOW_KEYS
+                },
             )
         )
     return out
@@ -562,20 +621,35 @@ def validate_study(config: Mapping) -> None:
     if not names:
         raise ConfigError("config key forces.designs: at least one force design NAME: [lo, hi] is needed")
 
-    def _range(key, v):
+    blind = setting(config, "forces", "rule") == "blind"
+    what = "HB strengths (forces.rule blind)" if blind else "multiples of p_ref"
+
+    def _range(key, v, what=what):
         if (
             isinstance(v, (str, bytes))
             or not isinstance(v, Sequence)
             or len(v) != 2
             or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)
         ):
-            raise ConfigError(f"config key {key}: expected [lo, hi] multiples of p_ref, got {v!r}")
+            raise ConfigError(f"config key {key}: expected [lo, hi] {what}, got {v!r}")
         lo, hi = float(v[0]), float(v[1])
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ConfigError(f"config key {key}: need 0 < lo < hi (multiples of p_ref), got {list(v)!r}")
+            raise ConfigError(f"config key {key}: need 0 < lo < hi ({what}), got {list(v)!r}")
 
     for k, v in (setting(config, "forces", "designs") or {}).items():
         _range(f"forces.designs.{k}", v)
+    if blind:
+        span = setting(config, "forces", "span")
+        if not (len(span) == 2 and 0 < float(span[0]) <= float(span[1])):
+            raise ConfigError(
+                f"config key forces.span: need 0 < lo <= hi (decades of force), got {list(span)!r}"
+            )
+        per = setting(config, "forces", "models") or {}
+        if per:
+            raise ConfigError(
+                f"config key forces.models: per-model force designs ({', '.join(per)}) are not allowed "
+                "with forces.rule blind (one rule for every model); set forces.rule: reference to use them"
+            )
     for mid, entry in (setting(config, "forces", "models") or {}).items():
         check_model_id(f"forces.models.{mid}", mid)
         for k, v in (entry or {}).items():

@@ -55,6 +55,18 @@ GRID_COLUMNS: dict[str, tuple[str, str, str]] = {
     "chunk": ("int32", "", "simulation job (chunk of the model's grid) that produced the row"),
     "p_ref": ("float64", "N", "reference force: HB phase-resonance force at the model's u_ref"),
     "force_factor": ("float64", "-", "p_amp / p_ref"),
+    "window_strength_target": (
+        "float64",
+        "-",
+        "blind design: drawn HB strength of the window's most nonlinear end (NaN: rule reference)",
+    ),
+    "window_span_target": ("float64", "-", "blind design: drawn window span, decades of force"),
+    "window_strength": (
+        "float64",
+        "-",
+        "blind design: HB strength of the window as placed (largest over its forces)",
+    ),
+    "window_span": ("float64", "-", "blind design: window span as placed (after a fold clip), decades"),
 }
 
 #: label levels of the confusion matrices
@@ -209,7 +221,7 @@ def simulate_job(grid_table: Mapping, method: str, chunk: int, threads: int | No
             chunk,
             d.name,
             len(b.points),
-            d.factors.size,
+            d.factors.shape[1],
             len(df),
             time.perf_counter() - t0,
         )
@@ -221,7 +233,9 @@ def simulate_job(grid_table: Mapping, method: str, chunk: int, threads: int | No
         df["grid_coords"] = pd.Series([p.coords_json for p in pts], dtype=object)
         df["chunk"] = np.int32(chunk)
         df["p_ref"] = d.p_ref[ii]
-        df["force_factor"] = d.factors[lev]
+        df["force_factor"] = d.factors[ii, lev]
+        for k, v in d.window.items():
+            df[f"window_{k}"] = v[ii]
         frames.append(df)
     out = pd.concat(frames, ignore_index=True)
     out["chunk"] = out["chunk"].astype(np.int32)
@@ -457,10 +471,15 @@ def run_observability(
     convergence_path=None,
     duplicates_csv=None,
     equivalence_csv=None,
+    leakage_csv=None,
+    seed: int = 0,
     log_path=None,
 ) -> None:
     """``results/observability.{csv,md}`` (reference condition, per method and model)
     and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``).
+
+    With ``linearity_paths`` and ``leakage_csv``: the leakage check of the force
+    design (``learn.leakage``, ``seed``), a file and a section of the markdown.
 
     With ``linearity_paths``: ``duplicates_csv`` / ``equivalence_csv``
     (``results/duplicates.csv``, ``results/equivalence.csv``: duplicate
@@ -480,7 +499,10 @@ def run_observability(
 
     with job_log(log_path):
         clear_stale_temp(
-            out_csv, out_md, *trend_csv.values(), *(p for p in (duplicates_csv, equivalence_csv) if p)
+            out_csv,
+            out_md,
+            *trend_csv.values(),
+            *(p for p in (duplicates_csv, equivalence_csv, leakage_csv) if p),
         )
         pred = pd.read_parquet(predictions_path)
         feats = pd.read_parquet(features_path) if features_path is not None else None
@@ -488,10 +510,16 @@ def run_observability(
         cfg = dict(cfg_verdict)
         cond = observability.reference_condition(pred, cfg)
         log.info("reference condition %s", cond)
-        equiv = detect = None
+        equiv = detect = leak = None
         if lin is not None:
             from ..io import read_metadata
-            from ..learn import detection, duplicates
+            from ..learn import detection, duplicates, leakage
+
+            if leakage_csv is not None:
+                leak = leakage.leakage_table(lin, seed)
+                with atomic_path(leakage_csv) as tmp:
+                    leak.to_csv(tmp, index=False)
+                log.info("leakage check of the force design: passed = %s", leakage.passed(leak))
 
             exp = duplicates.analyse(lin)
             equiv = duplicates.equivalence_table(exp, float(observability._cfg(cfg)["equivalence_share"]))
@@ -542,7 +570,7 @@ def run_observability(
             trends[by] = observability.trend_table(pred, cfg, by=by)
             with atomic_path(path) as tmp:
                 trends[by].to_csv(tmp, index=False)
-        observability.write_table(table, out_csv, out_md, trends, detect)
+        observability.write_table(table, out_csv, out_md, trends, detect, leak)
         log.info("observability table: %d rows", len(table))
 
 

@@ -1,0 +1,153 @@
+"""The blind force design (study.windows) and its leakage check (learn.leakage)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.stats import ks_2samp
+
+from obsstudy.learn import leakage
+from obsstudy.physics import hb, models
+from obsstudy.study import windows
+
+
+def _p_ref(m):
+    return float(hb.phase_resonance(m, np.array([m.u_ref]), with_bias=True)["p_amp"][0])
+
+
+@pytest.mark.parametrize("mid", ["linear", "bilinear"])
+def test_linear_and_homogeneous_plots_have_zero_strength(mid):
+    """A linear system and the positively homogeneous bilinear spring: s = 0 at every force,
+    so the window ends at p_ref whatever strength is asked for."""
+    m = models.get_model(mid)
+    st = windows.strength(m)
+    assert st.p.size > 100 and st.s.max() < windows.STRENGTH_LINEAR
+    w = windows.window(st, 0.3, 1.2, _p_ref(m))
+    assert w.p_hi == pytest.approx(_p_ref(m), rel=1e-12) and w.span == pytest.approx(1.2)
+    assert w.s_max < windows.STRENGTH_LINEAR
+
+
+def test_cubic_strength_matches_its_closed_form():
+    """Cubic spring, viscous damping: q = d ln f/d ln A = (3/4 knl A^2)/keq, p = W c A, so
+    s = q/(1+q) + q/(1+q) = 2q/(1+q) (-> 1 far above onset)."""
+    m = models.get_model("cubic_hardening")
+    P = models.defaults("cubic_hardening")
+    st = windows.strength(m)
+    A = np.geomspace(1e-3, 30, 40) * m.u_ref
+    keq = P["k"] + 0.75 * P["knl"] * A**2
+    q = 0.75 * P["knl"] * A**2 / keq
+    p = np.sqrt(keq / P["m"]) * P["c"] * A
+    s_exact = 2 * q / (1 + q)
+    s_num = np.interp(np.log(p), np.log(st.p), st.s)
+    assert np.all(np.abs(s_num - s_exact) <= 2e-3 + 2e-3 * s_exact), np.abs(s_num - s_exact).max()
+    assert st.s[-1] == pytest.approx(1.0, abs=0.01)
+
+
+def test_rising_strength_window_ends_where_the_strength_is_reached():
+    m = models.get_model("cubic_hardening")
+    st = windows.strength(m)
+    for s_t, span in ((0.02, 1.0), (0.15, 1.3), (0.5, 1.5)):
+        w = windows.window(st, s_t, span, _p_ref(m))
+        s_top = np.interp(math.log(w.p_hi), np.log(st.p), st.s)
+        assert s_top == pytest.approx(s_t, rel=1e-6)
+        assert w.s_max == pytest.approx(s_t, rel=1e-3)  # the top is the window's strongest end
+        assert w.span == pytest.approx(span, rel=1e-12)
+        # strength rises with force: the window's bottom is weaker
+        assert np.interp(math.log(w.p_lo), np.log(st.p), st.s) < 0.2 * s_t
+
+
+def test_falling_strength_window_starts_above_the_stick_limit():
+    """Coulomb friction is strongest at its stick limit 4 Fc/pi: the window starts where
+    the strength has fallen to s_target and runs upward."""
+    m = models.get_model("coulomb_friction")
+    fc = models.defaults("coulomb_friction")["Fc"]
+    st = windows.strength(m)
+    assert st.s[0] > 10 and st.p[0] == pytest.approx(4 * fc / math.pi, rel=1e-3)
+    for s_t in (0.05, 0.3):
+        w = windows.window(st, s_t, 1.2, _p_ref(m))
+        assert w.p_lo > 4 * fc / math.pi
+        assert np.interp(math.log(w.p_lo), np.log(st.p), st.s) == pytest.approx(s_t, rel=1e-6)
+        assert w.s_max == pytest.approx(s_t, rel=1e-3)
+        assert w.span == pytest.approx(1.2)
+
+
+def test_softening_window_is_clipped_below_the_fold():
+    m = models.get_model("cubic_softening")
+    st = windows.strength(m)
+    assert st.folds and math.isfinite(st.p_fold)
+    A = np.geomspace(1e-3, 1.2, 4000) * m.u_ref
+    p_max = np.nanmax(hb.phase_resonance(m, A, with_bias=True)["p_amp"])
+    assert st.p_fold == pytest.approx(p_max, rel=1e-3)
+    # strength grows without bound towards the fold: every target is reached below it
+    for s_t in (0.02, 0.6, 5.0):
+        w = windows.window(st, s_t, 1.5, _p_ref(m))
+        assert w.p_hi <= (1 - windows.FOLD_MARGIN) * st.p_fold * (1 + 1e-12)
+
+
+def test_draws_have_the_same_distribution_for_every_label():
+    """The generator depends on the label only through its seed: two labels' draws are
+    samples of one distribution (KS test), reproducible, and in range."""
+    rng_s, rng_span = (0.02, 0.15), (1.0, 1.5)
+
+    def sample(mid):
+        return np.array([windows.draw(windows.rng(1, mid, "onset", i), rng_s, rng_span) for i in range(1500)])
+
+    a, b = sample("clearance"), sample("cubic_hardening+coulomb_friction")
+    np.testing.assert_array_equal(a, sample("clearance"))
+    assert not np.array_equal(a, b)
+    for j in range(2):
+        assert ks_2samp(a[:, j], b[:, j]).pvalue > 0.001
+    assert a[:, 0].min() >= 0.02 and a[:, 0].max() <= 0.15
+    assert a[:, 1].min() >= 1.0 and a[:, 1].max() <= 1.5
+    # log-uniform strength: the median is the geometric mean of the range
+    assert np.median(a[:, 0]) == pytest.approx(math.sqrt(0.02 * 0.15), rel=0.08)
+
+
+def _rows(n_labels=6, n_points=6, leak=False, seed=3):
+    """Synthetic linearity rows (hb, 2 designs, 3 levels) with blind-design window variables;
+    ``leak``: the drawn strength grows with the label index (a design tuned per label)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for li in range(n_labels):
+        for pi in range(n_points):
+            for d, (lo, hi) in (("onset", (0.02, 0.15)), ("strong", (0.15, 0.6))):
+                s = math.exp(rng.uniform(math.log(lo), math.log(hi)))
+                if leak:
+                    s = lo * (hi / lo) ** ((li + 0.5) / n_labels)
+                span = rng.uniform(1.0, 1.5)
+                for lv in range(3):
+                    out.append(
+                        dict(
+                            model=f"m{li}",
+                            method="hb",
+                            param_id=f"p{li}_{pi}",
+                            design=d,
+                            level=lv,
+                            window_strength_target=s,
+                            window_span_target=span,
+                            window_strength=s,
+                            window_span=span,
+                        )
+                    )
+    return pd.DataFrame(out)
+
+
+def test_leakage_check_passes_a_blind_design_and_fails_a_tuned_one():
+    blind = leakage.leakage_table(_rows())
+    assert set(blind["test"]) == {"variable", "classifier"} and blind["gated"].sum() == 3
+    assert leakage.passed(blind) is True
+    assert (blind["n_experiments"] == 6 * 6 * 2).all()
+    tuned = leakage.leakage_table(_rows(leak=True))
+    assert leakage.passed(tuned) is False
+    bad = tuned.set_index(["test", "variable"])
+    assert not bad.loc[("variable", "window_strength_target"), "passed"]
+    assert not bad.loc[("classifier", "drawn"), "passed"]
+    # accuracy far above chance and above the permutation null
+    assert bad.loc[("classifier", "drawn"), "statistic"] > 2 * bad.loc[("classifier", "drawn"), "chance"]
+
+
+def test_leakage_check_is_empty_without_window_variables():
+    rows = _rows().drop(columns=list(leakage.DRAWN + leakage.PLACED))
+    t = leakage.leakage_table(rows)
+    assert t.empty and leakage.passed(t) is None
