@@ -53,7 +53,7 @@ grid:
 # s = |dln f_res/dln p| + |dln(u/p)/dln p| drawn log-uniformly from the
 # design's range (0: linear; a cubic spring far above onset: 1), with `levels`
 # forces across it. onset: a nonlinearity an engineer may just see; strong: clearly
-# bent plots. The same distribution for all 60 ids; the draws are recorded in the
+# bent plots. The same draws for all 60 ids (paired); they are recorded in the
 # rows (window_*) and checked (results/leakage.csv).
 forces:
   levels: 10
@@ -63,6 +63,7 @@ forces:
     onset: [0.02, 0.15]
     strong: [0.15, 0.6]
   span: [1.0, 1.5]
+  draws: 3          # grid point i of every model takes draw i mod 3: a paired design
   seed: 1
 
 methods: [hb, time]

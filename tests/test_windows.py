@@ -46,12 +46,15 @@ def test_cubic_strength_matches_its_closed_form():
 
 def test_rising_strength_window_ends_where_the_strength_is_reached():
     m = models.get_model("cubic_hardening")
+    P = models.defaults("cubic_hardening")
     st = windows.strength(m)
     for s_t, span in ((0.02, 1.0), (0.15, 1.3), (0.5, 1.5)):
         w = windows.window(st, s_t, span, _p_ref(m))
-        s_top = np.interp(math.log(w.p_hi), np.log(st.p), st.s)
-        assert s_top == pytest.approx(s_t, rel=1e-6)
-        assert w.s_max == pytest.approx(s_t, rel=1e-3)  # the top is the window's strongest end
+        # closed form at the window's top: s = 2q/(1+q) with q = (3/4 knl A^2)/keq
+        (a,) = hb.amplitudes_at_force(m, w.p_hi, with_bias=True)
+        q = 0.75 * P["knl"] * a**2 / (P["k"] + 0.75 * P["knl"] * a**2)
+        assert 2 * q / (1 + q) == pytest.approx(s_t, rel=1e-7)
+        assert w.s_max == pytest.approx(s_t, rel=1e-2)  # the top is the window's strongest end
         assert w.span == pytest.approx(span, rel=1e-12)
         # strength rises with force: the window's bottom is weaker
         assert np.interp(math.log(w.p_lo), np.log(st.p), st.s) < 0.2 * s_t
@@ -64,11 +67,12 @@ def test_falling_strength_window_starts_above_the_stick_limit():
     fc = models.defaults("coulomb_friction")["Fc"]
     st = windows.strength(m)
     assert st.s[0] > 10 and st.p[0] == pytest.approx(4 * fc / math.pi, rel=1e-3)
+    p_s = 4 * fc / math.pi
     for s_t in (0.05, 0.3):
         w = windows.window(st, s_t, 1.2, _p_ref(m))
-        assert w.p_lo > 4 * fc / math.pi
-        assert np.interp(math.log(w.p_lo), np.log(st.p), st.s) == pytest.approx(s_t, rel=1e-6)
-        assert w.s_max == pytest.approx(s_t, rel=1e-3)
+        # closed form: f_res = const and p = W c A + p_s, so s = p_s / (p - p_s)
+        assert w.p_lo == pytest.approx(p_s * (1 + 1 / s_t), rel=1e-7)
+        assert w.s_max == pytest.approx(s_t, rel=1e-2)
         assert w.span == pytest.approx(1.2)
 
 
@@ -85,27 +89,49 @@ def test_softening_window_is_clipped_below_the_fold():
         assert w.p_hi <= (1 - windows.FOLD_MARGIN) * st.p_fold * (1 + 1e-12)
 
 
-def test_draws_have_the_same_distribution_for_every_label():
-    """The generator depends on the label only through its seed: two labels' draws are
-    samples of one distribution (KS test), reproducible, and in range."""
+def test_draws_are_log_uniform_and_reproducible():
     rng_s, rng_span = (0.02, 0.15), (1.0, 1.5)
 
-    def sample(mid):
-        return np.array([windows.draw(windows.rng(1, mid, "onset", i), rng_s, rng_span) for i in range(1500)])
+    def sample(design):
+        return np.array([windows.draw(windows.rng(1, design, i), rng_s, rng_span) for i in range(1500)])
 
-    a, b = sample("clearance"), sample("cubic_hardening+coulomb_friction")
-    np.testing.assert_array_equal(a, sample("clearance"))
-    assert not np.array_equal(a, b)
-    for j in range(2):
-        assert ks_2samp(a[:, j], b[:, j]).pvalue > 0.001
+    a = sample("onset")
+    np.testing.assert_array_equal(a, sample("onset"))
+    assert not np.array_equal(a, sample("strong"))  # designs draw independently
     assert a[:, 0].min() >= 0.02 and a[:, 0].max() <= 0.15
     assert a[:, 1].min() >= 1.0 and a[:, 1].max() <= 1.5
-    # log-uniform strength: the median is the geometric mean of the range
+    # log-uniform strength: the median is the geometric mean of the range; uniform span
     assert np.median(a[:, 0]) == pytest.approx(math.sqrt(0.02 * 0.15), rel=0.08)
+    assert (
+        ks_2samp(np.log(a[:, 0]), np.random.default_rng(0).uniform(np.log(0.02), np.log(0.15), 1500)).pvalue
+        > 1e-3
+    )
+
+
+def test_every_model_gets_the_same_draws():
+    """Paired design: grid point i of every model takes draw i mod forces.draws, whatever
+    the model (singles have 9 points, combinations 3, linear 3)."""
+    import yaml
+
+    from obsstudy.study import config as study_config
+    from obsstudy.study import grid
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    c = study_config.with_defaults(yaml.safe_load((root / "config.yaml").read_text()))
+    n = c["forces"]["draws"]
+    seen = {}
+    for mid in ("linear", "clearance", "offcenter_clearance", "cubic_hardening+coulomb_friction"):
+        t = grid.table(c, mid)
+        for name, d in t["designs"].items():
+            for i, (k, s_t, span) in enumerate(zip(d["draw"], d["strength_target"], d["span_target"])):
+                assert k == i % n
+                assert seen.setdefault((name, k), (s_t, span)) == (s_t, span)
+    assert len(seen) == n * len(c["forces"]["designs"])
 
 
 def _rows(n_labels=6, n_points=6, leak=False, seed=3):
-    """Synthetic linearity rows (hb, 2 designs, 3 levels) with blind-design window variables;
+    """Synthetic linearity rows (hb, 2 designs, 3 levels) with blind-design window variables
+    (independent draws per label: the check must also pass those);
     ``leak``: the drawn strength grows with the label index (a design tuned per label)."""
     rng = np.random.default_rng(seed)
     out = []
@@ -145,6 +171,16 @@ def test_leakage_check_passes_a_blind_design_and_fails_a_tuned_one():
     assert not bad.loc[("classifier", "drawn"), "passed"]
     # accuracy far above chance and above the permutation null
     assert bad.loc[("classifier", "drawn"), "statistic"] > 2 * bad.loc[("classifier", "drawn"), "chance"]
+
+
+def test_twins_get_the_same_window():
+    """offcenter_clearance(g, b) is the clearance of half-width (g+b)/2, shifted: the rule
+    places their windows at the same forces to round-off (the crossing is refined on HB)."""
+    a = windows.strength(models.get_model("clearance", {"b": 0.3}))
+    b = windows.strength(models.get_model("offcenter_clearance", {"g": 0.2, "b": 0.4}))
+    for s_t in (0.03, 0.3):
+        wa, wb = windows.window(a, s_t, 1.2, 1.0), windows.window(b, s_t, 1.2, 1.0)
+        assert wb.p_lo == pytest.approx(wa.p_lo, rel=1e-8) and wb.p_hi == pytest.approx(wa.p_hi, rel=1e-8)
 
 
 def test_leakage_check_is_empty_without_window_variables():

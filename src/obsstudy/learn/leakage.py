@@ -2,7 +2,7 @@
 
 A verdict must come from the plots' physics, not from where the study put
 the force windows. Under the blind design (``forces.rule: blind``,
-:mod:`obsstudy.study.windows`) every window is drawn from one distribution;
+:mod:`obsstudy.study.windows`) every label gets the same window draws;
 this module measures, on the study's own experiments, that nothing about the
 design carries the label:
 

@@ -160,6 +160,14 @@ properties:
         maxItems: 2
         items: {type: number, exclusiveMinimum: 0, maximum: 6}
         default: [1.0, 1.5]
+      draws:
+        description: >
+          rule blind: window draws per design; grid point i of every model uses
+          draw i mod draws (a paired design: every label sees the same windows)
+        type: integer
+        minimum: 1
+        maximum: 1000
+        default: 3
       seed:
         description: "rule blind: seed of the window draws"
         type: integer

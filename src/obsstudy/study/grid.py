@@ -293,7 +293,7 @@ def reference_force(
 
 
 #: per-point window figures of a blind design (grid table and rows ``window_*``)
-WINDOW_KEYS = ("strength_target", "span_target", "strength", "span")
+WINDOW_KEYS = ("draw", "strength_target", "span_target", "strength", "span")
 
 
 @dataclass
@@ -318,6 +318,7 @@ def blind_windows(config: Mapping, model_id: str, points: Sequence[GridPoint], p
 
     span_range = tuple(float(x) for x in setting(config, "forces", "span"))
     seed = int(setting(config, "forces", "seed"))
+    n_draws = int(setting(config, "forces", "draws"))
     bias = sweep_settings(config).hb_bias
     sc = scaling(config)
     curves = [windows.strength(mdl.get_model(model_id, p.params, sc), with_bias=bias) for p in points]
@@ -325,10 +326,11 @@ def blind_windows(config: Mapping, model_id: str, points: Sequence[GridPoint], p
     for name, rng_s in designs(config, model_id).items():
         rows = {k: [] for k in ("p_amp", *WINDOW_KEYS)}
         for p, st, pr in zip(points, curves, p_ref):
-            s_t, span = windows.draw(windows.rng(seed, model_id, name, p.index), rng_s, span_range)
+            k_draw = p.index % n_draws  # paired: the same draws for every model
+            s_t, span = windows.draw(windows.rng(seed, name, k_draw), rng_s, span_range)
             w = windows.window(st, s_t, span, float(pr))
             rows["p_amp"].append(force_factors(config, w.p_lo, w.p_hi).tolist())
-            for k, v in zip(WINDOW_KEYS, (s_t, span, w.s_max, w.span)):
+            for k, v in zip(WINDOW_KEYS, (k_draw, s_t, span, w.s_max, w.span)):
                 rows[k].append(float(v))
         out[name] = rows
     return out
@@ -424,6 +426,7 @@ def model_config(config: Mapping, model_id: str) -> dict:
             "rule": setting(config, "forces", "rule"),
             "span": [float(x) for x in setting(config, "forces", "span")],
             "seed": int(setting(config, "forces", "seed")),
+            "draws": int(setting(config, "forces", "draws")),
             "reference": setting(config, "forces", "reference"),
             "designs": {k: list(v) for k, v in designs(config, model_id).items()},
             "models": {},

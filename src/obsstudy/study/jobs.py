@@ -55,6 +55,7 @@ GRID_COLUMNS: dict[str, tuple[str, str, str]] = {
     "chunk": ("int32", "", "simulation job (chunk of the model's grid) that produced the row"),
     "p_ref": ("float64", "N", "reference force: HB phase-resonance force at the model's u_ref"),
     "force_factor": ("float64", "-", "p_amp / p_ref"),
+    "window_draw": ("float64", "-", "blind design: index of the window draw (grid point mod forces.draws)"),
     "window_strength_target": (
         "float64",
         "-",

@@ -42,15 +42,20 @@ nonlinear end has strength ``s_target``:
   exactly linear) at the reference force p_ref (the HB force at the model's
   characteristic amplitude u_ref): the window's place does not matter then.
 
-Draws (:func:`draw`). Per model, grid point and design: ``s_target``
-log-uniform in the design's strength range (``forces.designs``, e.g.
-``onset: [0.02, 0.15]``), ``span`` uniform in ``forces.span`` decades, from a
-generator seeded by (``forces.seed``, CRC32 of the model id and of the design
-name, grid-point index): the same distribution for every label, reproducible,
-and a draw does not change when other points or designs are added. The
-rows record the draws and what the window became (``window_*`` columns,
-docs/data.md), and the study's leakage check tests that these cannot tell
-the labels apart (:mod:`obsstudy.learn.leakage`).
+Draws (:func:`draw`). Per design and draw index: ``s_target`` log-uniform
+in the design's strength range (``forces.designs``, e.g. ``onset: [0.02,
+0.15]``) and ``span`` uniform in ``forces.span`` decades, from a generator
+seeded by (``forces.seed``, CRC32 of the design name, draw index) and by
+nothing of the model: grid point i of every model uses draw i mod
+``forces.draws``. The design is *paired*: every label sees exactly the same
+windows (the same multiset of draws, in the same proportion), so a
+difference between two labels' plots is physics, and two labels that are
+the same system (a shifted clearance; the homogeneous bilinear spring and
+the linear one) give duplicate noise-free plots, which the study finds
+(:mod:`obsstudy.learn.duplicates`). The rows record the draws and what the
+window became (``window_*`` columns, docs/data.md), and the study's leakage
+check tests that these cannot tell the labels apart
+(:mod:`obsstudy.learn.leakage`).
 """
 
 from __future__ import annotations
@@ -74,19 +79,35 @@ STEP = math.log(10.0) / 40
 FOLD_MARGIN = 0.02
 
 
+#: half-step in ln A [-] of the central differences of the exact strength
+_H = 1e-5
+
+
 @dataclass(frozen=True)
 class Strength:
-    """The reachable HB branch of a model: force p [N] ascending, strength s [-] (same shape)."""
+    """The reachable HB branch of a model: force p [N] ascending, strength s [-] (same shape)
+    on a uniform grid in ln p, with the amplitude A [m] there; ``model``/``with_bias`` let
+    :func:`window` refine a crossing on the HB curve itself."""
 
     p: np.ndarray
     s: np.ndarray
+    folds: bool = False
+    A: np.ndarray | None = None
+    model: Model | None = None
+    with_bias: bool = True
 
     @property
     def p_fold(self) -> float:
         """Largest resonance force of the branch [N] (inf if the branch ends without a fold)."""
         return float(self.p[-1]) if self.folds else math.inf
 
-    folds: bool = False
+    def exact(self, ln_a: float) -> tuple[float, float]:
+        """(s, p) at amplitude exp(ln_a) [m] from HB directly (central differences in ln A)."""
+        a = np.exp(np.array([ln_a - _H, ln_a, ln_a + _H]))
+        r = hb.phase_resonance(self.model, a, with_bias=self.with_bias)
+        lf, lp = np.log(r["f_res"]), np.log(r["p_amp"])
+        dlf, dlp = (lf[2] - lf[0]) / (2 * _H), (lp[2] - lp[0]) / (2 * _H)
+        return float(abs(dlf / dlp) + abs((1.0 - dlp) / dlp)), float(r["p_amp"][1])
 
 
 def strength(model: Model, with_bias: bool = True) -> Strength:
@@ -119,7 +140,8 @@ def strength(model: Model, with_bias: bool = True) -> Strength:
     xs = np.linspace(x[0], x[-1], n)
     lf, lr = np.interp(xs, x, np.log(f)), np.interp(xs, x, np.log(A / p))
     s = np.abs(np.gradient(lf, xs)) + np.abs(np.gradient(lr, xs))
-    return Strength(np.exp(xs), s, folds)
+    a_grid = np.exp(np.interp(xs, x, np.log(A)))
+    return Strength(np.exp(xs), s, folds, a_grid, model, with_bias)
 
 
 @dataclass(frozen=True)
@@ -136,11 +158,36 @@ class Window:
         return math.log10(self.p_hi / self.p_lo)
 
 
-def _crossing(p: np.ndarray, s: np.ndarray, i: int, level: float) -> float:
-    """Force between p[i-1] and p[i] where s crosses ``level`` (interpolated in ln p)."""
+def _crossing(st: Strength, i: int, level: float) -> float:
+    """Force [N] between grid points i-1 and i where s crosses ``level``.
+
+    Refined on the HB curve itself (Brent in ln A, the exact strength of
+    :meth:`Strength.exact`), so that two models with the same normalised
+    curve get the same window to round-off, whatever their HB sampling;
+    interpolated in ln p where the exact strength does not bracket the level.
+    """
+    p, s = st.p, st.s
     s0, s1 = s[i - 1], s[i]
     t = 0.0 if s1 == s0 else min(max((level - s0) / (s1 - s0), 0.0), 1.0)
-    return float(math.exp((1 - t) * math.log(p[i - 1]) + t * math.log(p[i])))
+    guess = float(math.exp((1 - t) * math.log(p[i - 1]) + t * math.log(p[i])))
+    if st.model is None or st.A is None:
+        return guess
+    from scipy.optimize import brentq
+
+    lo, hi = max(i - 2, 0), min(i + 1, p.size - 1)
+    a, b = math.log(st.A[lo]), math.log(st.A[hi])
+
+    def g(x):
+        return st.exact(x)[0] - level
+
+    try:
+        ga, gb = g(a), g(b)
+        if not (np.isfinite(ga) and np.isfinite(gb)) or ga * gb > 0:
+            return guess
+        x = brentq(g, a, b, xtol=1e-13, rtol=1e-13)
+    except (ValueError, FloatingPointError):
+        return guess
+    return st.exact(x)[1]
 
 
 def _s_at(st: Strength, lo: float, hi: float) -> float:
@@ -159,14 +206,14 @@ def window(st: Strength, s_target: float, span: float, p_ref: float) -> Window:
         lo = hi * 10.0**-span
     elif st.s[0] < s_target:
         i = int(np.argmax(st.s >= s_target))
-        hi = _crossing(st.p, st.s, i, s_target)
+        hi = _crossing(st, i, s_target)
         lo = hi * 10.0**-span
     else:
         # falling strength: first force below s_target before the weakest point
         weakest = int(np.argmin(st.s))
         below = st.s[: weakest + 1] < s_target
         if below.any():
-            lo = _crossing(st.p, st.s, int(np.argmax(below)), s_target)
+            lo = _crossing(st, int(np.argmax(below)), s_target)
         else:
             lo = float(st.p[weakest])
         hi = lo * 10.0**span
@@ -178,10 +225,9 @@ def window(st: Strength, s_target: float, span: float, p_ref: float) -> Window:
     return Window(float(lo), float(hi), s_max)
 
 
-def rng(seed: int, model_id: str, design: str, grid_point: int) -> np.random.Generator:
-    """The generator of one window draw: the same distribution for every model id."""
-    key = [int(seed), zlib.crc32(model_id.encode()), zlib.crc32(design.encode()), int(grid_point)]
-    return np.random.default_rng(key)
+def rng(seed: int, design: str, draw_index: int) -> np.random.Generator:
+    """The generator of one window draw; it knows nothing of the model (a paired design)."""
+    return np.random.default_rng([int(seed), zlib.crc32(design.encode()), int(draw_index)])
 
 
 def draw(
