@@ -20,17 +20,17 @@ scaling:
 # preload or asymmetry ratio, arctan's alpha beta / k); a parameter that only
 # rescales the plot (a stop's b, a cubic knl, a friction force) is listed
 # where the law has no shape group, and then acts as independent window draws
-# (the blind design places every window by its strength, not by the
-# parameter). Combinations: the damping element's strength relative to its
-# host (x 0.1, 0.3, 1 of the default) at the default c.
+# (the blind design places every window by its departure from linear, not
+# by the parameter). Combinations: the damping element's strength relative to its
+# host (x 0.1, 0.3, 1 of the default) x the same c. Every model id has 9
+# parameter sets (9 independent clusters for its interval: with 3 the
+# clustered lower bound could never pass, docs/analysis.md section 9).
 grid:
   combinations: damping
   default:
-    c: [0.5, 1.0, 2.0]          # viscous damping 0.8 N s/m (elasto-slip: 1.0) x 0.5, 1, 2
-  combination_default:
-    c: [1.0]
+    c: [1.0, 2.0, 4.0]          # viscous damping 0.8 N s/m (elasto-slip: 1.0) x 1, 2, 4: zeta 0.4-1.7 %
   models:
-    linear:                     {c: [0.5, 1.0, 2.0]}
+    linear:                     {k: [0.8, 1.0, 1.25]}           # scale only
     piecewise_linear:           {k2: [0.5, 1.0, 2.0]}           # k2 / k1
     preloaded_piecewise_linear: {b: [0.5, 1.0, 1.5]}            # preload b / g (needs b < g)
     bilinear:                   {k2: [0.5, 1.0, 1.5]}           # k2 / k1
@@ -49,19 +49,19 @@ grid:
 
 # Excitation: the blind design (obsstudy.study.windows). No model has a force
 # window of its own: per grid point and design, a window of `span` decades
-# (drawn uniformly) whose most nonlinear end has the HB strength
-# s = |dln f_res/dln p| + |dln(u/p)/dln p| drawn log-uniformly from the
-# design's range (0: linear; a cubic spring far above onset: 1), with `levels`
-# forces across it. onset: a nonlinearity an engineer may just see; strong: clearly
-# bent plots. The same draws for all 60 ids (paired); they are recorded in the
-# rows (window_*) and checked (results/leakage.csv).
+# (drawn uniformly) across which the HB linearity plots depart from linear
+# ones by D = |change of ln f_res| + |change of ln(u/p)|, D drawn log-uniformly
+# from the design's range (onset: plots that just bend, 2-8 %; strong: 8-40 %),
+# the window nearest the model's linear regime; `levels` forces across it. The
+# same draws for all 60 ids (paired); they are recorded in the rows (window_*)
+# and checked (results/leakage.csv).
 forces:
   levels: 10
   spacing: log
   rule: blind
   designs:
-    onset: [0.02, 0.15]
-    strong: [0.15, 0.6]
+    onset: [0.02, 0.08]
+    strong: [0.08, 0.4]
   span: [1.0, 1.5]
   draws: 3          # grid point i of every model takes draw i mod 3: a paired design
   seed: 1

@@ -75,7 +75,7 @@ def test_quick_config_is_valid_and_small():
 def test_empty_config_gets_schema_defaults():
     c = check({})
     assert c["models"] == "all"
-    assert c["forces"]["designs"] == {"onset": [0.02, 0.15], "strong": [0.15, 0.6]}
+    assert c["forces"]["designs"] == {"onset": [0.02, 0.08], "strong": [0.08, 0.4]}
     assert c["forces"]["rule"] == "blind" and c["forces"]["span"] == [1.0, 1.5]
     assert c["features"]["n_levels"] == [4, 7, 10]
     assert c["seed"] == 20050101
@@ -555,7 +555,7 @@ def test_values_entries_are_absolute():
 def test_designs_precedence():
     # rule blind: the same designs for every model, no override exists
     c = check(load())
-    assert grid.designs(c, "linear") == {"onset": (0.02, 0.15), "strong": (0.15, 0.6)}
+    assert grid.designs(c, "linear") == {"onset": (0.02, 0.08), "strong": (0.08, 0.4)}
     assert all(grid.designs(c, m) == grid.designs(c, "linear") for m in models.ALL_IDS)
     # rule reference: per-model overrides, a combination takes its stiffness part's before its damping part's
     ref = {
@@ -602,7 +602,7 @@ def test_reference_rule_forces_are_multiples_of_p_ref():
     low = b.designs[0]
     assert low.p_amp.shape == (len(b.points), 10)
     np.testing.assert_allclose(low.factors, np.tile(np.geomspace(0.4, 5.0, 10), (len(b.points), 1)))
-    assert np.isnan(low.window["strength"]).all()  # no window figures under this rule
+    assert np.isnan(low.window["departure"]).all()  # no window figures under this rule
     # reference 'default': one p_ref for all points = HB force at u_ref of the defaults
     assert np.ptp(low.p_ref) == 0
     m = models.get_model("coulomb_friction")

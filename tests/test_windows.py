@@ -19,13 +19,13 @@ def _p_ref(m):
 @pytest.mark.parametrize("mid", ["linear", "bilinear"])
 def test_linear_and_homogeneous_plots_have_zero_strength(mid):
     """A linear system and the positively homogeneous bilinear spring: s = 0 at every force,
-    so the window ends at p_ref whatever strength is asked for."""
+    so every window departs by 0 and the window ends at p_ref whatever is asked for."""
     m = models.get_model(mid)
     st = windows.strength(m)
     assert st.p.size > 100 and st.s.max() < windows.STRENGTH_LINEAR
     w = windows.window(st, 0.3, 1.2, _p_ref(m))
     assert w.p_hi == pytest.approx(_p_ref(m), rel=1e-12) and w.span == pytest.approx(1.2)
-    assert w.s_max < windows.STRENGTH_LINEAR
+    assert w.departure < windows.STRENGTH_LINEAR
 
 
 def test_cubic_strength_matches_its_closed_form():
@@ -44,36 +44,46 @@ def test_cubic_strength_matches_its_closed_form():
     assert st.s[-1] == pytest.approx(1.0, abs=0.01)
 
 
-def test_rising_strength_window_ends_where_the_strength_is_reached():
+def test_rising_window_is_the_first_with_the_departure():
+    """Cubic spring: p = W c A, so ln(A/p) moves with ln W and the departure across a window
+    is D = ln(keq(A_hi) / keq(A_lo)), keq = k + 3/4 knl A^2; the window is the lowest one
+    (nearest the linear regime) that departs by d_target."""
     m = models.get_model("cubic_hardening")
     P = models.defaults("cubic_hardening")
     st = windows.strength(m)
-    for s_t, span in ((0.02, 1.0), (0.15, 1.3), (0.5, 1.5)):
-        w = windows.window(st, s_t, span, _p_ref(m))
-        # closed form at the window's top: s = 2q/(1+q) with q = (3/4 knl A^2)/keq
-        (a,) = hb.amplitudes_at_force(m, w.p_hi, with_bias=True)
-        q = 0.75 * P["knl"] * a**2 / (P["k"] + 0.75 * P["knl"] * a**2)
-        assert 2 * q / (1 + q) == pytest.approx(s_t, rel=1e-7)
-        assert w.s_max == pytest.approx(s_t, rel=1e-2)  # the top is the window's strongest end
+
+    def keq(p):
+        (a,) = hb.amplitudes_at_force(m, p, with_bias=True)
+        return P["k"] + 0.75 * P["knl"] * a**2
+
+    for d_t, span in ((0.02, 1.0), (0.08, 1.3), (0.4, 1.5)):
+        w = windows.window(st, d_t, span, _p_ref(m))
+        assert math.log(keq(w.p_hi) / keq(w.p_lo)) == pytest.approx(d_t, rel=1e-7)
+        assert w.departure == pytest.approx(d_t, rel=1e-2)
         assert w.span == pytest.approx(span, rel=1e-12)
-        # strength rises with force: the window's bottom is weaker
-        assert np.interp(math.log(w.p_lo), np.log(st.p), st.s) < 0.2 * s_t
+        # a window 5 % lower departs less: this is the first one
+        lower = math.log(keq(0.95 * w.p_hi) / keq(0.95 * w.p_lo))
+        assert lower < d_t
 
 
-def test_falling_strength_window_starts_above_the_stick_limit():
-    """Coulomb friction is strongest at its stick limit 4 Fc/pi: the window starts where
-    the strength has fallen to s_target and runs upward."""
+def test_falling_window_starts_above_the_stick_limit():
+    """Coulomb friction is strongest at its stick limit p_s = 4 Fc/pi: f_res is constant and
+    A/p = (p - p_s) / (W c p), so D = |ln((p_hi - p_s) p_lo / ((p_lo - p_s) p_hi))|; the
+    window is the highest one (nearest the linear regime) that departs by d_target."""
     m = models.get_model("coulomb_friction")
     fc = models.defaults("coulomb_friction")["Fc"]
     st = windows.strength(m)
-    assert st.s[0] > 10 and st.p[0] == pytest.approx(4 * fc / math.pi, rel=1e-3)
     p_s = 4 * fc / math.pi
-    for s_t in (0.05, 0.3):
-        w = windows.window(st, s_t, 1.2, _p_ref(m))
-        # closed form: f_res = const and p = W c A + p_s, so s = p_s / (p - p_s)
-        assert w.p_lo == pytest.approx(p_s * (1 + 1 / s_t), rel=1e-7)
-        assert w.s_max == pytest.approx(s_t, rel=1e-2)
-        assert w.span == pytest.approx(1.2)
+    assert st.s[0] > 10 and st.p[0] == pytest.approx(p_s, rel=1e-3)
+
+    def dep(lo, hi):
+        return abs(math.log((hi - p_s) * lo / ((lo - p_s) * hi)))
+
+    for d_t in (0.05, 0.3):
+        w = windows.window(st, d_t, 1.2, _p_ref(m))
+        assert w.p_lo > p_s and w.span == pytest.approx(1.2)
+        assert dep(w.p_lo, w.p_hi) == pytest.approx(d_t, rel=1e-6)
+        assert dep(1.05 * w.p_lo, 1.05 * w.p_hi) < d_t  # higher windows depart less
 
 
 def test_softening_window_is_clipped_below_the_fold():
@@ -83,14 +93,14 @@ def test_softening_window_is_clipped_below_the_fold():
     A = np.geomspace(1e-3, 1.2, 4000) * m.u_ref
     p_max = np.nanmax(hb.phase_resonance(m, A, with_bias=True)["p_amp"])
     assert st.p_fold == pytest.approx(p_max, rel=1e-3)
-    # strength grows without bound towards the fold: every target is reached below it
-    for s_t in (0.02, 0.6, 5.0):
-        w = windows.window(st, s_t, 1.5, _p_ref(m))
+    # the strength grows without bound towards the fold: every window ends below it
+    for d_t in (0.02, 0.4, 5.0):
+        w = windows.window(st, d_t, 1.5, _p_ref(m))
         assert w.p_hi <= (1 - windows.FOLD_MARGIN) * st.p_fold * (1 + 1e-12)
 
 
 def test_draws_are_log_uniform_and_reproducible():
-    rng_s, rng_span = (0.02, 0.15), (1.0, 1.5)
+    rng_s, rng_span = (0.02, 0.08), (1.0, 1.5)
 
     def sample(design):
         return np.array([windows.draw(windows.rng(1, design, i), rng_s, rng_span) for i in range(1500)])
@@ -98,14 +108,12 @@ def test_draws_are_log_uniform_and_reproducible():
     a = sample("onset")
     np.testing.assert_array_equal(a, sample("onset"))
     assert not np.array_equal(a, sample("strong"))  # designs draw independently
-    assert a[:, 0].min() >= 0.02 and a[:, 0].max() <= 0.15
+    assert a[:, 0].min() >= 0.02 and a[:, 0].max() <= 0.08
     assert a[:, 1].min() >= 1.0 and a[:, 1].max() <= 1.5
-    # log-uniform strength: the median is the geometric mean of the range; uniform span
-    assert np.median(a[:, 0]) == pytest.approx(math.sqrt(0.02 * 0.15), rel=0.08)
-    assert (
-        ks_2samp(np.log(a[:, 0]), np.random.default_rng(0).uniform(np.log(0.02), np.log(0.15), 1500)).pvalue
-        > 1e-3
-    )
+    # log-uniform departure: the median is the geometric mean of the range
+    assert np.median(a[:, 0]) == pytest.approx(math.sqrt(0.02 * 0.08), rel=0.08)
+    ref = np.random.default_rng(0).uniform(np.log(0.02), np.log(0.08), 1500)
+    assert ks_2samp(np.log(a[:, 0]), ref).pvalue > 1e-3
 
 
 def test_every_model_gets_the_same_draws():
@@ -123,21 +131,21 @@ def test_every_model_gets_the_same_draws():
     for mid in ("linear", "clearance", "offcenter_clearance", "cubic_hardening+coulomb_friction"):
         t = grid.table(c, mid)
         for name, d in t["designs"].items():
-            for i, (k, s_t, span) in enumerate(zip(d["draw"], d["strength_target"], d["span_target"])):
+            for i, (k, d_t, span) in enumerate(zip(d["draw"], d["departure_target"], d["span_target"])):
                 assert k == i % n
-                assert seen.setdefault((name, k), (s_t, span)) == (s_t, span)
+                assert seen.setdefault((name, k), (d_t, span)) == (d_t, span)
     assert len(seen) == n * len(c["forces"]["designs"])
 
 
 def _rows(n_labels=6, n_points=6, leak=False, seed=3):
     """Synthetic linearity rows (hb, 2 designs, 3 levels) with blind-design window variables
     (independent draws per label: the check must also pass those);
-    ``leak``: the drawn strength grows with the label index (a design tuned per label)."""
+    ``leak``: the drawn departure grows with the label index (a design tuned per label)."""
     rng = np.random.default_rng(seed)
     out = []
     for li in range(n_labels):
         for pi in range(n_points):
-            for d, (lo, hi) in (("onset", (0.02, 0.15)), ("strong", (0.15, 0.6))):
+            for d, (lo, hi) in (("onset", (0.02, 0.08)), ("strong", (0.08, 0.4))):
                 s = math.exp(rng.uniform(math.log(lo), math.log(hi)))
                 if leak:
                     s = lo * (hi / lo) ** ((li + 0.5) / n_labels)
@@ -150,9 +158,9 @@ def _rows(n_labels=6, n_points=6, leak=False, seed=3):
                             param_id=f"p{li}_{pi}",
                             design=d,
                             level=lv,
-                            window_strength_target=s,
+                            window_departure_target=s,
                             window_span_target=span,
-                            window_strength=s,
+                            window_departure=s,
                             window_span=span,
                         )
                     )
@@ -167,7 +175,7 @@ def test_leakage_check_passes_a_blind_design_and_fails_a_tuned_one():
     tuned = leakage.leakage_table(_rows(leak=True))
     assert leakage.passed(tuned) is False
     bad = tuned.set_index(["test", "variable"])
-    assert not bad.loc[("variable", "window_strength_target"), "passed"]
+    assert not bad.loc[("variable", "window_departure_target"), "passed"]
     assert not bad.loc[("classifier", "drawn"), "passed"]
     # accuracy far above chance and above the permutation null
     assert bad.loc[("classifier", "drawn"), "statistic"] > 2 * bad.loc[("classifier", "drawn"), "chance"]
@@ -175,12 +183,12 @@ def test_leakage_check_passes_a_blind_design_and_fails_a_tuned_one():
 
 def test_twins_get_the_same_window():
     """offcenter_clearance(g, b) is the clearance of half-width (g+b)/2, shifted: the rule
-    places their windows at the same forces to round-off (the crossing is refined on HB)."""
+    places their windows at the same forces to round-off (refined on HB itself)."""
     a = windows.strength(models.get_model("clearance", {"b": 0.3}))
     b = windows.strength(models.get_model("offcenter_clearance", {"g": 0.2, "b": 0.4}))
-    for s_t in (0.03, 0.3):
-        wa, wb = windows.window(a, s_t, 1.2, 1.0), windows.window(b, s_t, 1.2, 1.0)
-        assert wb.p_lo == pytest.approx(wa.p_lo, rel=1e-8) and wb.p_hi == pytest.approx(wa.p_hi, rel=1e-8)
+    for d_t in (0.03, 0.3):
+        wa, wb = windows.window(a, d_t, 1.2, 1.0), windows.window(b, d_t, 1.2, 1.0)
+        assert wb.p_lo == pytest.approx(wa.p_lo, rel=1e-10) and wb.p_hi == pytest.approx(wa.p_hi, rel=1e-10)
 
 
 def test_leakage_check_is_empty_without_window_variables():

@@ -10,18 +10,18 @@ design carries the label:
   Kruskal-Wallis test of "all labels have the same distribution" over the
   experiments of every label (``variable`` rows);
 * **label from the design alone**: a classifier that sees only the design
-  metadata of an experiment (design name, drawn strength and span, number
+  metadata of an experiment (design name, drawn departure and span, number
   of levels; a decision tree, which can use any threshold or interaction
   of them) predicts its model label under grouped cross-validation
   (groups: parameter sets); its accuracy is compared with a label
   permutation null (``classifier`` rows). A design that leaks does better
   than the null.
 
-The *drawn* variables (``window_strength_target``, ``window_span_target``)
+The *drawn* variables (``window_departure_target``, ``window_span_target``)
 must pass both tests: that is the design's promise. The variables *as
-placed* (``window_strength``, ``window_span``) are reported too: physics may
+placed* (``window_departure``, ``window_span``) are reported too: physics may
 change them for some labels by one generic rule (a fold clips a softening
-spring's window; a linear or bilinear plot has strength 0), and the table
+spring's window; a linear or bilinear plot has departure 0), and the table
 says how much.
 
 ``results/leakage.csv`` columns: ``test`` (``variable`` or ``classifier``),
@@ -41,8 +41,8 @@ import numpy as np
 import pandas as pd
 
 #: window variables of the linearity rows, drawn and as placed
-DRAWN = ("window_strength_target", "window_span_target")
-PLACED = ("window_strength", "window_span")
+DRAWN = ("window_departure_target", "window_span_target")
+PLACED = ("window_departure", "window_span")
 
 #: significance level of the leakage tests
 ALPHA = 0.01
@@ -74,7 +74,7 @@ def experiments(linearity_df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame(columns=sorted(need))
     df = linearity_df[list(need) + (["level"] if "level" in linearity_df else [])]
     exp = df.drop_duplicates(["model", "param_id", "design"]).drop(columns="level", errors="ignore")
-    exp = exp[np.isfinite(exp["window_strength_target"].astype(float))]
+    exp = exp[np.isfinite(exp["window_departure_target"].astype(float))]
     n_levels = linearity_df.groupby(["model", "param_id", "design"], observed=True)["level"].nunique()
     exp = exp.join(n_levels.rename("n_levels"), on=["model", "param_id", "design"])
     return exp.sort_values(["model", "param_id", "design"], kind="mergesort").reset_index(drop=True)

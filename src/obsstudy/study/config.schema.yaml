@@ -9,7 +9,7 @@ description: >
   force-design names). Keys of sweep and scaling without a default here keep
   those of obsstudy.physics.sweep.SweepSettings and
   obsstudy.physics.models.HysteresisScaling. Units: SI; force designs are
-  strength ranges (rule blind) or multiples of the reference force p_ref
+  departure ranges (rule blind) or multiples of the reference force p_ref
   (rule reference; see docs/workflow.md).
 type: object
 additionalProperties: false
@@ -55,7 +55,7 @@ $defs:
     propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
     additionalProperties: {$ref: "#/$defs/grid_entry"}
   force_range:
-    description: "[lo, hi], 0 < lo < hi: strengths (rule blind) or multiples of p_ref (rule reference)"
+    description: "[lo, hi], 0 < lo < hi: departures (rule blind) or multiples of p_ref (rule reference)"
     type: array
     minItems: 2
     maxItems: 2
@@ -130,7 +130,7 @@ properties:
   forces:
     description: >
       excitation design: levels per design; with rule blind, designs are ranges
-      of the HB strength of a window's most nonlinear end (obsstudy.study.windows),
+      of the departure of a window's HB linearity plots from linear (obsstudy.study.windows),
       with rule reference, multiples of p_ref
     type: object
     additionalProperties: false
@@ -146,13 +146,13 @@ properties:
       rule:
         description: >
           blind: every model's windows from one rule and one distribution
-          (designs = strength ranges, span and seed below); reference: designs
+          (designs = departure ranges, span, draws and seed below); reference: designs
           are multiples of p_ref, optionally per model (forces.models)
         enum: [blind, reference]
         default: blind
       designs:
         $ref: "#/$defs/design_set"
-        default: {onset: [0.02, 0.15], strong: [0.15, 0.6]}
+        default: {onset: [0.02, 0.08], strong: [0.08, 0.4]}
       span:
         description: "rule blind: [lo, hi] decades of force of a window (drawn uniformly)"
         type: array

@@ -30,9 +30,10 @@ parameter hash (:func:`obsstudy.models.param_id`) depend only on the
 configuration.
 
 Forces. ``forces.rule: blind`` (the default): every model gets its windows
-from one rule and one distribution (:mod:`obsstudy.study.windows`): per grid
-point and design ``NAME: [s_lo, s_hi]`` a window of ``forces.span`` decades
-whose most nonlinear end has an HB strength drawn from [s_lo, s_hi], with
+from one rule and the same draws (:mod:`obsstudy.study.windows`): per grid
+point and design ``NAME: [d_lo, d_hi]`` a window of ``forces.span`` decades
+across which the HB linearity plots depart from linear by a drawn amount in
+[d_lo, d_hi] (grid point i takes draw i mod ``forces.draws``), with
 ``forces.levels`` force amplitudes across it (log or linear spacing); no
 per-model choice. ``forces.rule: reference``: each force design
 ``NAME: [lo, hi]`` gives the levels from ``lo * p_ref`` to ``hi * p_ref``,
@@ -247,7 +248,7 @@ def grid_points(config: Mapping, model_id: str) -> list[GridPoint]:
 
 
 def designs(config: Mapping, model_id: str) -> dict[str, tuple[float, float]]:
-    """Design name -> (lo, hi) for ``model_id``: strengths (rule blind) or multiples of p_ref."""
+    """Design name -> (lo, hi) for ``model_id``: departures (rule blind) or multiples of p_ref."""
     out = {k: (float(v[0]), float(v[1])) for k, v in (setting(config, "forces", "designs") or {}).items()}
     if setting(config, "forces", "rule") == "blind":
         return out
@@ -293,7 +294,7 @@ def reference_force(
 
 
 #: per-point window figures of a blind design (grid table and rows ``window_*``)
-WINDOW_KEYS = ("draw", "strength_target", "span_target", "strength", "span")
+WINDOW_KEYS = ("draw", "departure_target", "span_target", "departure", "span")
 
 
 @dataclass
@@ -323,14 +324,14 @@ def blind_windows(config: Mapping, model_id: str, points: Sequence[GridPoint], p
     sc = scaling(config)
     curves = [windows.strength(mdl.get_model(model_id, p.params, sc), with_bias=bias) for p in points]
     out = {}
-    for name, rng_s in designs(config, model_id).items():
+    for name, rng_d in designs(config, model_id).items():
         rows = {k: [] for k in ("p_amp", *WINDOW_KEYS)}
         for p, st, pr in zip(points, curves, p_ref):
             k_draw = p.index % n_draws  # paired: the same draws for every model
-            s_t, span = windows.draw(windows.rng(seed, name, k_draw), rng_s, span_range)
-            w = windows.window(st, s_t, span, float(pr))
+            d_t, span = windows.draw(windows.rng(seed, name, k_draw), rng_d, span_range)
+            w = windows.window(st, d_t, span, float(pr))
             rows["p_amp"].append(force_factors(config, w.p_lo, w.p_hi).tolist())
-            for k, v in zip(WINDOW_KEYS, (k_draw, s_t, span, w.s_max, w.span)):
+            for k, v in zip(WINDOW_KEYS, (k_draw, d_t, span, w.departure, w.span)):
                 rows[k].append(float(v))
         out[name] = rows
     return out
@@ -625,7 +626,7 @@ def validate_study(config: Mapping) -> None:
         raise ConfigError("config key forces.designs: at least one force design NAME: [lo, hi] is needed")
 
     blind = setting(config, "forces", "rule") == "blind"
-    what = "HB strengths (forces.rule blind)" if blind else "multiples of p_ref"
+    what = "HB departures (forces.rule blind)" if blind else "multiples of p_ref"
 
     def _range(key, v, what=what):
         if (

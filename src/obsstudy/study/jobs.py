@@ -56,16 +56,16 @@ GRID_COLUMNS: dict[str, tuple[str, str, str]] = {
     "p_ref": ("float64", "N", "reference force: HB phase-resonance force at the model's u_ref"),
     "force_factor": ("float64", "-", "p_amp / p_ref"),
     "window_draw": ("float64", "-", "blind design: index of the window draw (grid point mod forces.draws)"),
-    "window_strength_target": (
+    "window_departure_target": (
         "float64",
         "-",
-        "blind design: drawn HB strength of the window's most nonlinear end (NaN: rule reference)",
+        "blind design: drawn departure of the window's HB plots from linear (NaN: rule reference)",
     ),
     "window_span_target": ("float64", "-", "blind design: drawn window span, decades of force"),
-    "window_strength": (
+    "window_departure": (
         "float64",
         "-",
-        "blind design: HB strength of the window as placed (largest over its forces)",
+        "blind design: departure of the window's HB plots as placed",
     ),
     "window_span": ("float64", "-", "blind design: window span as placed (after a fold clip), decades"),
 }

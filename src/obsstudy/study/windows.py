@@ -5,46 +5,57 @@ either. With ``forces.rule: blind`` (the default) no force window is chosen
 per label: every window of every model id (combinations included) is placed
 by one rule, from draws of one distribution, and its position is recorded.
 
-Strength of a linearity plot. Along the model's HB phase-resonance curve
-(:func:`obsstudy.physics.hb.backbone`: amplitude A [m], resonance frequency
-f_res [Hz] and force p [N]), the *strength* at force p is the sum of the
-log-log slopes of the two linearity plots::
+Strength and departure of a linearity plot. Along the model's HB
+phase-resonance curve (:func:`obsstudy.physics.hb.backbone`: amplitude A
+[m], resonance frequency f_res [Hz] and force p [N]) the *strength* at force
+p is the sum of the log-log slopes of the two linearity plots::
 
     s(p) = |d ln f_res / d ln p| + |d ln (A / p) / d ln p|        [-]
 
 A linear system has s = 0 at every force (its resonance frequency and its
-receptance A/p do not move); a cubic spring far above its onset tends to
-1/3 + 2/3 = 1; near a fold (a softening spring's largest resonance force) or
-a stick limit (Coulomb friction, at its smallest moving force p = 4 Fc/pi)
-s grows without bound. The strength is what an engineer reads from the
-curvature of the plots, and it is defined for every model without a
-per-element formula. The *onset* of a nonlinearity is where s first
-reaches the smallest strength a design asks for. Only the branch a
-force-controlled test can ride counts: from the smallest force with a
-phase resonance up to the first maximum of p(A) (a fold).
+receptance A/p do not move); a cubic spring tends to 1 far above its onset;
+near a fold (a softening spring's largest resonance force) or a stick limit
+(Coulomb friction, at its smallest moving force p = 4 Fc/pi) s grows without
+bound. What a tester sees across a window [p_lo, p_hi] is how much the two
+plots move over it, the window's *departure* from a linear plot::
 
-Rule (:func:`window`). A window is ``span`` decades of force, and its most
-nonlinear end has strength ``s_target``:
+    D = |ln f_res(p_hi) - ln f_res(p_lo)| + |ln (A/p)(p_hi) - ln (A/p)(p_lo)|
 
-* if the plot starts linear (s < s_target at the smallest force), the
-  window *ends* at the first force p* where s reaches s_target:
-  [p* 10^-span, p*] (the stops, cubic and arctan springs, the slipping
-  Jenkins element: the window starts in the linear regime, as a test does);
-* if it starts stronger (s >= s_target at the smallest force: a stick limit,
-  a clearance's first contact), the window *starts* at the first force p*
-  where s falls below s_target: [p*, p* 10^span] (if it never does before
-  its weakest point, e.g. friction on a hardening spring, p* is that point);
-* a window is clipped at the fold (the largest resonance force of the
-  branch, x (1 - ``FOLD_MARGIN``)): physics, not a choice per label;
-* if s never reaches s_target, the window ends at the model's strongest
-  point (e.g. piecewise linear stops, whose strength peaks just above
-  contact), and if s is zero everywhere (linear; bilinear, whose plots are
-  exactly linear) at the reference force p_ref (the HB force at the model's
-  characteristic amplitude u_ref): the window's place does not matter then.
+(0 for a linear system, whatever the window; 0.05: f_res and the receptance
+change by 5 % together). Both are defined for every model by the same
+formula, without a per-element onset. Only the branch a force-controlled
+test can ride counts: from the smallest force with a phase resonance up to
+the first maximum of p(A) (a fold).
 
-Draws (:func:`draw`). Per design and draw index: ``s_target`` log-uniform
-in the design's strength range (``forces.designs``, e.g. ``onset: [0.02,
-0.15]``) and ``span`` uniform in ``forces.span`` decades, from a generator
+Rule (:func:`window`). A window is ``span`` decades of force with departure
+``d_target``, the one nearest the model's linear regime:
+
+* if the plot starts linear (s < ``STARTS_LINEAR`` at the branch's first
+  force: the stops, cubic and arctan springs, the Jenkins and Valanis
+  elements, quadratic damping), the window's top slides up from there and
+  stops at the first force where the departure reaches d_target (the window
+  starts in the linear regime, as a test does);
+* if it starts strong (a friction element's stick limit, a clearance's
+  first contact), the window's bottom slides down from the most linear
+  window inside the branch and stops where the departure reaches d_target;
+  a model whose most linear window departs by more (friction on a stiffness
+  nonlinearity: both ends are nonlinear) gets that most linear window;
+* a model whose departure never reaches d_target gets its strongest
+  window; a plot with D = 0 everywhere (linear; bilinear, which is
+  positively homogeneous) the window ending at p_ref (the HB force at
+  u_ref): its place does not matter;
+* a window is clipped at the fold (x (1 - ``FOLD_MARGIN``) of the branch's
+  largest resonance force) and keeps at least a tenth of a decade:
+  physics, the same rule for every model.
+
+The end of a window is refined on the HB curve itself (Brent on the exact
+departure, amplitudes solved from HB at both ends), so that two models
+with the same normalised curve get the same window to round-off whatever
+their HB sampling (tested: a shifted clearance, 1e-13).
+
+Draws (:func:`draw`). Per design and draw index: ``d_target`` log-uniform
+in the design's departure range (``forces.designs``, e.g. ``onset: [0.02,
+0.08]``) and ``span`` uniform in ``forces.span`` decades, from a generator
 seeded by (``forces.seed``, CRC32 of the design name, draw index) and by
 nothing of the model: grid point i of every model uses draw i mod
 ``forces.draws``. The design is *paired*: every label sees exactly the same
@@ -69,8 +80,11 @@ import numpy as np
 from ..physics import hb
 from ..physics.models import Model
 
-#: strength [-] below which a plot counts as exactly linear (round-off of the HB curve)
+#: departure [-] below which a plot counts as exactly linear (round-off of the HB curve)
 STRENGTH_LINEAR = 1e-9
+
+#: strength [-] at the branch's first force below which the plot starts linear
+STARTS_LINEAR = 1e-3
 
 #: grid step in ln p [-] of the strength (40 points per decade of force)
 STEP = math.log(10.0) / 40
@@ -79,20 +93,18 @@ STEP = math.log(10.0) / 40
 FOLD_MARGIN = 0.02
 
 
-#: half-step in ln A [-] of the central differences of the exact strength
-_H = 1e-5
-
-
 @dataclass(frozen=True)
 class Strength:
-    """The reachable HB branch of a model: force p [N] ascending, strength s [-] (same shape)
-    on a uniform grid in ln p, with the amplitude A [m] there; ``model``/``with_bias`` let
-    :func:`window` refine a crossing on the HB curve itself."""
+    """The reachable HB branch of a model on a uniform grid in ln p: force p [N] ascending,
+    strength s [-], amplitude A [m], lf = ln f_res and lr = ln(A/p) (same shape);
+    ``model``/``with_bias`` let :func:`window` refine a window on the HB curve itself."""
 
     p: np.ndarray
     s: np.ndarray
     folds: bool = False
     A: np.ndarray | None = None
+    lf: np.ndarray | None = None
+    lr: np.ndarray | None = None
     model: Model | None = None
     with_bias: bool = True
 
@@ -100,14 +112,6 @@ class Strength:
     def p_fold(self) -> float:
         """Largest resonance force of the branch [N] (inf if the branch ends without a fold)."""
         return float(self.p[-1]) if self.folds else math.inf
-
-    def exact(self, ln_a: float) -> tuple[float, float]:
-        """(s, p) at amplitude exp(ln_a) [m] from HB directly (central differences in ln A)."""
-        a = np.exp(np.array([ln_a - _H, ln_a, ln_a + _H]))
-        r = hb.phase_resonance(self.model, a, with_bias=self.with_bias)
-        lf, lp = np.log(r["f_res"]), np.log(r["p_amp"])
-        dlf, dlp = (lf[2] - lf[0]) / (2 * _H), (lp[2] - lp[0]) / (2 * _H)
-        return float(abs(dlf / dlp) + abs((1.0 - dlp) / dlp)), float(r["p_amp"][1])
 
 
 def strength(model: Model, with_bias: bool = True) -> Strength:
@@ -141,16 +145,17 @@ def strength(model: Model, with_bias: bool = True) -> Strength:
     lf, lr = np.interp(xs, x, np.log(f)), np.interp(xs, x, np.log(A / p))
     s = np.abs(np.gradient(lf, xs)) + np.abs(np.gradient(lr, xs))
     a_grid = np.exp(np.interp(xs, x, np.log(A)))
-    return Strength(np.exp(xs), s, folds, a_grid, model, with_bias)
+    a_grid[0], a_grid[-1] = A[0], A[-1]  # the branch's own end points
+    return Strength(np.exp(xs), s, folds, a_grid, lf, lr, model, with_bias)
 
 
 @dataclass(frozen=True)
 class Window:
-    """One force window: p_lo, p_hi [N]; s_max [-]: HB strength at its most nonlinear end."""
+    """One force window: p_lo, p_hi [N]; departure [-]: how much its plots change across it."""
 
     p_lo: float
     p_hi: float
-    s_max: float
+    departure: float
 
     @property
     def span(self) -> float:
@@ -158,71 +163,101 @@ class Window:
         return math.log10(self.p_hi / self.p_lo)
 
 
-def _crossing(st: Strength, i: int, level: float) -> float:
-    """Force [N] between grid points i-1 and i where s crosses ``level``.
+def _plot_at(st: Strength, ln_p: float) -> tuple[float, float]:
+    """(ln f_res, ln(A/p)) of the HB branch at force exp(ln_p) [N], from HB itself.
 
-    Refined on the HB curve itself (Brent in ln A, the exact strength of
-    :meth:`Strength.exact`), so that two models with the same normalised
-    curve get the same window to round-off, whatever their HB sampling;
-    interpolated in ln p where the exact strength does not bracket the level.
+    Below the branch's first force: its first point (a linear start, or a
+    stick limit / first contact below which the plot does not move); above
+    its last: its last point.
     """
-    p, s = st.p, st.s
-    s0, s1 = s[i - 1], s[i]
-    t = 0.0 if s1 == s0 else min(max((level - s0) / (s1 - s0), 0.0), 1.0)
-    guess = float(math.exp((1 - t) * math.log(p[i - 1]) + t * math.log(p[i])))
-    if st.model is None or st.A is None:
-        return guess
+    p = math.exp(ln_p)
+    if p <= st.p[0] or p >= st.p[-1]:
+        a = float(st.A[0] if p <= st.p[0] else st.A[-1])
+    else:
+        roots = [r for r in hb.amplitudes_at_force(st.model, p, st.with_bias) if st.A[0] <= r <= st.A[-1]]
+        if not roots:
+            return float(np.interp(ln_p, np.log(st.p), st.lf)), float(np.interp(ln_p, np.log(st.p), st.lr))
+        a = roots[0]
+    r = hb.phase_resonance(st.model, np.array([a]), with_bias=st.with_bias)
+    return float(np.log(r["f_res"][0])), float(np.log(a / r["p_amp"][0]))
+
+
+def _departure_exact(st: Strength, ln_lo: float, ln_hi: float) -> float:
+    f0, r0 = _plot_at(st, ln_lo)
+    f1, r1 = _plot_at(st, ln_hi)
+    return abs(f1 - f0) + abs(r1 - r0)
+
+
+def departure(st: Strength, p_lo, p_hi) -> np.ndarray:
+    """Departure [-] of the plots across windows [p_lo, p_hi] [N] (arrays), on the strength grid:
+    D = |ln f_res(p_hi) - ln f_res(p_lo)| + |ln (A/p)(p_hi) - ln (A/p)(p_lo)|."""
+    x = np.log(st.p)
+    lo, hi = np.log(np.asarray(p_lo, float)), np.log(np.asarray(p_hi, float))
+    return np.abs(np.interp(hi, x, st.lf) - np.interp(lo, x, st.lf)) + np.abs(
+        np.interp(hi, x, st.lr) - np.interp(lo, x, st.lr)
+    )
+
+
+def _refine(st: Strength, x0: float, x1: float, target: float, width: float, top: bool) -> float:
+    """ln p in [x0, x1] of the window end (``top``: its upper end) whose exact departure over
+    ``width`` (ln p) equals ``target`` (Brent); the bracket's midpoint if it does not bracket."""
     from scipy.optimize import brentq
 
-    lo, hi = max(i - 2, 0), min(i + 1, p.size - 1)
-    a, b = math.log(st.A[lo]), math.log(st.A[hi])
-
     def g(x):
-        return st.exact(x)[0] - level
+        lo, hi = (x - width, x) if top else (x, x + width)
+        return _departure_exact(st, lo, hi) - target
 
     try:
-        ga, gb = g(a), g(b)
-        if not (np.isfinite(ga) and np.isfinite(gb)) or ga * gb > 0:
-            return guess
-        x = brentq(g, a, b, xtol=1e-13, rtol=1e-13)
+        g0, g1 = g(x0), g(x1)
+        if np.isfinite(g0) and np.isfinite(g1) and g0 * g1 <= 0:
+            return float(brentq(g, x0, x1, xtol=1e-12, rtol=1e-13))
     except (ValueError, FloatingPointError):
-        return guess
-    return st.exact(x)[1]
+        pass
+    return 0.5 * (x0 + x1)
 
 
-def _s_at(st: Strength, lo: float, hi: float) -> float:
-    inside = (st.p >= lo) & (st.p <= hi)
-    ends = np.interp(np.log([lo, hi]), np.log(st.p), st.s)
-    return float(max(np.max(st.s[inside], initial=0.0), ends.max()))
-
-
-def window(st: Strength, s_target: float, span: float, p_ref: float) -> Window:
-    """The window of ``span`` decades whose most nonlinear end has strength ``s_target``."""
+def window(st: Strength, d_target: float, span: float, p_ref: float) -> Window:
+    """The window of ``span`` decades nearest the linear regime across which the plots
+    depart by ``d_target`` (see module doc)."""
+    width = span * math.log(10.0)
     if st.p.size == 0:
-        hi = p_ref
-        lo = hi * 10.0**-span
-    elif not np.max(st.s) >= s_target:  # never that strong: end at its strongest point
-        hi = float(st.p[int(np.argmax(st.s))]) if np.max(st.s) > STRENGTH_LINEAR else p_ref
-        lo = hi * 10.0**-span
-    elif st.s[0] < s_target:
-        i = int(np.argmax(st.s >= s_target))
-        hi = _crossing(st, i, s_target)
-        lo = hi * 10.0**-span
+        x_hi = math.log(p_ref)
+        x_lo = x_hi - width
     else:
-        # falling strength: first force below s_target before the weakest point
-        weakest = int(np.argmin(st.s))
-        below = st.s[: weakest + 1] < s_target
-        if below.any():
-            lo = _crossing(st, int(np.argmax(below)), s_target)
-        else:
-            lo = float(st.p[weakest])
-        hi = lo * 10.0**span
-    if math.isfinite(st.p_fold):
-        cap = st.p_fold * (1.0 - FOLD_MARGIN)
-        hi = min(hi, cap)
-        lo = min(lo, hi * 10.0**-0.1)  # never less than a tenth of a decade
-    s_max = _s_at(st, lo, hi) if st.p.size else 0.0
-    return Window(float(lo), float(hi), s_max)
+        x = np.log(st.p)
+        if st.s[0] < STARTS_LINEAR:  # rising: slide the window's top up from the start
+            d = departure(st, np.exp(x - width), st.p)
+            hit = np.flatnonzero(d >= d_target)
+            if hit.size:
+                i = int(hit[0])
+                x_hi = _refine(st, x[max(i - 1, 0)], x[i], d_target, width, top=True) if i else x[0]
+            elif d.max() > STRENGTH_LINEAR:  # never that strong: its strongest window
+                x_hi = float(x[int(np.argmax(d))])
+            else:  # exactly linear plots: the place does not matter
+                x_hi = math.log(p_ref)
+            x_lo = x_hi - width
+        else:  # starts strong: windows inside the branch, down from the most linear one
+            n_fit = int(np.searchsorted(x, x[-1] - width, side="right"))
+            if n_fit == 0:  # the branch is shorter than the window
+                x_lo = float(x[0])
+            else:
+                d = departure(st, st.p[:n_fit], np.exp(x[:n_fit] + width))
+                k = int(np.argmin(d))
+                hit = np.flatnonzero(d[: k + 1] >= d_target)
+                if d[k] >= d_target or not hit.size:  # never that linear (or never that strong)
+                    x_lo = float(x[k] if d[k] >= d_target else x[0])
+                else:
+                    i = int(hit[-1])
+                    x_lo = _refine(st, x[i], x[i + 1], d_target, width, top=False)
+            x_hi = x_lo + width
+        if math.isfinite(st.p_fold):
+            cap = math.log(st.p_fold * (1.0 - FOLD_MARGIN))
+            if x_hi > cap:
+                x_hi = cap
+                x_lo = min(x_lo, x_hi - 0.1 * math.log(10.0))  # at least a tenth of a decade
+    p_lo, p_hi = math.exp(x_lo), math.exp(x_hi)
+    dep = float(departure(st, p_lo, p_hi)) if st.p.size else 0.0
+    return Window(p_lo, p_hi, dep)
 
 
 def rng(seed: int, design: str, draw_index: int) -> np.random.Generator:
@@ -231,9 +266,9 @@ def rng(seed: int, design: str, draw_index: int) -> np.random.Generator:
 
 
 def draw(
-    gen: np.random.Generator, strength_range: tuple[float, float], span_range: tuple[float, float]
+    gen: np.random.Generator, departure_range: tuple[float, float], span_range: tuple[float, float]
 ) -> tuple[float, float]:
-    """(s_target log-uniform in strength_range [-], span uniform in span_range [decades])."""
-    a, b = np.log(strength_range)
+    """(d_target log-uniform in departure_range [-], span uniform in span_range [decades])."""
+    a, b = np.log(departure_range)
     s = float(np.exp(gen.uniform(a, b)))
     return s, float(gen.uniform(*span_range))
