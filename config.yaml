@@ -110,7 +110,7 @@ verdict:
   recall_lower: 0.5
   detectability: 0.9
   confidence: 0.95
-  noise: null                   # null: the lowest noise level
+  noise: 0.01                   # the headline: a realistic 1 % measurement noise (null: the lowest level)
   n_levels: null                # null: the largest number of levels
   design: all                   # pool the force designs (per-design verdicts in the table)
 

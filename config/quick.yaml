@@ -38,7 +38,7 @@ methods: [hb, time]
 chunk_size: {hb: 64, time: 3}
 
 features:
-  noise: [0.0, 0.02]
+  noise: [0.0, 0.01]
   n_levels: [4, 7]
   replicates: 1
 

@@ -12,8 +12,9 @@ committed source (or PATH, if given); any other NAME needs ``from PATH``. The te
 between the markers is replaced; the markers stay.
 
 Blocks now: ``observability`` (README "Results of the default study"): the paper's
-Table 2 beside the measured verdicts, from the committed snapshot
-``docs/results/observability.md`` of a default-study ``results/observability.md``.
+Table 2 beside the measured verdicts, and ``leakage``: the leakage check of the
+force design, both from the committed snapshot ``docs/results/observability.md``
+of a default-study ``results/observability.md``.
 
 Usage (from the repository root, in the project's virtual environment)::
 
@@ -136,6 +137,8 @@ def render_observability(md: str) -> str:
                 notes.append(f"seeds {r['seeds possible']}")
             if r.get("class (merged recall, verdict)"):
                 notes.append(f"class: {r['class (merged recall, verdict)'].replace(' %', '%')}")
+            if r.get("by design"):
+                notes.append(f"by window: {r['by design']}")
             cells.append(f"{verdict} ({'; '.join(notes)})")
         lines.append(f"| `{model}` | {paper} | " + " | ".join(cells) + " |")
     parts = []
@@ -152,6 +155,17 @@ def render_observability(md: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def render_leakage(md: str) -> str:
+    """The leakage-check section of an observability.md (``report_md``), without its heading."""
+    lines = md.splitlines()
+    try:
+        i = lines.index("## Leakage check of the force design")
+    except ValueError:
+        raise BlockError("observability table: no '## Leakage check of the force design' section") from None
+    j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
+    return "\n".join(lines[i + 1 : j]).strip("\n") + "\n"
+
+
 def include(md: str) -> str:
     """A committed markdown file, verbatim (ending with a newline)."""
     return md if md.endswith("\n") else md + "\n"
@@ -160,6 +174,7 @@ def include(md: str) -> str:
 #: block name -> (renderer of the source text, default source path)
 RENDERERS: dict[str, tuple[Callable[[str], str], str]] = {
     "observability": (render_observability, OBSERVABILITY_SNAPSHOT),
+    "leakage": (render_leakage, OBSERVABILITY_SNAPSHOT),
 }
 
 

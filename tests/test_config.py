@@ -312,6 +312,11 @@ BAD = [
         ["forces.models", "clearance", "not allowed with forces.rule blind", "forces.rule: reference"],
     ),
     (
+        "reference noise not simulated",
+        {"verdict": {"noise": 0.02}},
+        ["verdict.noise", "0.02", "features.noise", "allowed: one of those"],
+    ),
+    (
         "reversed span",
         _set("forces.span", [1.5, 1.0]),
         ["forces.span", "0 < lo <= hi"],
@@ -324,7 +329,7 @@ BAD = [
     (
         "force range reversed",
         _set("forces.designs.strong", [0.6, 0.15]),
-        ["forces.designs.strong", "0 < lo < hi", "HB strengths"],
+        ["forces.designs.strong", "0 < lo < hi", "HB departures"],
     ),
     (
         "unknown design in override",
@@ -504,10 +509,10 @@ def test_grid_points_are_the_cartesian_product_in_order():
     d = models.defaults("cubic_hardening")
     knl = (0.5, 1.0, 2.0)
     assert [(p.coords["c"], p.coords["knl"]) for p in pts] == [
-        (cc, kk) for cc in (0.5, 1.0, 2.0) for kk in knl
+        (cc, kk) for cc in (1.0, 2.0, 4.0) for kk in knl
     ]  # first parameter slowest
-    assert pts[8].params == {"c": 2.0 * d["c"], "knl": 2.0 * d["knl"]}
-    assert pts[4].param_id == models.get_model("cubic_hardening").param_id  # defaults
+    assert pts[8].params == {"c": 4.0 * d["c"], "knl": 2.0 * d["knl"]}
+    assert pts[1].param_id == models.get_model("cubic_hardening").param_id  # defaults
     assert len({p.param_id for p in pts}) == 9
 
 
@@ -524,18 +529,16 @@ def test_grid_ids_are_stable_across_calls_and_configs():
 
 def test_combination_inherits_the_grids_of_its_parts():
     c = check(load())
-    # default study: the damping part's strength grid, c from grid.combination_default
+    # default study: the damping part's strength grid and c from grid.default
     spec = grid.grid_spec(c, "cubic_hardening+elasto_slip")
-    assert spec == {"c": ("scale", (1.0,)), "Nf": ("scale", (0.1, 0.3, 1.0))}
+    assert spec == {"c": ("scale", (1.0, 2.0, 4.0)), "Nf": ("scale", (0.1, 0.3, 1.0))}
     c2 = check(load({"grid": {"combinations": "both"}}))
     assert grid.grid_spec(c2, "cubic_hardening+elasto_slip") == dict(spec, knl=("scale", (0.5, 1.0, 2.0)))
     c6 = check(load({"grid": {"combinations": "stiffness"}}))
-    assert grid.grid_spec(c6, "cubic_hardening+elasto_slip") == {
-        "c": ("scale", (1.0,)),
-        "knl": ("scale", (0.5, 1.0, 2.0)),
-    }
+    want = {"c": spec["c"], "knl": ("scale", (0.5, 1.0, 2.0))}
+    assert grid.grid_spec(c6, "cubic_hardening+elasto_slip") == want
     # grid.combination_default applies to combinations only, over grid.default
-    assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (0.5, 1.0, 2.0))
+    assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (1.0, 2.0, 4.0))
     c5 = check(load({"grid": {"combination_default": {"c": [3.0]}}}))
     assert grid.grid_spec(c5, "clearance+valanis")["c"] == ("scale", (3.0,))
     # an own entry takes precedence over the parts'

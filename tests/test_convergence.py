@@ -206,7 +206,8 @@ def test_refined_settings_scale_step_and_duration_exactly(max_cycles):
 STUDY = {
     "models": ["cubic_hardening"],
     "grid": {"models": {"cubic_hardening": {"knl": [0.5, 1.0, 2.0]}}},
-    "forces": {"levels": 4, "designs": {"low": [0.1, 0.6]}},
+    # the same forces at every point: knl x 2 is the strongest
+    "forces": {"rule": "reference", "levels": 4, "designs": {"low": [0.1, 0.6]}},
     "sweep": {"lag": 0.5, "lag_rel": 0.005, "points_per_cycle": 12, "max_cycles": 5000},
     "chunk_size": {"hb": 8, "time": 8},
 }

@@ -202,7 +202,12 @@ def test_grid_files(run):
         assert set(g["designs"]) == set(grid.designs(cfg, mid))
         p_ref = np.array([p["p_ref"] for p in g["points"]])
         for des in g["designs"].values():
-            np.testing.assert_array_equal(np.array(des["p_amp"]), p_ref[:, None] * np.array(des["factors"]))
+            pa = np.array(des["p_amp"])
+            assert pa.shape == (len(g["points"]), cfg["forces"]["levels"]) and (np.diff(pa, axis=1) > 0).all()
+            np.testing.assert_allclose(pa, p_ref[:, None] * np.array(des["factors"]), rtol=1e-14)
+            # blind design: the paired draws and the windows as placed, per grid point
+            assert des["draw"] == [i % cfg["forces"]["draws"] for i in range(len(g["points"]))]
+            np.testing.assert_allclose(np.log10(pa[:, -1] / pa[:, 0]), des["span"], rtol=1e-12)
         # the sweep settings as the simulation jobs use them (the job sets threads)
         assert grid.batch(g, "time", 0).sweep_settings(1) == grid.sweep_settings(cfg, 1)
 

@@ -682,6 +682,14 @@ def validate_study(config: Mapping) -> None:
     except SweepError as e:
         raise ConfigError(f"config key sweep: {e}") from None
 
+    ref_noise = setting(config, "verdict", "noise")
+    noises = [float(x) for x in setting(config, "features", "noise") or []]
+    if isinstance(ref_noise, (int, float)) and not isinstance(ref_noise, bool):
+        if not any(math.isclose(float(ref_noise), x, rel_tol=1e-12, abs_tol=1e-15) for x in noises):
+            raise ConfigError(
+                f"config key verdict.noise: {ref_noise!r} is not one of features.noise "
+                f"{noises}; allowed: one of those, null (the lowest) or 'all'"
+            )
     levels = int(setting(config, "forces", "levels"))
     for n in setting(config, "features", "n_levels") or []:
         if n > levels:
