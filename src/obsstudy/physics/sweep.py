@@ -43,7 +43,9 @@ reach the stops and ride the resonant branch.
 
 Time step: ``points_per_cycle`` steps per period of the highest frequency
 of the band or of the stiffest tangent stiffness the motion can reach
-(engaged stops, stuck friction elements), whichever is higher.
+(engaged stops, stuck friction elements), whichever is higher, and at least
+as many per 2 pi / (damping rate) (viscous and quadratic damping's tangent
+per mass at the largest velocity: quadratic damping at large amplitudes).
 
 Start: the steady state of the equivalent linear system (HB keq, ceq at
 small amplitude) at the start frequency, so that the start-up transient is
@@ -200,6 +202,22 @@ def _fastest_stiffness(model: Model, a_max: float) -> float:
     return float(max(k + k_lin.max(), 0.0))
 
 
+def _damping_rate(model: Model, v_max: float) -> float:
+    """Fastest decay rate [1/s] of the damping forces for |v| <= v_max [m/s]:
+    (c + 2 cnl v_max) / m, the tangent of viscous and quadratic damping per mass.
+
+    An explicit step must resolve it like a frequency (RK4 is unstable for
+    rate x dt > 2.8): quadratic damping at large amplitudes is stiff."""
+    rate = 0.0
+    for kind, p in zip(model.kinds, model.pars):
+        kind = int(kind)
+        if kind == el.VISCOUS:
+            rate += max(p[0], 0.0)
+        elif kind == el.QUADRATIC:
+            rate += 2.0 * max(p[0], 0.0) * v_max
+    return rate / model.m
+
+
 def _steady_state(model: Model, p_amp, f, keq, ceq):
     """u(0), v(0) of the linear steady state u = p|H| sin(W t - theta) at f [Hz]."""
     w = 2 * np.pi * f
@@ -320,6 +338,7 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         a_scale = max(out["A_top"][i] if np.isfinite(out["A_top"][i]) else 0.0, model.u_ref)
         kt = _fastest_stiffness(model, 1.5 * a_scale)
         f_fast = max(band_hi, math.sqrt(kt / model.m) / (2 * math.pi))
+        f_fast = max(f_fast, _damping_rate(model, 2 * math.pi * f_fast * 1.5 * a_scale) / (2 * math.pi))
         tau = 1.0 / max(sigma_visc, s.zeta_floor * 2 * math.pi * band_lo)
         out["f_lo"][i], out["f_hi"][i], out["sigma"][i] = band_lo, band_hi, sigma
         out["rate"][i] = (band_hi - band_lo) / duration

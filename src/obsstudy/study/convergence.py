@@ -214,9 +214,12 @@ def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Map
     """
     keys = ["param_id", "design", "level", "sweep"]
     r = refined[keys + ["u_amp", "f_res", "status", "dt", "duration"]]
-    m = base.merge(r, on=keys, how="left", suffixes=("", "_refined"), validate="one_to_one")
-    if m["u_amp_refined"].isna().all() and len(m):
+    m = base.merge(
+        r, on=keys, how="left", suffixes=("", "_refined"), validate="one_to_one", indicator="_match"
+    )
+    if (m["_match"] != "both").any():
         raise ValueError("refined rows do not match the study's rows (param_id, design, level, sweep)")
+    m = m.drop(columns="_match")  # a refined row may be NaN (diverged): not converged, recorded
     m["method"] = "time"
     m["refinement"] = refinement
     m["dt_ratio"] = m["dt_refined"] / m["dt"]

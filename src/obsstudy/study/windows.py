@@ -39,11 +39,13 @@ Rule (:func:`window`). A window is ``span`` decades of force with departure
   first contact), the window's bottom slides down from the most linear
   window inside the branch and stops where the departure reaches d_target;
   a model whose most linear window departs by more (friction on a stiffness
-  nonlinearity: both ends are nonlinear) gets that most linear window;
+  nonlinearity: both ends are nonlinear) gets that most linear window
+  (the lowest within ``NEAR_EXTREME`` of the least departure);
 * a model whose departure never reaches d_target gets its strongest
-  window; a plot with D = 0 everywhere (linear; bilinear, which is
-  positively homogeneous) the window ending at p_ref (the HB force at
-  u_ref): its place does not matter;
+  window (the lowest within ``NEAR_EXTREME`` of the largest departure);
+  a plot with D = 0 everywhere (linear; bilinear, which is positively
+  homogeneous) the window ending at p_ref (the HB force at u_ref): its
+  place does not matter;
 * a window is clipped at the fold (x (1 - ``FOLD_MARGIN``) of the branch's
   largest resonance force) and keeps at least a tenth of a decade:
   physics, the same rule for every model.
@@ -88,6 +90,10 @@ STARTS_LINEAR = 1e-3
 
 #: grid step in ln p [-] of the strength (40 points per decade of force)
 STEP = math.log(10.0) / 40
+
+#: windows within this fraction of the least (most) departure count as the most linear
+#: (strongest); the lowest of them is taken
+NEAR_EXTREME = 0.1
 
 #: a window ends this fraction below the fold's force (the branch's largest resonance force)
 FOLD_MARGIN = 0.02
@@ -231,8 +237,8 @@ def window(st: Strength, d_target: float, span: float, p_ref: float) -> Window:
             if hit.size:
                 i = int(hit[0])
                 x_hi = _refine(st, x[max(i - 1, 0)], x[i], d_target, width, top=True) if i else x[0]
-            elif d.max() > STRENGTH_LINEAR:  # never that strong: its strongest window
-                x_hi = float(x[int(np.argmax(d))])
+            elif d.max() > STRENGTH_LINEAR:  # never that strong: its (first) strongest window
+                x_hi = float(x[int(np.argmax(d >= (1 - NEAR_EXTREME) * d.max()))])
             else:  # exactly linear plots: the place does not matter
                 x_hi = math.log(p_ref)
             x_lo = x_hi - width
@@ -242,7 +248,10 @@ def window(st: Strength, d_target: float, span: float, p_ref: float) -> Window:
                 x_lo = float(x[0])
             else:
                 d = departure(st, st.p[:n_fit], np.exp(x[:n_fit] + width))
-                k = int(np.argmin(d))
+                # the most linear window; of nearly equal ones the lowest (a plot that never
+                # turns linear, e.g. a clearance with quadratic damping, would drift to the
+                # end of the HB range)
+                k = int(np.argmax(d <= (1 + NEAR_EXTREME) * d.min()))
                 hit = np.flatnonzero(d[: k + 1] >= d_target)
                 if d[k] >= d_target or not hit.size:  # never that linear (or never that strong)
                     x_lo = float(x[k] if d[k] >= d_target else x[0])
