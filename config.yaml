@@ -63,7 +63,7 @@ forces:
     onset: [0.02, 0.08]
     strong: [0.08, 0.4]
   span: [1.0, 1.5]
-  draws: 3          # grid point i of every model takes draw i mod 3: a paired design
+  draws: 9          # grid point i of every model takes draw i mod 9: a paired design, 9 windows per id
   seed: 1
 
 methods: [hb, time]

@@ -12,9 +12,10 @@ committed source (or PATH, if given); any other NAME needs ``from PATH``. The te
 between the markers is replaced; the markers stay.
 
 Blocks now: ``observability`` (README "Results of the default study"): the paper's
-Table 2 beside the measured verdicts, and ``leakage``: the leakage check of the
-force design, both from the committed snapshot ``docs/results/observability.md``
-of a default-study ``results/observability.md``.
+Table 2 beside the measured verdicts, ``leakage``: the leakage check of the
+force design, and ``disagreements`` (docs/analysis.md): every disagreement with
+the paper with the study's evidence, all from the committed snapshot
+``docs/results/observability.md`` of a default-study ``results/observability.md``.
 
 Usage (from the repository root, in the project's virtual environment)::
 
@@ -155,6 +156,36 @@ def render_observability(md: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def render_disagreements(md: str) -> str:
+    """Every row where the measured verdict differs from the paper's, with the study's evidence.
+
+    Per method: model, the paper's and the measured verdict, recall [95 % interval],
+    calibrated detection power, the model it is most confused with, the verdict per
+    force window, and the study's figure of its linearity plots.
+    """
+    tables = parse_observability(md)
+    lines = []
+    for method, t in tables.items():
+        rows = [r for r in t["rows"] if r.get("agree") == "**no**"]
+        name = METHOD_NAMES.get(method, method)
+        lines += [f"**{name}**: {len(rows)} disagreements.", ""]
+        if not rows:
+            continue
+        lines += [
+            "| model | paper | measured | recall [95 % CI] | detection power "
+            "| most confused with | by window |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            lines.append(
+                f"| `{r['model']}` ([plot](../results/figures/linearity/{r['model']}.png)) | {r['paper']} | "
+                f"{r['measured']} | {r['recall [95 % CI]']} | {r.get('detection power', '')} | "
+                f"{r.get('most confused with', '')} | {r.get('by design', '')} |"
+            )
+        lines.append("")
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
 def render_leakage(md: str) -> str:
     """The leakage-check section of an observability.md (``report_md``), without its heading."""
     lines = md.splitlines()
@@ -175,6 +206,7 @@ def include(md: str) -> str:
 RENDERERS: dict[str, tuple[Callable[[str], str], str]] = {
     "observability": (render_observability, OBSERVABILITY_SNAPSHOT),
     "leakage": (render_leakage, OBSERVABILITY_SNAPSHOT),
+    "disagreements": (render_disagreements, OBSERVABILITY_SNAPSHOT),
 }
 
 

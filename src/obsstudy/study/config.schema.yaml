@@ -167,7 +167,7 @@ properties:
         type: integer
         minimum: 1
         maximum: 1000
-        default: 3
+        default: 9
       seed:
         description: "rule blind: seed of the window draws"
         type: integer
