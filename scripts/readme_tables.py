@@ -178,7 +178,7 @@ def render_disagreements(md: str) -> str:
         ]
         for r in rows:
             lines.append(
-                f"| `{r['model']}` ([plot](../results/figures/linearity/{r['model']}.png)) | {r['paper']} | "
+                f"| `{r['model']}` (`results/figures/linearity/{r['model']}.png`) | {r['paper']} | "
                 f"{r['measured']} | {r['recall [95 % CI]']} | {r.get('detection power', '')} | "
                 f"{r.get('most confused with', '')} | {r.get('by design', '')} |"
             )

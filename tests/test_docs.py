@@ -219,14 +219,19 @@ def test_observability_block_reads_the_writer_format():
     assert lines[0] == "| model | paper (by eye) | measured, HB | measured, swept sine |"
     # paper rows only, in the table's order; bold where the measurement differs from the paper
     assert lines[2] == (
-        "| `cubic_hardening` | possible | possible (90% [74%, 97%]; seeds 5/5) "
-        "| possible (93% [84%, 97%]; seeds 5/5) |"
+        "| `cubic_hardening` | possible | possible (90% [74%, 97%]; seeds 5/5; "
+        "by window: high: 1/1 possible) "
+        "| possible (93% [84%, 97%]; seeds 5/5; by window: high: 1/1 possible) |"
     )
     assert lines[3] == (
-        "| `clearance` | possible | **not possible** (63% [46%, 78%]; seeds 1/5) "
-        "| **not possible** (60% [47%, 71%]; seeds 1/5) |"
+        "| `clearance` | possible | **not possible** (63% [46%, 78%]; seeds 1/5; "
+        "by window: high: 1/1 possible) "
+        "| **not possible** (60% [47%, 71%]; seeds 1/5; by window: high: 1/1 possible) |"
     )
-    assert lines[4] == "| `bilinear` | not possible | - | not possible (27% [17%, 39%]; seeds 1/5) |"
+    assert lines[4] == (
+        "| `bilinear` | not possible | - | not possible (27% [17%, 39%]; seeds 1/5; "
+        "by window: high: 1/1 possible) |"
+    )
     assert len([x for x in lines if x.startswith("| `")]) == 3
     assert "Agreement with the paper: 1 of its 2 verdicts by HB, 2 of 3 by swept sine" in out
 

@@ -97,6 +97,11 @@ EXPECTED_TYPES = {
     "chunk": "int32",
     "p_ref": "double",
     "force_factor": "double",
+    "window_draw": "double",
+    "window_departure_target": "double",
+    "window_span_target": "double",
+    "window_departure": "double",
+    "window_span": "double",
 }
 
 
