@@ -28,7 +28,7 @@ scaling:
 grid:
   combinations: damping
   default:
-    c: [1.0, 2.0, 4.0]          # viscous damping 0.8 N s/m (elasto-slip: 1.0) x 1, 2, 4: zeta 0.4-1.7 %
+    c: [1.5, 2.5, 4.0]          # viscous damping 0.8 N s/m (elasto-slip: 1.0) x 1.5, 2.5, 4: zeta 0.6-1.7 %
   models:
     linear:                     {k: [0.8, 1.0, 1.25]}           # scale only
     piecewise_linear:           {k2: [0.5, 1.0, 2.0]}           # k2 / k1
@@ -66,7 +66,17 @@ forces:
   draws: 9          # grid point i of every model takes draw i mod 9: a paired design, 9 windows per id
   seed: 1
 
-methods: [hb, time]
+# The independent test set the observability table is measured on: per model 9
+# parameter sets drawn off the grid (each varied parameter uniformly in log within
+# its grid axis' range) with windows from their own draws (seed 2, not forces.seed),
+# one design each (set k: design k mod 2); never used for training or selection.
+test_set:
+  sets: 9
+  seed: 2
+
+# hb: harmonic balance with the bias term; hb_paper: the paper's HB (first order about
+# zero, no bias term); time: up and down swept sines
+methods: [hb, hb_paper, time]
 
 # swept-sine design (obsstudy.physics.sweep.SweepSettings); omitted keys keep its (converged)
 # defaults. The study sweeps 3-10x faster than those: amplitudes within about 1 %
@@ -87,7 +97,7 @@ sweep:
 convergence: {}
 
 # parameter sets per simulation job
-chunk_size: {hb: 64, time: 9}
+chunk_size: {hb: 64, hb_paper: 64, time: 9}
 
 # measurement model of the features
 features:

@@ -30,12 +30,15 @@ grid:
 forces:
   levels: 7
 
-methods: [hb, time]
+test_set:
+  sets: 3                       # per model: one cluster each (the default study: 9)
+
+methods: [hb, hb_paper, time]
 
 # the default study's sweep settings (sweep:), so that the quick study's plots pass
 # the same convergence gate (results/convergence.csv)
 
-chunk_size: {hb: 64, time: 3}
+chunk_size: {hb: 64, hb_paper: 64, time: 3}
 
 features:
   noise: [0.0, 0.01]

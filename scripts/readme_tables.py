@@ -13,8 +13,11 @@ between the markers is replaced; the markers stay.
 
 Blocks now: ``observability`` (README "Results of the default study"): the paper's
 Table 2 beside the measured verdicts, ``leakage``: the leakage check of the
-force design, and ``disagreements`` (docs/analysis.md): every disagreement with
-the paper with the study's evidence, all from the committed snapshot
+force design, ``validation``: the test set against grouped CV and
+leave-one-strength-out, ``paper_rows``: every paper row at its window, and
+``disagreements`` (docs/analysis.md): every disagreement with the paper with
+the study's evidence and its figure (copied by ``--update`` to
+``docs/figures/linearity/``), all from the committed snapshot
 ``docs/results/observability.md`` of a default-study ``results/observability.md``.
 
 Usage (from the repository root, in the project's virtual environment)::
@@ -40,10 +43,14 @@ ROOT = Path(__file__).resolve().parents[1]
 OBSERVABILITY_SNAPSHOT = "docs/results/observability.md"
 #: committed snapshot of the same run's results/convergence.md (README block "convergence")
 CONVERGENCE_SNAPSHOT = "docs/results/convergence.md"
+#: committed copies of the study's linearity figures of the disagreeing models (docs/analysis.md)
+FIGURES_SNAPSHOT = "docs/figures/linearity"
+#: width of a committed figure copy [px]
+FIGURE_WIDTH = 900
 #: files whose blocks the CLI renders (besides docs/*.md)
 TARGETS = ("README.md",)
 #: display name of a method in the README
-METHOD_NAMES = {"hb": "HB", "time": "swept sine"}
+METHOD_NAMES = {"hb": "HB", "hb_paper": "paper HB (no bias)", "time": "swept sine"}
 
 BEGIN = re.compile(r"^<!-- BEGIN generated: (?P<name>[\w.-]+)(?: from (?P<path>\S+))? -->$")
 END = "<!-- END generated -->"
@@ -178,7 +185,7 @@ def render_disagreements(md: str) -> str:
         ]
         for r in rows:
             lines.append(
-                f"| `{r['model']}` (`results/figures/linearity/{r['model']}.png`) | {r['paper']} | "
+                f"| `{r['model']}` ([figure](figures/linearity/{r['model']}.png)) | {r['paper']} | "
                 f"{r['measured']} | {r['recall [95 % CI]']} | {r.get('detection power', '')} | "
                 f"{r.get('most confused with', '')} | {r.get('by design', '')} |"
             )
@@ -186,15 +193,47 @@ def render_disagreements(md: str) -> str:
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
-def render_leakage(md: str) -> str:
-    """The leakage-check section of an observability.md (``report_md``), without its heading."""
+def _section(md: str, heading: str) -> str:
+    """The body of the ``## heading`` section of an observability.md (``report_md``)."""
     lines = md.splitlines()
     try:
-        i = lines.index("## Leakage check of the force design")
+        i = lines.index(f"## {heading}")
     except ValueError:
-        raise BlockError("observability table: no '## Leakage check of the force design' section") from None
+        raise BlockError(f"observability table: no '## {heading}' section") from None
     j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
     return "\n".join(lines[i + 1 : j]).strip("\n") + "\n"
+
+
+def render_leakage(md: str) -> str:
+    """The leakage-check section of an observability.md, without its heading."""
+    return _section(md, "Leakage check of the force design")
+
+
+def render_paper_rows(md: str) -> str:
+    """Every paper row at its window, HB and paper HB and swept sine, 60 and 16 classes."""
+    return _section(md, "The paper's rows at their windows")
+
+
+def render_paper_rows_summary(md: str) -> str:
+    """One line per method: agreement at the paper's windows, 60 and 16 classes."""
+    body = render_paper_rows(md)
+    out, method = [], None
+    for line in body.splitlines():
+        m = re.fullmatch(r"### method: (\S+)", line.strip())
+        if m:
+            method = m.group(1)
+        elif method and line.startswith("Agreement at the paper's windows: "):
+            text = line[len("Agreement at the paper's windows: ") :]
+            out.append(f"- {METHOD_NAMES.get(method, method)}: {text}")
+            method = None
+    if not out:
+        raise BlockError("observability table: no 'Agreement at the paper's windows' lines")
+    return "\n".join(out) + "\n"
+
+
+def render_validation(md: str) -> str:
+    """The validation section (test set, grouped CV, leave-one-strength-out), without its heading."""
+    return _section(md, "Validation: test set, grouped CV, leave-one-strength-out")
 
 
 def include(md: str) -> str:
@@ -206,6 +245,9 @@ def include(md: str) -> str:
 RENDERERS: dict[str, tuple[Callable[[str], str], str]] = {
     "observability": (render_observability, OBSERVABILITY_SNAPSHOT),
     "leakage": (render_leakage, OBSERVABILITY_SNAPSHOT),
+    "validation": (render_validation, OBSERVABILITY_SNAPSHOT),
+    "paper_rows": (render_paper_rows, OBSERVABILITY_SNAPSHOT),
+    "paper_rows_summary": (render_paper_rows_summary, OBSERVABILITY_SNAPSHOT),
     "disagreements": (render_disagreements, OBSERVABILITY_SNAPSHOT),
 }
 
@@ -307,7 +349,42 @@ def update_snapshot(root: Path = ROOT, results: Path | None = None) -> Path:
     conv = src.with_name("convergence.md")
     if conv.is_file():  # the convergence gate's summary of the same run, verbatim
         (Path(root) / CONVERGENCE_SNAPSHOT).write_text(conv.read_text(encoding="utf-8"), encoding="utf-8")
+    copy_figures(md, src.parent / "figures" / "linearity", Path(root) / FIGURES_SNAPSHOT)
     return dst
+
+
+def disagreeing_models(md: str) -> list[str]:
+    """Model ids with a disagreement with the paper in any method, in table order."""
+    out: dict[str, None] = {}
+    for t in parse_observability(md).values():
+        for r in t["rows"]:
+            if r.get("agree") == "**no**":
+                out[r["model"]] = None
+    return list(out)
+
+
+def copy_figures(md: str, src_dir: Path, dst_dir: Path) -> list[Path]:
+    """Copies (``FIGURE_WIDTH`` px wide) of the study's linearity figures of the disagreeing
+    models into ``dst_dir`` (64 colours: line plots); figures of other models there are removed."""
+    from PIL import Image
+
+    dst_dir.mkdir(parents=True, exist_ok=True)
+    want = disagreeing_models(md)
+    for old in dst_dir.glob("*.png"):
+        if old.stem not in want:
+            old.unlink()
+    out = []
+    for mid in want:
+        src = src_dir / f"{mid}.png"
+        if not src.is_file():
+            raise BlockError(f"{src} not found: the study writes a figure per model")
+        with Image.open(src) as im:
+            h = round(im.height * FIGURE_WIDTH / im.width)
+            im.convert("RGB").resize((FIGURE_WIDTH, h), Image.LANCZOS).save(
+                dst_dir / f"{mid}.png", optimize=True
+            )
+        out.append(dst_dir / f"{mid}.png")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

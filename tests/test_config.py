@@ -60,7 +60,7 @@ def test_default_config_is_valid_and_complete():
     assert grid.model_ids(c) == list(models.ALL_IDS)
     assert len(grid.model_ids(c)) == 60
     assert c["forces"]["levels"] == 10
-    assert set(c["methods"]) == {"hb", "time"}
+    assert set(c["methods"]) == {"hb", "hb_paper", "time"}
     assert max(c["features"]["n_levels"]) <= c["forces"]["levels"]
 
 
@@ -494,7 +494,7 @@ def test_snakemake_dry_run_of_default_study(workflow_copy):
         if len(parts) == 2 and parts[1].isdigit():
             counts[parts[0]] = int(parts[1])
     assert counts.get("simulate", 0) == len(grid.jobs(check(load())))
-    assert counts["total"] <= 400, counts
+    assert counts["total"] <= 440, counts  # 429: 240 simulations (hb, hb_paper, 2 time chunks)
 
 
 # --------------------------------------------------------------------------
@@ -509,10 +509,10 @@ def test_grid_points_are_the_cartesian_product_in_order():
     d = models.defaults("cubic_hardening")
     knl = (0.5, 1.0, 2.0)
     assert [(p.coords["c"], p.coords["knl"]) for p in pts] == [
-        (cc, kk) for cc in (1.0, 2.0, 4.0) for kk in knl
+        (cc, kk) for cc in (1.5, 2.5, 4.0) for kk in knl
     ]  # first parameter slowest
     assert pts[8].params == {"c": 4.0 * d["c"], "knl": 2.0 * d["knl"]}
-    assert pts[1].param_id == models.get_model("cubic_hardening").param_id  # defaults
+    assert pts[1].param_id == models.get_model("cubic_hardening", pts[1].params).param_id
     assert len({p.param_id for p in pts}) == 9
 
 
@@ -521,7 +521,7 @@ def test_grid_ids_are_stable_across_calls_and_configs():
     b = grid.grid_points(check(load()), "cubic_hardening+coulomb_friction")
     assert a == b
     # the same grid point gets the same param_id in another study
-    c = check(load(quick()))
+    c = check(load(_set("grid.models.cubic_hardening", {"c": [2.5], "knl": [1.0, 3.0]})))
     q = {p.param_id for p in grid.grid_points(c, "cubic_hardening")}
     full = {p.param_id for p in grid.grid_points(check(load()), "cubic_hardening")}
     assert q & full
@@ -531,14 +531,14 @@ def test_combination_inherits_the_grids_of_its_parts():
     c = check(load())
     # default study: the damping part's strength grid and c from grid.default
     spec = grid.grid_spec(c, "cubic_hardening+elasto_slip")
-    assert spec == {"c": ("scale", (1.0, 2.0, 4.0)), "Nf": ("scale", (0.1, 0.3, 1.0))}
+    assert spec == {"c": ("scale", (1.5, 2.5, 4.0)), "Nf": ("scale", (0.1, 0.3, 1.0))}
     c2 = check(load({"grid": {"combinations": "both"}}))
     assert grid.grid_spec(c2, "cubic_hardening+elasto_slip") == dict(spec, knl=("scale", (0.5, 1.0, 2.0)))
     c6 = check(load({"grid": {"combinations": "stiffness"}}))
     want = {"c": spec["c"], "knl": ("scale", (0.5, 1.0, 2.0))}
     assert grid.grid_spec(c6, "cubic_hardening+elasto_slip") == want
     # grid.combination_default applies to combinations only, over grid.default
-    assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (1.0, 2.0, 4.0))
+    assert grid.grid_spec(c, "cubic_hardening")["c"] == ("scale", (1.5, 2.5, 4.0))
     c5 = check(load({"grid": {"combination_default": {"c": [3.0]}}}))
     assert grid.grid_spec(c5, "clearance+valanis")["c"] == ("scale", (3.0,))
     # an own entry takes precedence over the parts'
@@ -583,7 +583,7 @@ def test_designs_precedence():
 def test_chunks_cover_the_grid_exactly_once():
     c = check(load({"chunk_size": {"hb": 5, "time": 4}}))
     mid = "cubic_hardening+quadratic_damping"
-    pts = grid.grid_points(c, mid)
+    pts = grid.study_points(c, mid)  # the grid's, then the test set's
     t = grid.table(c, mid)
     for method, cs in (("hb", 5), ("time", 4)):
         n = grid.n_chunks(c, mid, method)
@@ -659,7 +659,7 @@ def test_cubic_softening_forces_stay_below_the_fold():
                 m = models.get_model(mid, p.params)
                 A = np.geomspace(1e-3, 1.2, 2000) * m.u_ref
                 p_max = np.nanmax(hb.phase_resonance(m, A, with_bias=True)["p_amp"])
-                top = max(d.p_amp[i].max() for d in b.designs)
+                top = max(np.nanmax(d.p_amp[i]) for d in b.designs if np.isfinite(d.p_amp[i]).any())
                 assert top < 0.99 * p_max, (mid, p.coords, top, p_max)
 
 

@@ -84,7 +84,12 @@ def test_linearity_columns_types_units(quick_results):
 
 
 @pytest.mark.parametrize(
-    "name, title", [("features", "results/features.parquet"), ("predictions", "results/predictions.parquet")]
+    "name, title",
+    [
+        ("features", "results/features.parquet"),
+        ("predictions", "results/predictions.parquet"),
+        ("predictions_singles", "results/predictions.parquet"),
+    ],
 )
 def test_table_columns_and_metadata(quick_results, name, title):
     sec = _section(title)
@@ -115,6 +120,12 @@ def test_csv_columns(quick_results):
     for path in ["observability.csv", "observability_vs_noise.csv", "observability_vs_levels.csv"]:
         cols = pd.read_csv(quick_results / path, nrows=1).columns
         assert _undocumented(cols, sec) == [], path
+    cols = pd.read_csv(quick_results / "paper_rows.csv", nrows=1).columns
+    assert {"window", "verdict", "agreement", "verdict_singles"} <= set(cols)
+    assert _undocumented(cols, _section("results/paper_rows.csv")) == []
+    cols = pd.read_csv(quick_results / "validation.csv", nrows=1).columns
+    assert {"recall_test", "recall_cv", "recall_extrapolation"} <= set(cols)
+    assert _undocumented(cols, _section("results/validation.csv")) == []
     conf = sorted((quick_results / "confusion").glob("*.csv"))
     assert conf and all(p.read_text().startswith("true,") for p in conf)
     assert "`true`" in _section("results/confusion/")

@@ -172,6 +172,18 @@ def test_docs_blocks_are_current():
         assert RT.render_file(text, ROOT) == text, f"docs/{path.name} is stale: run scripts/readme_tables.py"
 
 
+def test_every_disagreement_has_its_committed_figure():
+    """docs/figures/linearity holds the study's figure of exactly the models that disagree
+    with the paper in the committed snapshot (scripts/readme_tables.py --update copies them)."""
+    md = (ROOT / RT.OBSERVABILITY_SNAPSHOT).read_text()
+    want = set(RT.disagreeing_models(md))
+    have = {p.stem for p in (ROOT / RT.FIGURES_SNAPSHOT).glob("*.png")}
+    assert want and have == want
+    text = (ROOT / "docs" / "analysis.md").read_text()
+    for mid in want:
+        assert f"(figures/linearity/{mid}.png)" in text, mid
+
+
 def _obs_df():
     """A small observability table in the columns observability.build_table writes."""
     rows = [

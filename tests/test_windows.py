@@ -118,7 +118,7 @@ def test_draws_are_log_uniform_and_reproducible():
 
 def test_every_model_gets_the_same_draws():
     """Paired design: grid point i of every model takes draw i mod forces.draws, whatever
-    the model (singles have 9 points, combinations 3, linear 3)."""
+    the model (the test set's draws: tests/test_test_set.py)."""
     import yaml
 
     from obsstudy.study import config as study_config
@@ -130,8 +130,10 @@ def test_every_model_gets_the_same_draws():
     seen = {}
     for mid in ("linear", "clearance", "offcenter_clearance", "cubic_hardening+coulomb_friction"):
         t = grid.table(c, mid)
+        n_grid = sum(p["split"] == "train" for p in t["points"])
         for name, d in t["designs"].items():
-            for i, (k, d_t, span) in enumerate(zip(d["draw"], d["departure_target"], d["span_target"])):
+            rows = zip(d["draw"][:n_grid], d["departure_target"][:n_grid], d["span_target"][:n_grid])
+            for i, (k, d_t, span) in enumerate(rows):
                 assert k == i % n
                 assert seen.setdefault((name, k), (d_t, span)) == (d_t, span)
     assert len(seen) == n * len(c["forces"]["designs"])

@@ -98,6 +98,8 @@ def sweep_overrides(items) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .io import METHODS
+
     p = _Parser(prog="obsstudy", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"obsstudy {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -119,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="override a parameter (SI units), repeatable",
     )
-    s.add_argument("--method", required=True, choices=("hb", "time"))
+    s.add_argument("--method", required=True, choices=METHODS)
     s.add_argument(
         "--force", required=True, nargs="+", type=_positive, metavar="P", help="force amplitudes [N]"
     )
@@ -169,10 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--top", type=int, default=5, metavar="N", help="model ids in the ranking (default 5)")
     c.add_argument(
         "--method",
-        choices=("auto", "hb", "time"),
+        choices=("auto", *METHODS),
         default="auto",
-        help="classifier: time (swept sine), hb (phase resonance); auto (default): "
-        "time if the plot has up and down sweeps, else hb",
+        help="classifier: time (swept sine), hb (phase resonance), hb_paper (phase resonance "
+        "by the paper's HB); auto (default): time if the plot has up and down sweeps, else hb",
     )
     c.add_argument("--json", action="store_true", help="print the result as one JSON object")
     return p
@@ -230,7 +232,7 @@ def _cmd_simulate(args) -> int:
     from .physics.simulate import simulate_batch
     from .physics.sweep import SweepSettings
 
-    if args.method == "hb" and (args.band or args.duration):
+    if args.method != "time" and (args.band or args.duration):
         raise InputError("--band and --duration apply to --method time only")
     if args.band and args.band[0] >= args.band[1]:
         raise InputError(f"--band: F_LO must be below F_HI, got {args.band[0]:g} {args.band[1]:g}")

@@ -29,8 +29,12 @@ import pyarrow.parquet as pq
 
 from . import __version__
 
-#: simulation methods (values of column ``method``): harmonic balance, swept-sine time integration
-METHODS = ("hb", "time")
+#: simulation methods (values of column ``method``): harmonic balance (first order, with the
+#: bias term), the paper's harmonic balance (first order about zero, no bias term) and
+#: swept-sine time integration
+METHODS = ("hb", "hb_paper", "time")
+#: the harmonic-balance methods (phase-resonance rows) -> with the bias (mean offset) term
+HB_METHODS = {"hb": True, "hb_paper": False}
 #: sweep directions of the time method (values of column ``sweep``)
 SWEEPS = ("up", "down")
 
@@ -41,7 +45,12 @@ COLUMNS: dict[str, tuple[pa.DataType, str, str]] = {
     "damping": (pa.string(), "", "damping family: 'viscous' or the damping model id"),
     "params": (pa.string(), "", "model parameters, JSON object with sorted keys, SI units"),
     "param_id": (pa.string(), "", "stable hash of model id and params (models.param_id)"),
-    "method": (pa.string(), "", "'hb' (harmonic balance) or 'time' (swept-sine integration)"),
+    "method": (
+        pa.string(),
+        "",
+        "'hb' (harmonic balance with the bias term), 'hb_paper' (the paper's: no bias term) "
+        "or 'time' (swept-sine integration)",
+    ),
     "sweep": (pa.string(), "", "'up', 'down' (time) or 'phase_resonance' (hb)"),
     "branch": (pa.int16(), "", "hb: index of the amplitude root at this force, 0 = smallest; time: 0"),
     "level": (pa.int32(), "", "force level index, 0 = smallest force"),

@@ -28,7 +28,7 @@ from .learn import features as fx
 from .learn.classify import label_order
 from .physics import models as M
 
-METHOD_COLOURS = {"hb": "#1f77b4", "time": "#d62728"}
+METHOD_COLOURS = {"hb": "#1f77b4", "hb_paper": "#2ca02c", "time": "#d62728"}
 SWEEP_STYLE = {
     "phase_resonance": dict(ls="-", marker="o"),
     "up": dict(ls="-", marker="^"),
@@ -86,7 +86,7 @@ def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
             if curves:
                 med = pd.concat(curves).groupby("level").median().sort_index()
                 # hb drawn wide with hollow markers so that time curves on top stay visible
-                hb = method == "hb"
+                hb = method != "time"
                 kw = dict(
                     color=col,
                     ls=st["ls"],

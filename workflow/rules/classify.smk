@@ -7,6 +7,8 @@ rule classify:
     output:
         predictions="results/predictions.parquet",
         model=directory("results/model"),
+        # the paper's comparison set: the 16 single laws only (classifier not saved)
+        singles="results/predictions_singles.parquet",
     log:
         "results/logs/classify.log",
     conda:

@@ -61,7 +61,7 @@ def trend_column(wildcards):
 
 def sim_runtime(wildcards):
     """Runtime estimate [min] of one simulation job (for cluster schedulers)."""
-    return 10 if wildcards.method == "hb" else 60
+    return 60 if wildcards.method == "time" else 10
 
 
 def all_outputs():

@@ -4,6 +4,7 @@
 rule observability:
     input:
         predictions="results/predictions.parquet",
+        singles="results/predictions_singles.parquet",
         # excluded curves (exclude_reason) and the simulation flags behind them
         features="results/features.parquet",
         linearity=linearity_files(),
@@ -23,6 +24,10 @@ rule observability:
         equivalence="results/equivalence.csv",
         # can the force design alone tell the labels apart? (learn.leakage)
         leakage="results/leakage.csv",
+        # recall on the test set, in grouped CV and leave-one-strength-out (learn.validation)
+        validation="results/validation.csv",
+        # every row of the paper's Table 2 at the force window it speaks of
+        paper_rows="results/paper_rows.csv",
         noise=report(
             jobs.trend_path("noise"),
             caption="../report/trend_table.rst",

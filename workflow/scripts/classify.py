@@ -8,5 +8,6 @@ jobs.run_classify(
     snakemake.input.features,
     snakemake.output.predictions,
     snakemake.output.model,
+    singles_path=snakemake.output.singles,
     log_path=snakemake.log[0],
 )

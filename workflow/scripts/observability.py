@@ -15,6 +15,9 @@ jobs.run_observability(
     duplicates_csv=snakemake.output.duplicates,
     equivalence_csv=snakemake.output.equivalence,
     leakage_csv=snakemake.output.leakage,
+    validation_csv=snakemake.output.validation,
+    paper_rows_csv=snakemake.output.paper_rows,
+    singles_path=snakemake.input.singles,
     seed=snakemake.params.seed,
     log_path=snakemake.log[0],
 )

@@ -411,14 +411,54 @@ def _cross_val_proba(name, cfg, X, y, labels, fold, seed):
     return proba, fold_ba
 
 
+#: ``split`` of the prediction rows: out-of-fold (grouped CV on the grid), the
+#: independent test set, and leave-one-strength-out (``held_strength`` held out)
+PRED_SPLITS = ("train", "test", "strength_out")
+
+
+def evaluation_rows(pred: pd.DataFrame) -> pd.DataFrame:
+    """The predictions a verdict is measured on: the test set's if there is one, else the
+    grid's out-of-fold predictions (a study without ``test_set``)."""
+    if "split" not in pred:
+        return pred
+    sp = pred["split"].astype(str)
+    which = "test" if (sp == "test").any() else "train"
+    return pred[sp == which].reset_index(drop=True)
+
+
+def _strength_out(name, cfg, X, y, labels, strength, seed):
+    """Leave-one-strength-out probabilities: rows of strength j predicted by the candidate
+    fitted on the other strengths (NaN rows: no strength, never predicted)."""
+    proba = np.full((len(y), len(labels)), np.nan)
+    for j in np.unique(strength[strength >= 0]):
+        test = np.flatnonzero(strength == j)
+        train = np.flatnonzero((strength >= 0) & (strength != j))
+        train = _subsample(train, cfg["max_train_rows"], np.random.default_rng([seed, int(j), 11]))
+        if len(np.unique(y[train])) < 2:
+            continue
+        est = _fit(_MAKERS[name](cfg[name], seed, y[train]), X[train], y[train], cfg["threads"])
+        proba[test] = _predict_proba(est, X[test], labels, cfg["threads"])
+    return proba
+
+
 def fit_evaluate(
     features_df: pd.DataFrame, cfg_classifier: Mapping | None = None, seed: int = 0
 ) -> tuple[pd.DataFrame, ClassifierBundle]:
-    """Grouped-CV model selection, out-of-fold predictions and final fit, per method.
+    """Grouped-CV model selection, out-of-fold predictions and final fit, per method;
+    predictions of the independent test set and leave-one-strength-out.
+
+    Rows with ``split`` = ``test`` (the test set) are never used for training
+    or selection: the candidate is chosen by grouped CV on the other rows,
+    fitted on all of them, then predicts the test rows (``pred``; seed s:
+    ``pred_seed<s>`` from the fit with classifier seed ``seed + s``).
+    Leave-one-strength-out (rows with ``grid_strength`` >= 0): per strength
+    rank j, the chosen candidate fitted on the grid rows of the other ranks
+    predicts those of rank j (``split`` = ``strength_out``, ``held_strength`` = j).
 
     Returns ``(predictions_df, bundle)``. ``predictions_df``: the key columns
-    of the feature rows, ``true`` (model id), ``pred``, ``pred_stiffness``,
-    ``pred_damping``, ``fold`` (test fold of the row), ``pred_seed1`` ..
+    of the feature rows, ``split`` (:data:`PRED_SPLITS`), ``held_strength``,
+    ``true`` (model id), ``pred``, ``pred_stiffness``,
+    ``pred_damping``, ``fold`` (test fold of the row; -1 outside the CV), ``pred_seed1`` ..
     (out-of-fold labels of the repeated cross-validations, ``seeds`` > 1),
     ``classifier`` (chosen candidate) and ``proba__<label>`` (float32, labels in family order).
     Excluded feature rows (``exclude_reason != ''``) are skipped. The result
@@ -434,8 +474,14 @@ def fit_evaluate(
     sort_keys = [c for c in fx.KEY_COLUMNS if c in df]
     parts, mms = [], {}
     for method in sorted(df["method"].astype(str).unique()):
-        d = df[df["method"].astype(str) == method].sort_values(sort_keys, kind="mergesort")
-        d = d.reset_index(drop=True)
+        d_all = df[df["method"].astype(str) == method].sort_values(sort_keys, kind="mergesort")
+        is_test = (
+            d_all[fx.SPLIT_COLUMN].astype(str).to_numpy() == "test"
+            if fx.SPLIT_COLUMN in d_all
+            else np.zeros(len(d_all), bool)
+        )
+        d = d_all[~is_test].reset_index(drop=True)
+        d_test = d_all[is_test].reset_index(drop=True)
         X = d[feats].to_numpy(np.float64)
         y = d["model"].astype(str).to_numpy()
         gcol = fx.GROUP_COLUMN if fx.GROUP_COLUMN in d else "param_id"
@@ -482,6 +528,7 @@ def fit_evaluate(
                 "n_groups": int(len(np.unique(groups))),
                 "group_column": gcol,
                 "train_only_labels": sorted(set(y[~held])),
+                "n_test_rows": int(len(d_test)),
                 "candidates": scores,
                 "seeds": int(cfg["seeds"]),
                 "seeds_seconds": seeds_seconds,
@@ -491,7 +538,33 @@ def fit_evaluate(
         pf = _prediction_frame(d, labels, probas[best], fold, best)
         for col, v in seed_preds.items():
             pf.insert(pf.columns.get_loc("classifier"), col, v)
-        parts.append(pf[held].reset_index(drop=True))
+        parts.append(pf[held].reset_index(drop=True).assign(split="train", held_strength=-1))
+        if len(d_test):
+            Xt = d_test[feats].to_numpy(np.float64)
+            pt = _prediction_frame(
+                d_test, labels, _predict_proba(est, Xt, labels, cfg["threads"]), None, best
+            )
+            for s in range(1, cfg["seeds"]):
+                rows_s = _subsample(
+                    np.arange(len(y)), cfg["max_train_rows"], np.random.default_rng([seed + s, 99, 7])
+                )
+                est_s = _fit(
+                    _MAKERS[best](cfg[best], seed + s, y[rows_s]), X[rows_s], y[rows_s], cfg["threads"]
+                )
+                pr = _predict_proba(est_s, Xt, labels, cfg["threads"])
+                pt.insert(
+                    pt.columns.get_loc("classifier"),
+                    f"{SEED_PRED_PREFIX}{s}",
+                    np.asarray(labels)[np.argmax(pr, axis=1)],
+                )
+            parts.append(pt.assign(split="test", held_strength=-1))
+        if "grid_strength" in d:
+            strength = d["grid_strength"].fillna(-1).to_numpy(np.int64)
+            proba_s = _strength_out(best, cfg, X, y, labels, strength, seed)
+            ok = np.isfinite(proba_s).all(axis=1)
+            if ok.any():
+                po = _prediction_frame(d[ok].reset_index(drop=True), labels, proba_s[ok], None, best)
+                parts.append(po.assign(split="strength_out", held_strength=strength[ok]))
     bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
     return _concat_predictions(parts), bundle
 

@@ -18,6 +18,10 @@ linear-system trials with the study's measurement model
 ``calibration_trials`` trials. A trial is *detected* when its statistic is
 strictly above the threshold.
 
+With an independent test set (rows ``split`` = ``test``) the threshold
+comes from the grid's linear curves and the power is measured on the test
+set's curves only.
+
 Power: every experiment of every model gets ``replicates`` noise draws from
 the features' stream (replicate r < ``features.replicates`` is the feature
 table's own draw); ``detect_power`` is the share of detected trials, per
@@ -126,9 +130,13 @@ def detection_table(
     sel_by_L = {int(L): fx.select_levels(int(L), n_levels) for L in np.unique(cur.L[use])}
     exp_id = keys.groupby(_EXP_KEYS, sort=True).ngroup().to_numpy()
     power_rows, cal_rows = [], []
+    split = cur.carry.get(fx.SPLIT_COLUMN)
+    split = np.asarray(split, dtype=object).astype(str) if split is not None else np.full(len(keys), "train")
     for method in sorted(keys["method"].unique()):
         rows = use[keys["method"].to_numpy()[use] == method]
-        lin = rows[keys["model"].to_numpy()[rows] == "linear"]
+        lin = rows[(keys["model"].to_numpy()[rows] == "linear") & (split[rows] != "test")]
+        if (split[rows] == "test").any():
+            rows = rows[split[rows] == "test"]  # power on the test set, threshold from the grid
         if not len(lin):
             continue
         _, lin_e = np.unique(exp_id[lin], return_inverse=True)

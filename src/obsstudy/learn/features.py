@@ -26,6 +26,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 import pandas as pd
 
+from ..io import HB_METHODS
 from ..study.config import defaults as study_defaults
 
 #: columns that identify a curve in the linearity table
@@ -36,8 +37,9 @@ KEY_COLUMNS = CURVE_KEYS + ("noise", "n_levels", "replicate")
 #: whose noise-free curves duplicate its own (``duplicates.cv_groups``)
 GROUP_COLUMN = "cv_group"
 #: optional columns carried to the feature rows (and on to the predictions):
-#: ``grid_point`` from the linearity table, ``GROUP_COLUMN`` from ``duplicates``
-CARRY_COLUMNS = ("grid_point", GROUP_COLUMN)
+#: ``grid_point`` and ``SPLIT_COLUMN`` from the linearity table, ``GROUP_COLUMN`` from ``duplicates``
+SPLIT_COLUMN = "split"
+CARRY_COLUMNS = ("grid_point", "grid_strength", SPLIT_COLUMN, GROUP_COLUMN)
 #: bump when a feature definition changes (saved classifiers check it)
 FEATURE_VERSION = 1
 #: fewest valid levels a curve needs to get features
@@ -200,7 +202,7 @@ class _Curves:
         if "jump" in pts:
             # hb's flag means "several roots": a phase-resonance test on the
             # upper branch does not see it, so only swept-sine jumps count
-            jmp = pts["jump"].fillna(False).to_numpy(bool) & (pts["method"].to_numpy() != "hb")
+            jmp = pts["jump"].fillna(False).to_numpy(bool) & ~pts["method"].isin(list(HB_METHODS)).to_numpy()
             self.J[idx, lev] = jmp
         # carried columns (first value per curve)
         self.carry = {}
@@ -222,7 +224,7 @@ class _Curves:
             tgt = np.flatnonzero(has)
             self.partner[tgt[ok]] = pos[ok].astype(np.int64)
         # hb records a single curve per design: no up/down comparison
-        self.partner[self.keys["method"].to_numpy() == "hb"] = -1
+        self.partner[self.keys["method"].isin(list(HB_METHODS)).to_numpy()] = -1
 
     def __len__(self):
         return len(self.keys)
@@ -237,6 +239,9 @@ class _Curves:
         lmax = self.P.shape[1]
         z = np.zeros((len(rows), replicates, 3, lmax))
         kv = self.keys[list(CURVE_KEYS)].to_numpy()
+        # the HB variants are one phase-resonance test analysed two ways: the same draws
+        im = CURVE_KEYS.index("method")
+        kv[:, im] = ["hb" if m in HB_METHODS else m for m in kv[:, im]]
         for i, c in enumerate(rows):
             L = int(self.L[c])
             for r in range(replicates):
@@ -533,7 +538,8 @@ def build_features(
     ``freq_noise_ratio`` (f_res gets ``noise * ratio``), ``n_levels`` (list,
     each >= 3), ``replicates`` (noise draws per curve; a noise level of 0 gets
     one replicate only). Noise is drawn per curve and replicate from
-    ``SeedSequence(seed, model, param_id, design, method, sweep, replicate)``;
+    ``SeedSequence(seed, model, param_id, design, method, sweep, replicate)``
+    (the HB methods share ``hb``'s draws: common random numbers);
     the same draws are scaled by each noise level and subset for each
     n_levels (common random numbers), so results do not depend on row order.
 

@@ -210,7 +210,11 @@ def _majority(verdicts: list[pd.Series]) -> tuple[np.ndarray, np.ndarray, int]:
     return np.where(k > n / 2, "possible", "not possible"), k.astype(np.int64), n
 
 
-def read_paper(paper_csv) -> pd.DataFrame:
+def paper_rows_of(paper_csv) -> pd.DataFrame:
+    """Every row of the paper's table (``paper_table``): ``model``, ``paper_verdict``,
+    ``paper_row`` (the paper's wording), ``paper_note``, ``window`` (the force window the
+    row speaks of: ``all`` or a force design name, e.g. Coulomb friction's low forces =
+    ``onset``, its high forces = ``strong``), in the file's order."""
     if isinstance(paper_csv, pd.DataFrame):
         p = paper_csv.copy()
     else:
@@ -218,9 +222,96 @@ def read_paper(paper_csv) -> pd.DataFrame:
     need = {"model", "paper_verdict"}
     if not need <= set(p):
         raise KeyError(f"paper table {paper_csv} needs columns {sorted(need)}")
-    if "note" not in p:
-        p["note"] = ""
-    return p[["model", "paper_verdict", "note"]].rename(columns={"note": "paper_note"})
+    for col, default in (("note", ""), ("paper_row", ""), ("window", "all")):
+        if col not in p:
+            p[col] = default
+    p["window"] = p["window"].replace("", "all")
+    return p[["model", "paper_verdict", "paper_row", "note", "window"]].rename(columns={"note": "paper_note"})
+
+
+def read_paper(paper_csv) -> pd.DataFrame:
+    """One paper verdict per model for the pooled table: the model's first row."""
+    p = paper_rows_of(paper_csv).drop_duplicates("model", keep="first")
+    return p[["model", "paper_verdict", "paper_note"]]
+
+
+#: columns of the paper-rows table (``paper_rows``)
+PAPER_ROW_COLUMNS = (
+    "paper_row",
+    "model",
+    "window",
+    "method",
+    "paper_verdict",
+    "paper_note",
+    "verdict",
+    "recall",
+    "recall_lo",
+    "recall_hi",
+    "recall_n",
+    "detect_power",
+    "n_seeds_possible",
+    "n_seeds",
+    "verdict_flips",
+    "equivalence_class",
+    "indistinguishable_from",
+    "verdict_class",
+    "agreement",
+)
+#: columns of the singles-only analysis in the paper-rows table (``paper_rows``)
+SINGLES_COLUMNS = ("verdict", "recall", "recall_lo", "recall_hi", "n_seeds_possible")
+
+
+def paper_rows(
+    tables: Mapping[str, pd.DataFrame], paper_csv, singles: Mapping[str, pd.DataFrame] | None = None
+) -> pd.DataFrame:
+    """Every row of the paper's table compared at the window it speaks of.
+
+    ``tables``: window (``all`` or a design name) -> :func:`build_table` at that design.
+    One row per paper row and method (``PAPER_ROW_COLUMNS``); a window the study does not
+    have gives verdict ``not measured`` and no agreement. ``singles``: the same tables of
+    the singles-only analysis (16 classes, the paper's comparison set): columns
+    ``SINGLES_COLUMNS`` + ``_singles`` and ``agreement_singles`` on the single laws' rows.
+    """
+    out = []
+    methods = sorted({m for t in tables.values() for m in t["method"].astype(str)})
+    for r in paper_rows_of(paper_csv).itertuples(index=False):
+        t = tables.get(r.window)
+        for method in methods:
+            row = {
+                "paper_row": r.paper_row,
+                "model": r.model,
+                "window": r.window,
+                "method": method,
+                "paper_verdict": r.paper_verdict,
+                "paper_note": r.paper_note,
+            }
+            hit = t[(t["method"] == method) & (t["model"] == r.model)] if t is not None else t
+            if hit is None or hit.empty:
+                row["verdict"] = NOT_MEASURED
+            else:
+                h = hit.iloc[0]
+                for c in PAPER_ROW_COLUMNS[6:-1]:
+                    row[c] = h.get(c, np.nan)
+            v = row["verdict"]
+            row["agreement"] = pd.NA if v == NOT_MEASURED or not r.paper_verdict else v == r.paper_verdict
+            out.append(row)
+    df = pd.DataFrame(out).reindex(columns=list(PAPER_ROW_COLUMNS))
+    df["agreement"] = df["agreement"].astype("boolean")
+    if singles is not None:
+        for c in SINGLES_COLUMNS:
+            df[f"{c}_singles"] = pd.Series([pd.NA] * len(df), dtype=object)
+        for i, r in df.iterrows():
+            t = singles.get(r["window"])
+            hit = t[(t["method"] == r["method"]) & (t["model"] == r["model"])] if t is not None else None
+            if hit is not None and len(hit):
+                for c in SINGLES_COLUMNS:
+                    df.at[i, f"{c}_singles"] = hit.iloc[0][c]
+        v = df["verdict_singles"]
+        ok = v.notna() & (v != NOT_MEASURED) & df["paper_verdict"].astype(str).ne("")
+        df["agreement_singles"] = pd.array(
+            [bool(a == b) if k else pd.NA for a, b, k in zip(v, df["paper_verdict"], ok)], dtype="boolean"
+        )
+    return df
 
 
 def _excluded_only_rows(st: pd.DataFrame, features_df: pd.DataFrame, cond: Mapping) -> pd.DataFrame:
@@ -343,7 +434,7 @@ def build_table(
         cond = reference_condition(predictions_df, c)
     sub = fx.at_condition(predictions_df, cond) if len(predictions_df) else predictions_df
     power, calib = detection if detection is not None else (None, None)
-    det = _detect_at(power, cond)
+    det = _detect_at(power, cond, cond["design"])
     classes = None
     if equivalence is not None and len(equivalence):
         classes = {(r.method, r.label): r.equivalence_class for r in equivalence.itertuples(index=False)}

@@ -161,13 +161,155 @@ def _leakage_section(leakage) -> list[str]:
     return lines
 
 
+def _interval(r, suffix: str = "") -> str:
+    rec = getattr(r, f"recall{suffix}")
+    if pd.isna(rec):
+        return ""
+    return f"{_pct(rec)} [{_pct(getattr(r, f'recall_lo{suffix}'))}, {_pct(getattr(r, f'recall_hi{suffix}'))}]"
+
+
+def _paper_rows_section(paper_rows) -> list[str]:
+    """Every paper row at the window it speaks of (``observability.paper_rows``)."""
+    if paper_rows is None or len(paper_rows) == 0:
+        return []
+    lines = [
+        "## The paper's rows at their windows",
+        "",
+        "Each row of the paper's Table 2 compared at the force window it speaks of (`all`: the "
+        "designs pooled; Coulomb friction's low forces = `onset`, high forces = `strong`; the "
+        "clearance 'only if excitation forces are low enough' = `onset`): the measured verdict "
+        "on the test set at that window, its clustered recall interval, the seeds that pass and "
+        "the equivalence class (`results/paper_rows.csv`); beside it, the verdict of the same "
+        "evaluation with a classifier of the 16 single laws only (the paper's comparison set; "
+        "combinations are not among its classes).",
+        "",
+    ]
+    for method, d in paper_rows.groupby("method", sort=True):
+        ag = d["agreement"].dropna()
+        single = "agreement_singles" in d
+        text = f"Agreement at the paper's windows: {int(ag.sum())} of {len(ag)} paper rows"
+        if single:
+            ags = d["agreement_singles"].dropna()
+            text += f"; 16-class singles-only: {int(ags.sum())} of {len(ags)} rows of single laws"
+        lines += [f"### method: {method}", "", text + ".", ""]
+        header = [
+            "paper row",
+            "model",
+            "window",
+            "paper",
+            "measured",
+            "recall [95 % CI]",
+            "seeds possible",
+            "class verdict",
+            "indistinguishable from",
+            "agrees",
+        ] + (["16 classes: measured", "16 classes: recall [95 % CI]"] if single else [])
+        rows = []
+        for r in d.itertuples(index=False):
+            seeds = f"{int(r.n_seeds_possible)}/{int(r.n_seeds)}" if pd.notna(r.n_seeds) else ""
+            agree = "" if pd.isna(r.agreement) else ("yes" if r.agreement else "**no**")
+            row = [
+                r.paper_row,
+                r.model,
+                r.window,
+                r.paper_verdict,
+                r.verdict,
+                _interval(r),
+                seeds,
+                "" if pd.isna(r.verdict_class) else str(r.verdict_class),
+                "" if pd.isna(r.indistinguishable_from) else str(r.indistinguishable_from),
+                agree,
+            ]
+            if single:
+                row += [
+                    "" if pd.isna(r.verdict_singles) else str(r.verdict_singles),
+                    _interval(r, "_singles"),
+                ]
+            rows.append(row)
+        lines += [_md_table(header, rows), ""]
+    return lines
+
+
+def _validation_section(validation) -> list[str]:
+    """Test set against grouped CV and leave-one-strength-out (``learn.validation``):
+    ``(validation_table, ranked_first)``."""
+    if validation is None or len(validation[0]) == 0:
+        return []
+    val, first = validation
+    lines = [
+        "## Validation: test set, grouped CV, leave-one-strength-out",
+        "",
+        "Class recall of the trials at the reference condition (study seed): on the independent "
+        "off-grid test set (the table above), in grouped cross-validation on the grid, and with "
+        "the weakest or the strongest grid strength held out (extrapolation; "
+        "`results/validation.csv`, docs/analysis.md section 5.9).",
+        "",
+    ]
+    header = [
+        "method",
+        "labels",
+        "mean recall: test set",
+        "grouped CV",
+        "extrapolation (worst end)",
+        "labels with test recall >= 0.9",
+        "identifiable labels",
+        "their test curves ranked first",
+    ]
+    rows = []
+    for method, v in val.groupby("method", sort=True):
+        f = first[first["method"] == method]
+        f0 = f.iloc[0] if len(f) else None
+        rows.append(
+            [
+                method,
+                str(len(v)),
+                _pct(v["recall_test"].mean()) if "recall_test" in v else "",
+                _pct(v["recall_cv"].mean()) if "recall_cv" in v else "",
+                _pct(v["recall_extrapolation"].mean()),
+                str(int((v["recall_test"] >= 0.9).sum())) if "recall_test" in v else "",
+                str(int(f0["n_identifiable"])) if f0 is not None else "",
+                (
+                    f"{_pct(f0['first_class'])} of {int(f0['n_curves'])}"
+                    if f0 is not None and f0["n_curves"]
+                    else "-"
+                ),
+            ]
+        )
+    lines += [_md_table(header, rows), ""]
+    at = sorted(c for c in val if c.startswith("recall_cv_at"))
+    comb = val[val["model"].astype(str).str.contains("+", regex=False)]
+    if at and len(comb):
+        lines += [
+            "Recall against the damping element's strength in the combinations (grouped CV on "
+            "the grid, mean over the combinations with that damping element; strength ranks of "
+            "the grid, weakest first: x 0.1, 0.3, 1 of the element's default value in the "
+            "default study):",
+            "",
+        ]
+        g = comb.assign(element=comb["model"].astype(str).str.split("+").str[1])
+        header = ["method", "damping element", *[f"rank {c[len('recall_cv_at') :]}" for c in at]]
+        rows = [
+            [m, e, *[_pct(d[c].mean()) for c in at]]
+            for (m, e), d in g.groupby(["method", "element"], sort=True)
+        ]
+        lines += [_md_table(header, rows), ""]
+    return lines
+
+
 def to_markdown(
-    df: pd.DataFrame, trends: Mapping[str, pd.DataFrame] | None = None, detection=None, leakage=None
+    df: pd.DataFrame,
+    trends: Mapping[str, pd.DataFrame] | None = None,
+    detection=None,
+    leakage=None,
+    validation=None,
+    paper_rows=None,
 ) -> str:
     """Markdown of an observability table, the paper's verdict beside the measured one.
 
     ``detection``: ``(power, calibration)`` of ``detection.detection_table`` (a section);
-    ``leakage``: ``learn.leakage.leakage_table`` (a section).
+    ``leakage``: ``learn.leakage.leakage_table`` (a section); ``validation``:
+    ``(validation_table, ranked_first)`` of ``learn.validation`` (a section);
+    ``paper_rows``: ``observability.paper_rows`` (a section).
     """
     lines = ["# Observability of nonlinearities in linearity plots", ""]
     if len(df):
@@ -255,7 +397,9 @@ def to_markdown(
         lines += [_md_table(header, rows), ""]
     lines += _exclusion_section(df)
     lines += _detection_section(detection)
+    lines += _paper_rows_section(paper_rows)
     lines += _leakage_section(leakage)
+    lines += _validation_section(validation)
     for by, t in (trends or {}).items():
         if t is None or t.empty:
             continue
@@ -276,8 +420,10 @@ def write_table(
     trends: Mapping[str, pd.DataFrame] | None = None,
     detection=None,
     leakage=None,
+    validation=None,
+    paper_rows=None,
 ) -> None:
     """Write the table as CSV (all columns) and markdown (paper column beside), atomically."""
     write_text(csv_path, df.to_csv(index=False))
     if md_path is not None:
-        write_text(md_path, to_markdown(df, trends, detection, leakage))
+        write_text(md_path, to_markdown(df, trends, detection, leakage, validation, paper_rows))

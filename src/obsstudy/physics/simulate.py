@@ -10,6 +10,7 @@ an exception for the batch; invalid models or parameters raise
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -18,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
-from ..io import METHODS, SWEEPS
+from ..io import HB_METHODS, METHODS, SWEEPS
 from . import elements as el
 from . import engine, hb
 from .linearity import flag_jumps, time_status
@@ -51,10 +52,14 @@ def _base_row(model: Model, method: str) -> dict:
     }
 
 
-def hb_rows(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> list[dict]:
-    """Phase-resonance HB rows for one model at forces p_amp [N]: all roots."""
+def hb_rows(model: Model, p_amp: np.ndarray, settings: SweepSettings, method: str = "hb") -> list[dict]:
+    """Phase-resonance HB rows for one model at forces p_amp [N]: all roots.
+
+    method: 'hb' (the bias term as ``settings.hb_bias``) or 'hb_paper' (no bias term)."""
     rows = []
-    base = _base_row(model, "hb")
+    base = _base_row(model, method)
+    if not HB_METHODS[method]:
+        settings = dataclasses.replace(settings, hb_bias=False)
     roots = hb.amplitudes_at_forces(model, p_amp, with_bias=settings.hb_bias)
     for level, (p, amps) in enumerate(zip(p_amp, roots)):
         common = dict(
@@ -227,7 +232,8 @@ def simulate_batch(
 
     param_sets: parameter overrides, one mapping per set (None: defaults).
     forces [N]: shape (n_levels,) shared, or (n_sets, n_levels) per set.
-    method: 'hb' or 'time'; sweeps: subset of ('up', 'down') for time.
+    method: 'hb' (harmonic balance with the bias term), 'hb_paper' (without: the
+    paper's first-order HB about zero) or 'time'; sweeps: subset of ('up', 'down') for time.
     Returns a DataFrame with the columns of :data:`obsstudy.io.COLUMNS`.
     """
     if method not in METHODS:
@@ -241,8 +247,8 @@ def simulate_batch(
         raise InputError("param_sets is empty")
     models = [get_model(model_id, p, scaling) for p in sets]
     F = _forces_matrix(forces, len(models))
-    if method == "hb":
-        rows = [r for m, f in zip(models, F) for r in hb_rows(m, f, settings)]
+    if method in HB_METHODS:
+        rows = [r for m, f in zip(models, F) for r in hb_rows(m, f, settings, method)]
         df = pd.DataFrame(rows)
     else:
         df = pd.DataFrame(time_rows(models, F, sweeps, settings, progress))

@@ -186,12 +186,38 @@ properties:
         additionalProperties: {$ref: "#/$defs/design_set"}
         default: {}
 
+  test_set:
+    description: >
+      the independent test set the observability table is measured on
+      (obsstudy.study.grid.test_points): per model, `sets` parameter sets drawn
+      off the grid (each varied parameter uniformly in log within the range of its grid
+      axis, linearly where the axis includes 0) with windows of rule blind drawn from
+      their own stream; test set k of every model uses draw k (paired) and design k mod
+      the number of designs (one window per set: every set is one independent experiment).
+      Never used for training or model selection. 0: no test set (the table is then
+      measured by grouped cross-validation).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      sets:
+        description: test parameter sets per model (each one cluster of the recall interval)
+        type: integer
+        minimum: 0
+        maximum: 1000
+        default: 9
+      seed:
+        description: seed of the test set's parameter and window draws (not forces.seed)
+        type: integer
+        minimum: 0
+        default: 2
+
   methods:
     type: array
     minItems: 1
     uniqueItems: true
-    items: {enum: [hb, time]}
-    default: [hb, time]
+    items: {enum: [hb, hb_paper, time]}
+    default: [hb, hb_paper, time]
 
   sweep:
     description: swept-sine design (obsstudy.physics.sweep.SweepSettings; engine threads come from the job)
@@ -259,7 +285,7 @@ properties:
 
   chunk_size:
     description: parameter sets per simulation job (one number, or per method)
-    default: {hb: 64, time: 8}
+    default: {hb: 64, hb_paper: 64, time: 8}
     oneOf:
       - type: integer
         minimum: 1
@@ -268,6 +294,7 @@ properties:
         minProperties: 1
         properties:
           hb: {type: integer, minimum: 1}
+          hb_paper: {type: integer, minimum: 1}
           time: {type: integer, minimum: 1}
 
   features:

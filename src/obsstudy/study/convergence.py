@@ -187,8 +187,11 @@ def sample_points(rows: pd.DataFrame, n_points: int) -> dict[int, str]:
 
 
 def sample_rows(rows: pd.DataFrame, cfg: Mapping) -> pd.DataFrame:
-    """The study's time rows of the sample: sampled points, top levels of each design, both sweeps."""
+    """The study's time rows of the sample: sampled grid points (the test set's points lie in
+    the same parameter ranges), top levels of each design, both sweeps."""
     t = rows[rows["method"] == "time"]
+    if "split" in t:
+        t = t[t["split"].astype(str) != "test"]
     if t.empty:
         raise ValueError("no time rows: the convergence gate needs the swept-sine (time) method")
     picks = sample_points(t, int(cfg["points"]))

@@ -213,13 +213,15 @@ class GridPoint:
     index: position in the model's grid (product order); coords: parameter ->
     grid coordinate (scale factor, or the value for ``values`` entries);
     params: the varied parameters' values [SI]; param_id: hash of the full
-    parameter set (``models.param_id``).
+    parameter set (``models.param_id``); split: ``train`` (a grid point) or
+    ``test`` (a point of the independent test set, :func:`test_points`).
     """
 
     index: int
     coords: dict
     params: dict
     param_id: str
+    split: str = "train"
 
     @property
     def coords_json(self) -> str:
@@ -240,6 +242,71 @@ def grid_points(config: Mapping, model_id: str) -> list[GridPoint]:
         model = mdl.get_model(model_id, params, sc)
         points.append(GridPoint(i, coords, params, model.param_id))
     return points
+
+
+#: the splits of the study's parameter sets (rows ``split``)
+SPLITS = ("train", "test")
+
+
+def test_points(config: Mapping, model_id: str) -> list[GridPoint]:
+    """The model's independent test set (``test_set``): ``sets`` points off the grid.
+
+    Test set k draws, from ``default_rng([test_set.seed, k])`` (the same
+    numbers for every model), one uniform number per varied parameter and
+    maps it into the range of that parameter's grid axis: log-uniformly if
+    the axis is positive, linearly if it includes 0. Indices continue the
+    grid's (``len(grid_points)`` + k); ``split`` is ``test``. A model whose
+    grid varies nothing has no test set (its points would be the grid's).
+    """
+    n = int(setting(config, "test_set", "sets"))
+    spec = grid_spec(config, model_id)
+    if n == 0 or all(len(set(axis)) < 2 for _, axis in spec.values()):
+        return []
+    base = default_params(config, model_id)
+    sc = scaling(config)
+    n_grid = math.prod(len(v[1]) for v in spec.values()) if spec else 1
+    seed = int(setting(config, "test_set", "seed"))
+    points = []
+    for k in range(n):
+        u = np.random.default_rng([seed, k]).uniform(size=len(spec))
+        coords = {}
+        for (p, (_kind, axis)), uk in zip(spec.items(), u):
+            lo, hi = min(axis), max(axis)
+            x = lo * (hi / lo) ** uk if lo > 0 else lo + (hi - lo) * uk
+            coords[p] = float(x)
+        params = {p: (base[p] * x if spec[p][0] == "scale" else x) for p, x in coords.items()}
+        model = mdl.get_model(model_id, params, sc)
+        points.append(GridPoint(n_grid + k, coords, params, model.param_id, "test"))
+    return points
+
+
+def study_points(config: Mapping, model_id: str) -> list[GridPoint]:
+    """The grid points, then the test set's (:func:`test_points`)."""
+    return grid_points(config, model_id) + test_points(config, model_id)
+
+
+#: grid parameters that are not a nonlinearity's strength (leave-one-strength-out)
+NOT_STRENGTH = ("c",)
+
+
+def strength_rank(config: Mapping, model_id: str, point: GridPoint) -> int:
+    """Rank (0 = smallest) of a grid point on the model's strength axis: the first varied
+    parameter not in :data:`NOT_STRENGTH` (the nonlinearity's strength or shape group,
+    for a combination its damping element's strength); -1 for a test point or a model
+    without such an axis."""
+    if point.split == "test":
+        return -1
+    for p, (_, axis) in grid_spec(config, model_id).items():
+        if p not in NOT_STRENGTH and len(set(axis)) > 1:
+            return sorted(set(axis)).index(point.coords[p])
+    return -1
+
+
+def test_design(config: Mapping, k: int) -> str:
+    """The one design test set k is simulated in: design k mod the number of designs
+    (in their configured order); a grid point is simulated in every design."""
+    names = list(designs(config, ""))
+    return names[int(k) % len(names)]
 
 
 # --------------------------------------------------------------------------
@@ -319,7 +386,10 @@ def blind_windows(config: Mapping, model_id: str, points: Sequence[GridPoint], p
 
     span_range = tuple(float(x) for x in setting(config, "forces", "span"))
     seed = int(setting(config, "forces", "seed"))
+    test_seed = int(setting(config, "test_set", "seed"))
     n_draws = int(setting(config, "forces", "draws"))
+    n_levels = int(setting(config, "forces", "levels"))
+    n_grid = sum(p.split != "test" for p in points)
     bias = sweep_settings(config).hb_bias
     sc = scaling(config)
     curves = [windows.strength(mdl.get_model(model_id, p.params, sc), with_bias=bias) for p in points]
@@ -327,8 +397,18 @@ def blind_windows(config: Mapping, model_id: str, points: Sequence[GridPoint], p
     for name, rng_d in designs(config, model_id).items():
         rows = {k: [] for k in ("p_amp", *WINDOW_KEYS)}
         for p, st, pr in zip(points, curves, p_ref):
-            k_draw = p.index % n_draws  # paired: the same draws for every model
-            d_t, span = windows.draw(windows.rng(seed, name, k_draw), rng_d, span_range)
+            if p.split == "test":  # test set k: its own stream, draw k, one design
+                k_draw = p.index - n_grid
+                gen = windows.rng(test_seed, name, k_draw)
+                if test_design(config, k_draw) != name:
+                    rows["p_amp"].append([math.nan] * n_levels)
+                    for k in WINDOW_KEYS:
+                        rows[k].append(math.nan)
+                    continue
+            else:
+                k_draw = p.index % n_draws  # paired: the same draws for every model
+                gen = windows.rng(seed, name, k_draw)
+            d_t, span = windows.draw(gen, rng_d, span_range)
             w = windows.window(st, d_t, span, float(pr))
             rows["p_amp"].append(force_factors(config, w.p_lo, w.p_hi).tolist())
             for k, v in zip(WINDOW_KEYS, (k_draw, d_t, span, w.departure, w.span)):
@@ -342,7 +422,8 @@ class Batch:
     """The work of one simulation job: one model, one method, one chunk of its grid.
 
     sweep: the swept-sine settings (``SweepSettings`` fields but ``threads``);
-    config: the model's part of the study configuration (:func:`model_config`).
+    config: the model's part of the study configuration (:func:`model_config`);
+    strength: per point its :func:`strength_rank`.
     """
 
     model_id: str
@@ -352,6 +433,7 @@ class Batch:
     designs: list[ForceDesign] = field(default_factory=list)
     sweep: dict = field(default_factory=dict)
     config: dict = field(default_factory=dict)
+    strength: list[int] = field(default_factory=list)
 
     @property
     def param_sets(self) -> list[dict]:
@@ -371,7 +453,8 @@ def chunk_size(config: Mapping, method: str) -> int:
     """Parameter sets per simulation job of ``method`` (``config.chunk_size``)."""
     cs = setting(config, "chunk_size")
     if isinstance(cs, Mapping):
-        cs = setting(config, "chunk_size", method)
+        # a method without its own entry: the default's (hb_paper: like hb)
+        cs = cs.get(method) or setting({}, "chunk_size", method)
     return int(cs)
 
 
@@ -379,6 +462,7 @@ def n_chunks(config: Mapping, model_id: str, method: str) -> int:
     """Number of simulation jobs of ``model_id`` and ``method``."""
     spec = grid_spec(config, model_id)
     n = math.prod(len(v[1]) for v in spec.values()) if spec else 1
+    n += int(setting(config, "test_set", "sets"))
     return max(1, math.ceil(n / chunk_size(config, method)))
 
 
@@ -432,6 +516,7 @@ def model_config(config: Mapping, model_id: str) -> dict:
             "designs": {k: list(v) for k, v in designs(config, model_id).items()},
             "models": {},
         },
+        "test_set": {k: int(setting(config, "test_set", k)) for k in ("sets", "seed")},
         "sweep": dict(setting(config, "sweep") or {}),
         "chunk_size": {m: chunk_size(config, m) for m in METHODS},
     }
@@ -452,7 +537,8 @@ def table(config: Mapping, model_id: str) -> dict:
     once per model (``forces.reference: default``) or per point (``own``).
     """
     mc = model_config(config, model_id)
-    points = grid_points(mc, model_id)
+    points = study_points(mc, model_id)
+    n_grid = sum(p.split != "test" for p in points)
     blind = mc["forces"]["rule"] == "blind"
     if mc["forces"]["reference"] == "default" and not blind:
         p_ref = np.full(len(points), reference_force(mc, model_id))
@@ -469,6 +555,9 @@ def table(config: Mapping, model_id: str) -> dict:
             extra = {k: windows[name][k] for k in WINDOW_KEYS}
         else:
             p_amp = p_ref[:, None] * force_factors(mc, lo, hi)[None, :]
+            for i, p in enumerate(points[n_grid:], start=n_grid):
+                if test_design(mc, p.index - n_grid) != name:
+                    p_amp[i] = math.nan
             extra = {}
         out_designs[name] = {
             "lo": lo,
@@ -484,6 +573,8 @@ def table(config: Mapping, model_id: str) -> dict:
         "points": [
             {
                 "grid_point": p.index,
+                "split": p.split,
+                "strength": strength_rank(mc, model_id, p),
                 "param_id": p.param_id,
                 "coords": p.coords,
                 "params": p.params,
@@ -511,9 +602,22 @@ def batch(grid_table: Mapping, method: str, chunk: int) -> Batch:
     cs = chunk_size(grid_table["config"], method)
     rows = slice(chunk * cs, (chunk + 1) * cs)
     sel = grid_table["points"][rows]
-    points = [GridPoint(p["grid_point"], dict(p["coords"]), dict(p["params"]), p["param_id"]) for p in sel]
+    points = [
+        GridPoint(
+            p["grid_point"], dict(p["coords"]), dict(p["params"]), p["param_id"], p.get("split", "train")
+        )
+        for p in sel
+    ]
     p_ref = np.array([p["p_ref"] for p in sel], dtype=float)
-    out = Batch(model_id, method, chunk, points, sweep=dict(grid_table["sweep"]), config=grid_table["config"])
+    out = Batch(
+        model_id,
+        method,
+        chunk,
+        points,
+        sweep=dict(grid_table["sweep"]),
+        config=grid_table["config"],
+        strength=[int(p.get("strength", -1)) for p in sel],
+    )
     for name, d in grid_table["designs"].items():
         out.designs.append(
             ForceDesign(

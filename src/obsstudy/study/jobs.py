@@ -45,7 +45,21 @@ log = logging.getLogger("obsstudy.study")
 #: grid columns added to the linearity rows: name -> (arrow type name, unit, meaning)
 GRID_COLUMNS: dict[str, tuple[str, str, str]] = {
     "design": ("string", "", "force design name (config forces.designs)"),
-    "grid_point": ("int32", "", "index of the parameter set in the model's grid (product order)"),
+    "grid_point": (
+        "int32",
+        "",
+        "index of the parameter set in the model's grid (product order; the test set's continue it)",
+    ),
+    "grid_strength": (
+        "int32",
+        "",
+        "rank of the grid point on the model's strength axis (grid.strength_rank; -1: test set)",
+    ),
+    "split": (
+        "string",
+        "",
+        "train: a grid point (training and model selection); test: the independent test set",
+    ),
     "grid_coords": (
         "string",
         "",
@@ -211,17 +225,22 @@ def simulate_job(grid_table: Mapping, method: str, chunk: int, threads: int | No
     settings = b.sweep_settings(threads)
     sc = grid.scaling(b.config)
     row_of = {p.param_id: i for i, p in enumerate(b.points)}
+    strength = b.strength
     frames = []
     for d in b.designs:
+        use = np.flatnonzero(np.isfinite(d.p_amp).all(axis=1))  # a test set has one design
+        if not len(use):
+            continue
         t0 = time.perf_counter()
-        df = simulate_batch(b.model_id, b.param_sets, d.p_amp, method, settings=settings, scaling=sc)
+        sets = [b.param_sets[i] for i in use]
+        df = simulate_batch(b.model_id, sets, d.p_amp[use], method, settings=settings, scaling=sc)
         log.info(
             "%s %s chunk %d design %s: %d points x %d levels -> %d rows in %.1f s",
             b.model_id,
             method,
             chunk,
             d.name,
-            len(b.points),
+            len(use),
             d.factors.shape[1],
             len(df),
             time.perf_counter() - t0,
@@ -231,6 +250,8 @@ def simulate_job(grid_table: Mapping, method: str, chunk: int, threads: int | No
         lev = df["level"].to_numpy(np.int64)
         df["design"] = pd.Series([d.name] * len(df), dtype=object)
         df["grid_point"] = np.array([p.index for p in pts], dtype=np.int32)
+        df["split"] = pd.Series([p.split for p in pts], dtype=object)
+        df["grid_strength"] = np.array([strength[i] for i in ii], dtype=np.int32)
         df["grid_coords"] = pd.Series([p.coords_json for p in pts], dtype=object)
         df["chunk"] = np.int32(chunk)
         df["p_ref"] = d.p_ref[ii]
@@ -412,23 +433,34 @@ def run_features(
 
 
 def run_classify(
-    cfg_classifier: Mapping, seed: int, features_path, predictions_path, model_dir, *, log_path=None
+    cfg_classifier: Mapping,
+    seed: int,
+    features_path,
+    predictions_path,
+    model_dir,
+    *,
+    singles_path=None,
+    log_path=None,
 ) -> None:
-    """``results/predictions.parquet`` and the trained classifier in ``results/model/``."""
+    """``results/predictions.parquet`` and the trained classifier in ``results/model/``;
+    ``singles_path`` (``results/predictions_singles.parquet``): the same evaluation with
+    the single laws only (linear and the 15 nonlinearities, the paper's comparison set)."""
     from ..io import write_parquet
     from ..learn import classify
 
     with job_log(log_path):
-        clear_stale_temp(predictions_path, model_dir)
+        clear_stale_temp(predictions_path, model_dir, *([singles_path] if singles_path else []))
         feats = pd.read_parquet(features_path)
+        meta = {"classifier_config": json.dumps(cfg_classifier, sort_keys=True), "seed": str(seed)}
         pred, bundle = classify.fit_evaluate(feats, dict(cfg_classifier), int(seed))
         log.info("%d predictions", len(pred))
-        write_parquet(
-            pred,
-            predictions_path,
-            metadata={"classifier_config": json.dumps(cfg_classifier, sort_keys=True), "seed": str(seed)},
-        )
+        write_parquet(pred, predictions_path, metadata=meta)
         classify.save_model(bundle, model_dir)
+        if singles_path is not None:
+            single = feats[~feats["model"].astype(str).str.contains("+", regex=False)]
+            ps, _ = classify.fit_evaluate(single, dict(cfg_classifier), int(seed))
+            log.info("%d predictions of the %d single laws", len(ps), single["model"].nunique())
+            write_parquet(ps, singles_path, metadata={**meta, "labels": "single laws only"})
 
 
 # --------------------------------------------------------------------------
@@ -473,11 +505,25 @@ def run_observability(
     duplicates_csv=None,
     equivalence_csv=None,
     leakage_csv=None,
+    validation_csv=None,
+    paper_rows_csv=None,
+    singles_path=None,
     seed: int = 0,
     log_path=None,
 ) -> None:
     """``results/observability.{csv,md}`` (reference condition, per method and model)
     and the trend tables (``trend_csv``: x -> path, x in ``TREND_BY``).
+
+    The verdicts are measured on the independent test set's predictions
+    (``classify.evaluation_rows``). ``validation_csv``
+    (``results/validation.csv``, ``learn.validation``): recall per label on the
+    test set, in grouped CV and leave-one-strength-out (class recall, with the
+    equivalence classes); the table gains ``recall_class_cv`` and
+    ``recall_class_extrapolation`` from it. ``paper_rows_csv``
+    (``results/paper_rows.csv``, ``observability.paper_rows``): every row of
+    the paper's table at the window it speaks of (the table rebuilt per design),
+    with ``singles_path`` (``results/predictions_singles.parquet``) beside the
+    verdicts of the singles-only classifier.
 
     With ``linearity_paths`` and ``leakage_csv``: the leakage check of the force
     design (``learn.leakage``, ``seed``), a file and a section of the markdown.
@@ -503,9 +549,12 @@ def run_observability(
             out_csv,
             out_md,
             *trend_csv.values(),
-            *(p for p in (duplicates_csv, equivalence_csv, leakage_csv) if p),
+            *(p for p in (duplicates_csv, equivalence_csv, leakage_csv, validation_csv, paper_rows_csv) if p),
         )
-        pred = pd.read_parquet(predictions_path)
+        from ..learn.classify import evaluation_rows
+
+        pred_all = pd.read_parquet(predictions_path)
+        pred = evaluation_rows(pred_all)
         feats = pd.read_parquet(features_path) if features_path is not None else None
         lin = read_linearity(linearity_paths) if linearity_paths else None
         cfg = dict(cfg_verdict)
@@ -551,6 +600,25 @@ def run_observability(
         table = observability.build_table(
             pred, paper_csv, cfg, features_df=feats, linearity_df=lin, equivalence=equiv, detection=detect
         )
+        val = None
+        if validation_csv is not None:
+            from ..learn import validation
+
+            classes = None
+            if equiv is not None and len(equiv):
+                classes = {(r.method, r.label): r.equivalence_class for r in equiv.itertuples(index=False)}
+            c = observability._cfg(cfg)
+            val = validation.validation_table(
+                pred_all, cond, classes, float(c["confidence"]), int(c["bootstrap"])
+            )
+            with atomic_path(validation_csv) as tmp:
+                val.to_csv(tmp, index=False)
+            keep = {k: k.replace("recall_", "recall_class_") for k in ("recall_cv", "recall_extrapolation")}
+            keep = {k: v for k, v in keep.items() if k in val}
+            table = table.merge(
+                val[["method", "model", *keep]].rename(columns=keep), on=["method", "model"], how="left"
+            )
+            val = (val, validation.ranked_first(pred_all, table, cond, classes))
         if convergence_path is not None:
             from . import convergence
 
@@ -571,7 +639,33 @@ def run_observability(
             trends[by] = observability.trend_table(pred, cfg, by=by)
             with atomic_path(path) as tmp:
                 trends[by].to_csv(tmp, index=False)
-        observability.write_table(table, out_csv, out_md, trends, detect, leak)
+        prow = None
+        if paper_rows_csv is not None:
+
+            def by_window(p, base):
+                out = {"all": base} if base is not None else {}
+                for dname in [None, *sorted(p["design"].astype(str).unique())] if "design" in p else [None]:
+                    if dname is None and base is not None:
+                        continue
+                    out[dname or "all"] = observability.build_table(
+                        p,
+                        paper_csv,
+                        {**cfg, "design": dname or "all"},
+                        features_df=feats,
+                        linearity_df=lin,
+                        equivalence=equiv,
+                        detection=detect,
+                    )
+                return out
+
+            singles = None
+            if singles_path is not None:
+                singles = by_window(evaluation_rows(pd.read_parquet(singles_path)), None)
+            base = table if cond["design"] == "all" else None
+            prow = observability.paper_rows(by_window(pred, base), paper_csv, singles)
+            with atomic_path(paper_rows_csv) as tmp:
+                prow.to_csv(tmp, index=False)
+        observability.write_table(table, out_csv, out_md, trends, detect, leak, val, prow)
         log.info("observability table: %d rows", len(table))
 
 
@@ -593,7 +687,9 @@ def run_confusion(
 
     with job_log(log_path):
         clear_stale_temp(*out_csv, *out_png)
-        pred = pd.read_parquet(predictions_path)
+        from ..learn.classify import evaluation_rows
+
+        pred = evaluation_rows(pd.read_parquet(predictions_path))
         cond = observability.reference_condition(pred, dict(cfg_verdict))
         for key in ("n_levels", "design"):
             v = cond.get(key, "all")
