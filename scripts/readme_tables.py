@@ -365,7 +365,7 @@ def disagreeing_models(md: str) -> list[str]:
 
 def copy_figures(md: str, src_dir: Path, dst_dir: Path) -> list[Path]:
     """Copies (``FIGURE_WIDTH`` px wide) of the study's linearity figures of the disagreeing
-    models into ``dst_dir`` (64 colours: line plots); figures of other models there are removed."""
+    models into ``dst_dir`` (128 colours: line plots); figures of other models there are removed."""
     from PIL import Image
 
     dst_dir.mkdir(parents=True, exist_ok=True)
@@ -380,9 +380,9 @@ def copy_figures(md: str, src_dir: Path, dst_dir: Path) -> list[Path]:
             raise BlockError(f"{src} not found: the study writes a figure per model")
         with Image.open(src) as im:
             h = round(im.height * FIGURE_WIDTH / im.width)
-            im.convert("RGB").resize((FIGURE_WIDTH, h), Image.LANCZOS).save(
-                dst_dir / f"{mid}.png", optimize=True
-            )
+            small = im.convert("RGB").resize((FIGURE_WIDTH, h), Image.LANCZOS)
+            small = small.quantize(colors=128, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+            small.save(dst_dir / f"{mid}.png", optimize=True)
         out.append(dst_dir / f"{mid}.png")
     return out
 
