@@ -516,7 +516,8 @@ def test_batch_invariance_and_threads(mid):
     r1 = E.run_sweeps(**kw, threads=1)
     r2 = E.run_sweeps(**kw, threads=2)
     fields = ("u_max", "u_min", "u_amp", "u_mean", "f_res", "t_res", "status", "n_steps")
-    for f in fields:
+    fields += ("h2", "h3", "h2_phase", "h3_phase")
+    for f in fields + ("harmonics", "fs_u", "fs_v", "fs_r"):
         np.testing.assert_array_equal(getattr(r1, f), getattr(r2, f))
     assert np.all(r1.n_steps == np.ceil(T / dt - 1e-9))
     for j in (0, 5, 36):
@@ -533,6 +534,8 @@ def test_batch_invariance_and_threads(mid):
             assert getattr(alone, f)[0] == getattr(r1, f)[j] or (
                 np.isnan(getattr(alone, f)[0]) and np.isnan(getattr(r1, f)[j])
             )
+        for f in ("fs_u", "fs_v", "fs_r"):
+            np.testing.assert_array_equal(getattr(alone, f)[0], getattr(r1, f)[j])
     # reversing the batch order changes nothing
     rev = E.run_sweeps(**{**kw, "pars": pars[::-1], "p_amp": p[::-1], "dt": dt[::-1], "duration": T[::-1]})
     np.testing.assert_array_equal(rev.u_amp[::-1], r1.u_amp)

@@ -143,6 +143,38 @@ itself; f_res = f(t_res). A constant response (u_max == u_min, e.g. a Coulomb
 system that never breaks away) has u_amp = 0 and f_res = t_res = NaN (status
 stays 0). u_amp = 0.5 (|u_max| + |u_min|), u_mean = 0.5 (u_max + u_min).
 
+The resonant cycle. An excitation cycle n is n <= c(t) < n + 1, c(t) = t
+(f_start + (f_end - f_start) t / (2 duration)) the phase in cycles. The
+resonant cycle is the one that holds the largest peak of the side f_res is
+taken from (the cycle nearest to the resonance point; none if that side's
+extreme is a sample, not a peak, or if the peak lies in the last, unfinished
+cycle). Each system keeps a ring of its last step ends (u, v, and z with a
+state element; at least two cycles of the lowest frequency, at most 2^15
+steps); a cycle that holds a side's largest peak and has stood for one more
+complete cycle is evaluated from the ring (``_cycle_record``, scalar, once
+per standing maximum; a later larger peak replaces it), the last one when
+the system ends. Nothing but the two stores per step runs in the lane loop
+(about 6 % of the cubic benchmark's time). From the cycle:
+
+* ``harmonics``: U_k = (1/pi) * integral of u e^{-i k phi} d phi, k = 1, 2, 3
+  (u ~ Re sum_k U_k e^{i k phi}), by the trapezoid rule in t on the step
+  ends with the Euler-Maclaurin end correction h^2/12 (G'_first - G'_last)
+  (G = u f e^{-i k phi}, G' from v: the integral of the cubic Hermite
+  interpolant of the integrand) and the partial steps at both cycle ends by
+  the same rule on the Hermite-interpolated state: error O(h^4), 1e-12 for
+  a linear system in steady state. The sweep itself is not periodic: a
+  linear system shows h2 ~ 0.65 eps, h3 ~ 0.26 eps, eps = r / (2 pi zeta
+  f^2) the phase drift of the response per cycle at sweep rate r [Hz/s].
+  ``h2``, ``h3`` = |U_k| / |U_1|, ``h2_phase``, ``h3_phase`` = arg U_k - k
+  arg U_1 in (-pi, pi] (``harmonic_distortion``).
+* the force-state snapshot ``fs_u``, ``fs_v``, ``fs_r`` at phi = 2 pi (n + j /
+  32), j = 0..31: u, v from the cubic Hermite interpolant of the step
+  (O(h^4), O(h^3)), r = p - m a as the engine evaluates it at that state:
+  static and rate element forces, the state element force updated from the
+  step start (split at a turning point), Coulomb friction Fc sgn(v) (the
+  stick force, clipped to +-Fc, at v = 0; the interpolant of a step with a
+  velocity reversal or a breakaway is less accurate near v = 0).
+
 ``extract_series`` runs the same tracker functions (``tracker_sample``,
 ``tracker_peak``, ``tracker_result``) on a dense time series (e.g.
 ``solve_ivp`` output), so references and the engine are extracted alike.
@@ -213,6 +245,8 @@ __all__ = [
     "STATUS_NAMES",
     "hermite_extremum",
     "envelope_vertex",
+    "harmonic_distortion",
+    "SNAPSHOT_POINTS",
 ]
 
 STATUS_OK = 0
@@ -752,6 +786,236 @@ def _bad(u, v, ulim):
 
 
 # --------------------------------------------------------------------------
+# resonant cycle: Fourier projections and force-state snapshot
+# --------------------------------------------------------------------------
+# Every system keeps a ring of its last step ends (u, v and the state element
+# force z) in RB[NB, 3, nl] (NB a power of two, at least two cycles of the
+# sweep's lowest frequency). A cycle is an excitation cycle n <= c(t) < n + 1,
+# c(t) = t (f0 + hb t) the phase in cycles. When the cycle b that holds the
+# largest peak of a side (maxima, minima) has been followed by one complete
+# cycle without a larger peak, it is evaluated from the ring (``_cycle_record``)
+# into HS[nl, 2, _NREC]; a later larger peak replaces it. So the work happens
+# once per standing maximum, not per cycle, and nothing is evaluated per step
+# but the stores into the ring.
+
+_NSNAP = 32  # force-state snapshot points per cycle
+#: points of the force-state snapshot per resonant cycle (``SweepResult.fs_u`` etc.)
+SNAPSHOT_POINTS = _NSNAP
+_NREC = 6 + 3 * _NSNAP  # U_1..U_3 (re, im), then u, v, r at the snapshot points
+_NB_MAX = 2**15  # ring length cap [steps]: longer cycles give NaN
+
+
+@njit(cache=True, error_model="numpy")
+def _time_at(x, f0, hb):
+    """Time [s] at which the phase t (f0 + hb t) reaches x cycles (x >= 0)."""
+    return 2.0 * x / (f0 + math.sqrt(f0 * f0 + 4.0 * hb * x))
+
+
+@njit(cache=True, error_model="numpy")
+def _hermite_uv(h, u0, v0, u1, v1, s):
+    """Cubic Hermite interpolant on [0, h] through (u0, v0), (u1, v1) and its
+    derivative at fraction s: (u, u') with errors O(h^4), O(h^3)."""
+    d0 = h * v0
+    dd = u1 - u0
+    b3 = 3.0 * dd - 2.0 * d0 - h * v1
+    c3 = d0 + h * v1 - 2.0 * dd
+    return u0 + s * (d0 + s * (b3 + s * c3)), (d0 + s * (2.0 * b3 + 3.0 * s * c3)) / h
+
+
+@njit(cache=True, error_model="numpy")
+def _ring_state(RB, mask, l, lo, hi, h, t):
+    """(u, v, node) at time t from the ring: the Hermite interpolant of the step
+    from node j = floor(t / h), clamped to [lo, hi] (t may lie a rounding error
+    outside the step)."""
+    j = int(math.floor(t / h))
+    if j < lo:
+        j = lo
+    if j > hi:
+        j = hi
+    a = j & mask
+    b = (j + 1) & mask
+    u, v = _hermite_uv(h, RB[a, 0, l], RB[a, 1, l], RB[b, 0, l], RB[b, 1, l], t / h - j)
+    return u, v, j
+
+
+@njit(cache=True, error_model="numpy")
+def _proj(k, t, u, v, b, f0, hb):
+    """G(t) = u f e^{-2 pi i k (c(t) - b)} and its time derivative G' (re, im
+    of each) for the projection onto harmonic k (c the phase in cycles, f the
+    instantaneous frequency): U_k = 2 * integral of G over the cycle."""
+    f = f0 + 2.0 * hb * t
+    w = _TWO_PI * k * (t * (f0 + hb * t) - b)
+    cs = math.cos(w)
+    sn = math.sin(w)
+    gr = u * f * cs
+    gi = -u * f * sn
+    a = v * f + u * 2.0 * hb
+    bb = -_TWO_PI * k * f * f * u
+    return gr, gi, a * cs + bb * sn, bb * cs - a * sn
+
+
+@njit(cache=True, error_model="numpy")
+def _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, row):
+    """Evaluate excitation cycle b of ring lane l (nodes up to knode stored)
+    into row[_NREC]; NaN if the ring no longer holds the cycle.
+
+    row[0:6] = re, im of U_1, U_2, U_3 [m], the complex Fourier amplitudes of
+    u over the cycle (u ~ Re sum_k U_k e^{i k phi}): U_k = (1/pi) * integral of
+    u e^{-i k phi} d phi, by the composite trapezoid rule in t on the step ends
+    with the Euler-Maclaurin end correction h^2/12 (G'_first - G'_last) (the
+    integral of the cubic Hermite interpolant of the integrand; error O(h^4))
+    and the partial steps at the two cycle ends by the same rule on the
+    interpolated state (O(h^5)). row[6 + j], row[6 + 32 + j], row[6 + 64 + j]
+    = u [m], v [m/s], r [N] at phi = 2 pi (b + j / 32): u, v the Hermite
+    interpolant of the step (O(h^4), O(h^3)), r = p - m a the engine's force
+    evaluation there: static and rate element forces, the state element force
+    from the step start (split at a turning point) and the Coulomb force (Fc
+    sgn(v); at v = 0 the stick force, so r = p)."""
+    t_a = _time_at(float(b), f0, hb)
+    t_b = _time_at(b + 1.0, f0, hb)
+    p = int(math.floor(t_a / h)) + 1  # first step end inside the cycle
+    q = int(math.ceil(t_b / h)) - 1  # last step end inside the cycle
+    hi = knode - 1  # last step that starts at a stored node
+    if q > hi:
+        q = hi
+    lo = p - 1
+    if lo < knode - mask or lo < 0 or q < p:
+        for c in range(_NREC):
+            row[c] = _NAN
+        return
+    ua, va, _ = _ring_state(RB, mask, l, lo, hi, h, t_a)
+    ub, vb, _ = _ring_state(RB, mask, l, lo, hi, h, t_b)
+    tp = p * h
+    tq = q * h
+    up = RB[p & mask, 0, l]
+    vp = RB[p & mask, 1, l]
+    uq = RB[q & mask, 0, l]
+    vq = RB[q & mask, 1, l]
+    for k in range(1, 4):
+        sr = 0.0
+        si = 0.0
+        for j in range(p, q + 1):
+            gr, gi, _, _ = _proj(k, j * h, RB[j & mask, 0, l], RB[j & mask, 1, l], b, f0, hb)
+            sr += gr
+            si += gi
+        gpr, gpi, dpr, dpi = _proj(k, tp, up, vp, b, f0, hb)
+        gqr, gqi, dqr, dqi = _proj(k, tq, uq, vq, b, f0, hb)
+        gar, gai, dar, dai = _proj(k, t_a, ua, va, b, f0, hb)
+        gbr, gbi, dbr, dbi = _proj(k, t_b, ub, vb, b, f0, hb)
+        h12 = h * h / 12.0
+        ea = tp - t_a
+        eb = t_b - tq
+        ir = h * (sr - 0.5 * (gpr + gqr)) + h12 * (dpr - dqr)
+        ii = h * (si - 0.5 * (gpi + gqi)) + h12 * (dpi - dqi)
+        ir += 0.5 * ea * (gar + gpr) + ea * ea / 12.0 * (dar - dpr)
+        ii += 0.5 * ea * (gai + gpi) + ea * ea / 12.0 * (dai - dpi)
+        ir += 0.5 * eb * (gqr + gbr) + eb * eb / 12.0 * (dqr - dbr)
+        ii += 0.5 * eb * (gqi + gbi) + eb * eb / 12.0 * (dqi - dbi)
+        row[2 * (k - 1)] = 2.0 * ir
+        row[2 * (k - 1) + 1] = 2.0 * ii
+    zk = kinds[iz] if iz >= 0 else -1
+    ze = iz if iz >= 0 else 0
+    fc = P[ic, 0] if ic >= 0 else 0.0
+    for s in range(_NSNAP):
+        ts = _time_at(b + s / _NSNAP, f0, hb)
+        us, vs, j = _ring_state(RB, mask, l, lo, hi, h, ts)
+        zs = 0.0
+        if zk >= 0:
+            a = j & mask
+            zs = _z_commit(
+                zk,
+                P[ze, 0],
+                P[ze, 1],
+                P[ze, 2],
+                P[ze, 3],
+                RB[a, 2, l],
+                ts - j * h,
+                RB[a, 0, l],
+                RB[a, 1, l],
+                us,
+                vs,
+            )
+        r = _elastic_rate(kinds, P, sidx, ridx, us, vs) + zs
+        if ic >= 0:
+            if vs > 0.0:
+                r += fc
+            elif vs < 0.0:
+                r -= fc
+            else:  # at rest: the stick force, limited to +-Fc
+                fr = p_amp * sin2pi(s / _NSNAP) - r
+                r += min(max(fr, -fc), fc)
+        row[6 + s] = us
+        row[6 + _NSNAP + s] = vs
+        row[6 + 2 * _NSNAP + s] = r
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _peak_cycle(tr, l, side, f0, hb):
+    """Excitation cycle of the largest peak of a side (0 maxima, 1 minima) of
+    tracker row l; -1 if it has none."""
+    o = 10 * side
+    tp = tr[l, o + 1]
+    if not (tr[l, o] > -_INF) or tp != tp:
+        return -1
+    return int(math.floor(tp * (f0 + hb * tp)))
+
+
+@njit(cache=True, error_model="numpy")
+def _cycle_closed(RB, mask, knode, l, ncl, tr, HS, SV, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic):
+    """Cycle ncl of lane l ended at step end knode: a side whose largest peak
+    lies in the cycle before it (which no later peak has beaten for a whole
+    cycle) has that cycle evaluated into HS[l, side] (SV[l, side] = its number)."""
+    for side in range(2):
+        b = _peak_cycle(tr, l, side, f0, hb)
+        if b >= 0 and b == ncl - 1 and SV[l, side] != b:
+            _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, HS[l, side])
+            SV[l, side] = b
+
+
+@njit(cache=True, error_model="numpy")
+def _cycle_result(RB, mask, knode, l, ncur, tr, HS, SV, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, rec):
+    """Record of the resonant cycle of lane l at its end (step end knode, cycle
+    ncur open) into rec[_NREC] (left NaN if none): the cycle of the largest
+    peak on the side ``tracker_result`` takes f_res from; none if that
+    side's extreme is a sample rather than a peak, if the response is
+    constant, or if the cycle is still open (a peak in the last cycle)."""
+    pmax = tr[l, 0]
+    smax = tr[l, 20]
+    pmin = tr[l, 10]
+    smin = tr[l, 22]
+    ymax = pmax if pmax >= smax else smax
+    ymin = pmin if pmin >= smin else smin
+    if not (ymax > -_INF and ymin > -_INF) or ymax == -ymin:
+        return
+    side = 0 if abs(ymax) >= abs(ymin) else 1
+    if tr[l, 10 * side] < tr[l, 20 + 2 * side]:
+        return
+    b = _peak_cycle(tr, l, side, f0, hb)
+    if b < 0 or b >= ncur:
+        return
+    if SV[l, side] != b:
+        _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, HS[l, side])
+        SV[l, side] = b
+    for c in range(_NREC):
+        rec[c] = HS[l, side, c]
+
+
+@njit(cache=True, error_model="numpy")
+def _ring_length(idx, f_start, f_end, h):
+    """Ring length (power of two, <= _NB_MAX) holding two cycles of the lowest
+    frequency of every system idx[l] >= 0, plus a margin."""
+    spc = 0.0
+    for l in range(idx.shape[0]):
+        i = idx[l]
+        if i >= 0:
+            spc = max(spc, 1.0 / (min(f_start[i], f_end[i]) * h[i]))
+    nb = 64
+    while nb < 2.0 * spc + 8.0 and nb < _NB_MAX:
+        nb *= 2
+    return nb
+
+
+# --------------------------------------------------------------------------
 # one system
 # --------------------------------------------------------------------------
 
@@ -801,8 +1065,10 @@ def _bad(u, v, ulim):
     _UMX,
     _KX,
     _ZK,
+    _CN,
+    _CYC,
     _NW,
-) = range(45)
+) = range(47)
 
 
 # state-element modes of the lane kernel (constants inside the lane loops)
@@ -1227,9 +1493,35 @@ def _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl):
 
 
 @njit(inline="always", error_model="numpy")
-def _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl):
-    """Lanes at their last step k + 1: results out, lane parked at rest.
-    Returns the next step count at which a lane ends (n + 1: none alive)."""
+def _lanes_finalise(
+    W,
+    tr,
+    idx,
+    out,
+    status,
+    steps,
+    k,
+    n,
+    cu,
+    cv,
+    cz,
+    cpa,
+    nl,
+    RB,
+    mask,
+    HS,
+    SV,
+    kinds,
+    pars,
+    sidx,
+    ridx,
+    iz,
+    ic,
+    rec,
+):
+    """Lanes at their last step k + 1: results out (the resonant cycle's record
+    into rec), lane parked at rest. Returns the next step count at which a
+    lane ends (n + 1: none alive)."""
     kend = n + 1
     for l in range(nl):
         if W[_ALIVE, l] == 0.0:
@@ -1243,6 +1535,27 @@ def _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl):
             out[i, 0] = a
             out[i, 1] = b
             out[i, 2] = c
+            _cycle_result(
+                RB,
+                mask,
+                k + 1,
+                l,
+                int(W[_CYC, l]),
+                tr,
+                HS,
+                SV,
+                W[_H, l],
+                W[_F0, l],
+                W[_HB, l],
+                W[_AMP, l],
+                kinds,
+                pars[i],
+                sidx,
+                ridx,
+                iz,
+                ic,
+                rec[i],
+            )
             W[_DONE, l] = 1.0
             _lane_park(W, l, cu, cv, cz, cpa)
         elif W[_NS, l] < kend:
@@ -1274,6 +1587,7 @@ def _run_lanes(
     out,
     status,
     steps,
+    rec,
 ):
     """nl = _L systems in lock step (same n_steps), SIMD over the systems.
 
@@ -1324,6 +1638,17 @@ def _run_lanes(
         tr,
         nl,
     )
+    # ring of the last step ends (u, v, z) for the resonant cycle's record
+    nb = _ring_length(idx, f_start, f_end, h)
+    mask = nb - 1
+    RB = np.empty((nb, 3 if iz >= 0 else 2, nl))
+    HS = np.full((nl, 2, _NREC), _NAN)
+    SV = np.full((nl, 2), -1.0)
+    for l in range(nl):
+        RB[0, 0, l] = W[_U, l]
+        RB[0, 1, l] = W[_V, l]
+        if iz >= 0:
+            RB[0, 2, l] = W[_Z, l]
     oidx, no, e1, k1 = _lanes_fuse(W, Q, kinds, sidx, ridx, nl)
     j0 = 1 if k1 >= 0 else 0
     zk = kinds[iz] if iz >= 0 else -1
@@ -1536,8 +1861,79 @@ def _run_lanes(
                     tracker_peak(
                         tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l], (k + 1.0) * hl, W[cu, l], W[cv, l]
                     )
+        # the step end into the ring; lanes that entered a new excitation
+        # cycle close the last one (scalar, once per cycle)
+        R0 = RB[(k + 1) & mask]
+        for l in range(nl):
+            R0[0, l] = W[cu, l]
+            R0[1, l] = W[cv, l]
+        if iz >= 0:
+            for l in range(nl):
+                R0[2, l] = W[cz, l]
+        ncyc = 0
+        for l in range(nl):
+            tc = (k + 1.0) * W[_H, l]
+            cn = math.floor(tc * (W[_F0, l] + W[_HB, l] * tc))
+            W[_CN, l] = cn
+            ncyc += 1 if cn != W[_CYC, l] else 0
+        if ncyc > 0:
+            for l in range(nl):
+                if W[_CN, l] != W[_CYC, l]:
+                    # the test of _cycle_closed written out: a call with
+                    # array arguments per cycle and lane costs ~20 %
+                    ncl = int(W[_CYC, l])
+                    W[_CYC, l] = W[_CN, l]
+                    if W[_ALIVE, l] == 0.0:
+                        continue
+                    for side in range(2):
+                        b = _peak_cycle(tr, l, side, W[_F0, l], W[_HB, l])
+                        if b >= 0 and b == ncl - 1 and SV[l, side] != b:
+                            _cycle_record(
+                                RB,
+                                mask,
+                                k + 1,
+                                l,
+                                b,
+                                W[_H, l],
+                                W[_F0, l],
+                                W[_HB, l],
+                                W[_AMP, l],
+                                kinds,
+                                pars[idx[l]],
+                                sidx,
+                                ridx,
+                                iz,
+                                ic,
+                                HS[l, side],
+                            )
+                            SV[l, side] = b
         if k + 1 == kend:
-            kend = _lanes_finalise(W, tr, idx, out, status, steps, k, n, cu, cv, cz, cpa, nl)
+            kend = _lanes_finalise(
+                W,
+                tr,
+                idx,
+                out,
+                status,
+                steps,
+                k,
+                n,
+                cu,
+                cv,
+                cz,
+                cpa,
+                nl,
+                RB,
+                mask,
+                HS,
+                SV,
+                kinds,
+                pars,
+                sidx,
+                ridx,
+                iz,
+                ic,
+                rec,
+            )
             if kend == n + 1:
                 break
     for l in range(nl):
@@ -1759,10 +2155,11 @@ def _coulomb_step(
 
 @njit(cache=True, error_model="numpy")
 def _run_coulomb(
-    kinds, P, sidx, ridx, iz, ic, m, p_amp, f0, f1, dur, n_steps, h, t_settle, u, v, z, ulim, tr
+    kinds, P, sidx, ridx, iz, ic, m, p_amp, f0, f1, dur, n_steps, h, t_settle, u, v, z, ulim, tr, rec
 ):
     """One system with a Coulomb element and a state element: the automaton
-    step by step, scalar. Returns (status, steps done)."""
+    step by step, scalar; the resonant cycle's record into rec[_NREC] (on
+    success). Returns (status, steps done)."""
     zk = -1
     z0 = z1 = z2 = z3 = 0.0
     if iz >= 0:
@@ -1778,6 +2175,17 @@ def _run_coulomb(
     half_beta = 0.5 * (f1 - f0) / dur
     tracker_sample(tr, 0, t_settle, 0.0, u)
     stuck, cs = _coulomb_start(kinds, P, sidx, ridx, fc, _excite(p_amp, f0, half_beta, 0.0), u, v, z)
+    one = np.array([0], dtype=np.int64)
+    hh = np.array([h])
+    nb = _ring_length(one, np.array([f0]), np.array([f1]), hh)
+    mask = nb - 1
+    RB = np.empty((nb, 3, 1))
+    HS = np.full((1, 2, _NREC), _NAN)
+    SV = np.full((1, 2), -1.0)
+    RB[0, 0, 0] = u
+    RB[0, 1, 0] = v
+    RB[0, 2, 0] = z
+    cyc = 0
     for n in range(n_steps):
         u, v, z, stuck, cs, st = _coulomb_step(
             kinds,
@@ -1808,6 +2216,20 @@ def _run_coulomb(
         )
         if st != 0:
             return st, n + 1
+        slot = (n + 1) & mask
+        RB[slot, 0, 0] = u
+        RB[slot, 1, 0] = v
+        RB[slot, 2, 0] = z
+        t1 = (n + 1.0) * h
+        cn = int(math.floor(t1 * (f0 + half_beta * t1)))
+        if cn != cyc:
+            _cycle_closed(
+                RB, mask, n + 1, 0, cyc, tr, HS, SV, h, f0, half_beta, p_amp, kinds, P, sidx, ridx, iz, ic
+            )
+            cyc = cn
+    _cycle_result(
+        RB, mask, n_steps, 0, cyc, tr, HS, SV, h, f0, half_beta, p_amp, kinds, P, sidx, ridx, iz, ic, rec
+    )
     return 0, n_steps
 
 
@@ -1836,6 +2258,7 @@ def _run_unit(
     out,
     status,
     steps,
+    rec,
 ):
     if ic < 0 or iz < 0:
         _run_lanes(
@@ -1861,6 +2284,7 @@ def _run_unit(
             out,
             status,
             steps,
+            rec,
         )
         return
     i = groups[g, 0]
@@ -1886,6 +2310,7 @@ def _run_unit(
         z_init[i],
         u_limit[i],
         tr,
+        rec[i],
     )
     status[i] = st
     steps[i] = ns
@@ -1924,6 +2349,7 @@ def _kernel_serial(
     out,
     status,
     steps,
+    rec,
 ):
     for g in range(groups.shape[0]):
         _run_unit(
@@ -1950,6 +2376,7 @@ def _kernel_serial(
             out,
             status,
             steps,
+            rec,
         )
 
 
@@ -1977,6 +2404,7 @@ def _kernel_parallel(
     out,
     status,
     steps,
+    rec,
 ):
     for g in prange(groups.shape[0]):
         _run_unit(
@@ -2003,6 +2431,7 @@ def _kernel_parallel(
             out,
             status,
             steps,
+            rec,
         )
 
 
@@ -2069,6 +2498,16 @@ class SweepResult:
     its time; status int8 (0 ok, 1 diverged, 2 non-finite; NaN results when
     != 0); n_steps int64: steps integrated (fewer than planned for a stopped
     system); dt [s]: the step actually used (duration / planned steps).
+
+    The resonant cycle (the excitation cycle n <= c(t) < n + 1 that holds the
+    largest peak on the side f_res is taken from; module docstring), NaN
+    where there is none: harmonics complex128[n_sys, 3] [m]: U_1, U_2, U_3,
+    the complex Fourier amplitudes of u over that cycle in the excitation
+    phase phi (u ~ Re sum_k U_k e^{i k phi}); h2, h3 [-]: |U_k| / |U_1|;
+    h2_phase, h3_phase [rad]: arg U_k - k arg U_1 in (-pi, pi] (the phase of
+    harmonic k when the fundamental is a cosine); fs_u [m], fs_v [m/s], fs_r
+    [N]: float64[n_sys, 32], the force-state snapshot, u, v and the restoring
+    force r = p - m a at phi = 2 pi (n + j / 32), j = 0..31.
     """
 
     u_max: np.ndarray
@@ -2080,9 +2519,36 @@ class SweepResult:
     status: np.ndarray
     n_steps: np.ndarray
     dt: np.ndarray
+    harmonics: np.ndarray
+    h2: np.ndarray
+    h3: np.ndarray
+    h2_phase: np.ndarray
+    h3_phase: np.ndarray
+    fs_u: np.ndarray
+    fs_v: np.ndarray
+    fs_r: np.ndarray
 
     def __len__(self) -> int:
         return int(self.u_amp.shape[0])
+
+
+def harmonic_distortion(harmonics):
+    """Distortion of complex Fourier amplitudes harmonics[..., 3] = (U_1, U_2, U_3).
+
+    Returns (ratio, phase), float64[..., 2] each: |U_k| / |U_1| [-] and
+    arg U_k - k arg U_1 [rad] wrapped to (-pi, pi], for k = 2, 3 (NaN where
+    U_1 = 0 or not finite)."""
+    U = np.asarray(harmonics, dtype=np.complex128)
+    u1 = U[..., 0:1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.abs(U[..., 1:]) / np.abs(u1)
+        rel = U[..., 1:] * np.conj(u1) ** np.array([2, 3])
+        phase = np.angle(rel)
+    phase = np.where(phase <= -math.pi, math.pi, phase)
+    bad = ~(np.abs(u1) > 0) | ~np.isfinite(ratio)
+    ratio = np.where(bad, np.nan, ratio)
+    phase = np.where(bad, np.nan, phase)
+    return ratio, phase
 
 
 def _vec(name, x, n, *, positive=False, nonneg=False, allow_inf=False):
@@ -2243,6 +2709,7 @@ def run_sweeps(
         raise ValueError("duration / dt is too large (> 2**40 steps)")
     h = duration / n_steps
     out = np.empty((n, 3))
+    rec = np.full((n, _NREC), _NAN)
     status = np.zeros(n, dtype=np.int8)
     steps = np.zeros(n, dtype=np.int64)
     if ic >= 0 and iz >= 0:  # Coulomb with a state element: scalar, one system per unit
@@ -2272,6 +2739,7 @@ def run_sweeps(
         out,
         status,
         steps,
+        rec,
     )
     if threads == 1 or groups.shape[0] == 1:
         _kernel_serial(*args)
@@ -2286,6 +2754,9 @@ def run_sweeps(
     u_min = out[:, 1].copy()
     t_res = out[:, 2].copy()
     f_res = f_start + (f_end - f_start) * t_res / duration
+    harm = rec[:, 0:6:2] + 1j * rec[:, 1:6:2]
+    dist, dist_phase = harmonic_distortion(harm)
+    snap = rec[:, 6:].reshape(n, 3, _NSNAP)
     return SweepResult(
         u_max=u_max,
         u_min=u_min,
@@ -2296,6 +2767,14 @@ def run_sweeps(
         status=status,
         n_steps=steps,
         dt=h,
+        harmonics=harm,
+        h2=dist[:, 0],
+        h3=dist[:, 1],
+        h2_phase=dist_phase[:, 0],
+        h3_phase=dist_phase[:, 1],
+        fs_u=snap[:, 0].copy(),
+        fs_v=snap[:, 1].copy(),
+        fs_r=snap[:, 2].copy(),
     )
 
 
