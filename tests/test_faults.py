@@ -532,6 +532,7 @@ def test_diverging_simulation_is_a_flagged_row(diverging):
         assert (df["status"] == "diverged").all()
         # documented: a flagged system's results are NaN; the sweep design is recorded
         assert df[["u_amp", "u_mean", "f_res", "zeta_eq"]].isna().all().all()
+        assert df[["h2", "h3", "h2_phase", "h3_phase", "fs_u", "fs_v", "fs_r"]].isna().all().all()
         np.testing.assert_array_equal(np.sort(df["p_amp"].unique()), FORCES)
         assert np.isfinite(df[["f_start", "f_end", "duration", "dt"]].to_numpy()).all()
         assert not df["jump"].any()

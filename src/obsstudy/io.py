@@ -74,6 +74,42 @@ COLUMNS: dict[str, tuple[pa.DataType, str, str]] = {
     "f_end": (pa.float64(), "Hz", "sweep end frequency (time; null for hb)"),
     "duration": (pa.float64(), "s", "sweep duration (time; null for hb)"),
     "dt": (pa.float64(), "s", "integration time step (time; null for hb)"),
+    # the resonant cycle: the excitation cycle holding the peak f_res is taken from (time only)
+    "h2": (
+        pa.float64(),
+        "-",
+        "2nd harmonic distortion |U2|/|U1| of u over the resonant excitation cycle "
+        "(time; NaN for hb: first-order HB has no higher harmonics)",
+    ),
+    "h3": (
+        pa.float64(),
+        "-",
+        "3rd harmonic distortion |U3|/|U1| of u over the resonant excitation cycle (time; NaN for hb)",
+    ),
+    "h2_phase": (
+        pa.float64(),
+        "rad",
+        "phase of the 2nd harmonic relative to the fundamental, arg U2 - 2 arg U1 in (-pi, pi] "
+        "(time; NaN for hb)",
+    ),
+    "h3_phase": (
+        pa.float64(),
+        "rad",
+        "phase of the 3rd harmonic relative to the fundamental, arg U3 - 3 arg U1 in (-pi, pi] "
+        "(time; NaN for hb)",
+    ),
+    "fs_u": (
+        pa.list_(pa.float64()),
+        "m",
+        "force-state snapshot: u at the 32 excitation phases 2 pi j/32 (j = 0..31) of the "
+        "resonant cycle (time; null for hb)",
+    ),
+    "fs_v": (pa.list_(pa.float64()), "m/s", "force-state snapshot: velocity v at the same 32 phases"),
+    "fs_r": (
+        pa.list_(pa.float64()),
+        "N",
+        "force-state snapshot: restoring force r = p - m a (element forces + c v) at the same 32 phases",
+    ),
 }
 
 

@@ -41,6 +41,24 @@ def _forces_matrix(forces, n_sets: int) -> np.ndarray:
     return np.sort(f, axis=1)
 
 
+#: the resonant-cycle columns of an HB row: first-order HB has no higher
+#: harmonics and no time history ("not available")
+NO_CYCLE = {
+    "h2": np.nan,
+    "h3": np.nan,
+    "h2_phase": np.nan,
+    "h3_phase": np.nan,
+    "fs_u": None,
+    "fs_v": None,
+    "fs_r": None,
+}
+
+
+def _snapshot(x: np.ndarray) -> list[float] | None:
+    """One force-state snapshot row (float64[32]) as a list cell; None (null) if not all finite."""
+    return [float(a) for a in x] if np.isfinite(x).all() else None
+
+
 def _base_row(model: Model, method: str) -> dict:
     return {
         "model": model.id,
@@ -71,6 +89,7 @@ def hb_rows(model: Model, p_amp: np.ndarray, settings: SweepSettings, method: st
             f_end=np.nan,
             duration=np.nan,
             dt=np.nan,
+            **NO_CYCLE,
         )
         if not amps:
             rows.append(
@@ -153,7 +172,8 @@ def time_rows(
     arr = {k: np.asarray(v, dtype=float) for k, v in systems.items()}
     kinds = models[0].kinds
     n = len(plans)
-    res = {k: np.empty(n) for k in ("u_amp", "u_mean", "f_res")}
+    res = {k: np.empty(n) for k in ("u_amp", "u_mean", "f_res", "h2", "h3", "h2_phase", "h3_phase")}
+    snap = {k: np.empty((n, engine.SNAPSHOT_POINTS)) for k in ("fs_u", "fs_v", "fs_r")}
     status = np.zeros(n, dtype=np.int64)
     t0 = time.perf_counter()
     for a in range(0, n, ENGINE_CHUNK):
@@ -174,7 +194,10 @@ def time_rows(
             u_limit=arr["ul"][a:b],
             threads=settings.threads,
         )
-        res["u_amp"][a:b], res["u_mean"][a:b], res["f_res"][a:b] = r.u_amp, r.u_mean, r.f_res
+        for key, x in res.items():
+            x[a:b] = getattr(r, key)
+        for key, x in snap.items():
+            x[a:b] = getattr(r, key)
         status[a:b] = r.status
         if progress and time.perf_counter() - t0 > 2.0:
             print(
@@ -212,6 +235,13 @@ def time_rows(
                 f_end=float(f1),
                 duration=float(arr["T"][k]),
                 dt=float(arr["dt"][k]),
+                h2=float(res["h2"][k]),
+                h3=float(res["h3"][k]),
+                h2_phase=float(res["h2_phase"][k]),
+                h3_phase=float(res["h3_phase"][k]),
+                fs_u=_snapshot(snap["fs_u"][k]),
+                fs_v=_snapshot(snap["fs_v"][k]),
+                fs_r=_snapshot(snap["fs_r"][k]),
                 _zeta=float(d.zeta[level]),
             )
         )
