@@ -151,10 +151,10 @@ extreme is a sample, not a peak, or if the peak lies in the last, unfinished
 cycle). Each system keeps a ring of its last step ends (u, v, and z with a
 state element; at least two cycles of the lowest frequency, at most 2^15
 steps); a cycle that holds a side's largest peak and has stood for one more
-complete cycle is evaluated from the ring (``_cycle_record``, scalar, once
-per standing maximum; a later larger peak replaces it), the last one when
-the system ends. Nothing but the two stores per step runs in the lane loop
-(about 6 % of the cubic benchmark's time). From the cycle:
+complete cycle is copied out of the ring (a later larger peak replaces it),
+and the resonant cycle is evaluated once when the system ends
+(``_cycle_record``, scalar). In the lane loop only the two stores per step
+run (about 7 % of the cubic benchmark's time). From the cycle:
 
 * ``harmonics``: U_k = (1/pi) * integral of u e^{-i k phi} d phi, k = 1, 2, 3
   (u ~ Re sum_k U_k e^{i k phi}), by the trapezoid rule in t on the step
@@ -789,14 +789,15 @@ def _bad(u, v, ulim):
 # resonant cycle: Fourier projections and force-state snapshot
 # --------------------------------------------------------------------------
 # Every system keeps a ring of its last step ends (u, v and the state element
-# force z) in RB[NB, 3, nl] (NB a power of two, at least two cycles of the
+# force z) in RB[NB, nf, nl] (NB a power of two, at least two cycles of the
 # sweep's lowest frequency). A cycle is an excitation cycle n <= c(t) < n + 1,
 # c(t) = t (f0 + hb t) the phase in cycles. When the cycle b that holds the
 # largest peak of a side (maxima, minima) has been followed by one complete
-# cycle without a larger peak, it is evaluated from the ring (``_cycle_record``)
-# into HS[nl, 2, _NREC]; a later larger peak replaces it. So the work happens
-# once per standing maximum, not per cycle, and nothing is evaluated per step
-# but the stores into the ring.
+# cycle without a larger peak, its step ends are copied into a second ring of
+# that side, SR[side, NB / 2, nf, nl] (``_cycle_save``); a later larger peak
+# replaces them. The cycle the system reports is evaluated once, at its end
+# (``_cycle_record``). So per step only the stores into the ring run, per
+# standing maximum a copy of one cycle, per system one evaluation.
 
 _NSNAP = 32  # force-state snapshot points per cycle
 #: points of the force-state snapshot per resonant cycle (``SweepResult.fs_u`` etc.)
@@ -838,20 +839,63 @@ def _ring_state(RB, mask, l, lo, hi, h, t):
     return u, v, j
 
 
-@njit(cache=True, error_model="numpy")
-def _proj(k, t, u, v, b, f0, hb):
-    """G(t) = u f e^{-2 pi i k (c(t) - b)} and its time derivative G' (re, im
-    of each) for the projection onto harmonic k (c the phase in cycles, f the
-    instantaneous frequency): U_k = 2 * integral of G over the cycle."""
+@njit(cache=True, inline="always", error_model="numpy")
+def _proj(t, u, v, b, f0, hb, g):
+    """The integrands of the projections onto harmonics k = 1, 2, 3 at time t
+    into g[12]: G_k = u f e^{-2 pi i k (c(t) - b)} (re, im at g[2k-2], g[2k-1])
+    and their time derivatives G'_k (at g[6 + 2k-2], g[6 + 2k-1]; from u' = v),
+    c the phase in cycles and f the instantaneous frequency; U_k = 2 *
+    integral of G_k over the cycle. One sin/cos pair, the rest by the angle
+    sum formulas."""
     f = f0 + 2.0 * hb * t
-    w = _TWO_PI * k * (t * (f0 + hb * t) - b)
-    cs = math.cos(w)
-    sn = math.sin(w)
-    gr = u * f * cs
-    gi = -u * f * sn
+    x = _TWO_PI * (t * (f0 + hb * t) - b)
+    c1 = math.cos(x)
+    s1 = math.sin(x)
+    c2 = c1 * c1 - s1 * s1
+    s2 = 2.0 * s1 * c1
     a = v * f + u * 2.0 * hb
-    bb = -_TWO_PI * k * f * f * u
-    return gr, gi, a * cs + bb * sn, bb * cs - a * sn
+    uf = u * f
+    for k in range(1, 4):
+        if k == 1:
+            cs, sn = c1, s1
+        elif k == 2:
+            cs, sn = c2, s2
+        else:
+            cs, sn = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
+        bb = -_TWO_PI * k * f * uf
+        g[2 * k - 2] = uf * cs
+        g[2 * k - 1] = -uf * sn
+        g[2 * k + 4] = a * cs + bb * sn
+        g[2 * k + 5] = bb * cs - a * sn
+
+
+@njit(cache=True, error_model="numpy")
+def _cycle_nodes(b, h, f0, hb, knode):
+    """Start and end time [s] of excitation cycle b and its step ends: (t_a,
+    t_b, lo, p, q) with p..q the step ends inside the cycle (q at most knode
+    - 1, the last step that starts at a stored step end) and lo = p - 1."""
+    t_a = _time_at(float(b), f0, hb)
+    t_b = _time_at(b + 1.0, f0, hb)
+    p = int(math.floor(t_a / h)) + 1
+    q = int(math.ceil(t_b / h)) - 1
+    if q > knode - 1:
+        q = knode - 1
+    return t_a, t_b, p - 1, p, q
+
+
+@njit(cache=True, error_model="numpy")
+def _cycle_save(RB, mask, knode, l, b, h, f0, hb, SR, smask):
+    """Copy the step ends lo..q + 1 of cycle b of ring lane l (ring RB up to
+    step end knode) into the same positions (modulo smask + 1) of SR[:, :, l],
+    a second ring that keeps it. Returns q + 1, the knode to evaluate it from
+    SR with (``_cycle_record``), or -1 if the ring no longer holds it."""
+    _, _, lo, p, q = _cycle_nodes(b, h, f0, hb, knode)
+    if lo < knode - mask or lo < 0 or q < p or q + 1 - lo > smask:
+        return -1
+    for j in range(lo, q + 2):
+        for c in range(RB.shape[1]):
+            SR[j & smask, c, l] = RB[j & mask, c, l]
+    return q + 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -871,48 +915,36 @@ def _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx,
     evaluation there: static and rate element forces, the state element force
     from the step start (split at a turning point) and the Coulomb force (Fc
     sgn(v); at v = 0 the stick force, so r = p)."""
-    t_a = _time_at(float(b), f0, hb)
-    t_b = _time_at(b + 1.0, f0, hb)
-    p = int(math.floor(t_a / h)) + 1  # first step end inside the cycle
-    q = int(math.ceil(t_b / h)) - 1  # last step end inside the cycle
-    hi = knode - 1  # last step that starts at a stored node
-    if q > hi:
-        q = hi
-    lo = p - 1
+    t_a, t_b, lo, p, q = _cycle_nodes(b, h, f0, hb, knode)
+    hi = q
     if lo < knode - mask or lo < 0 or q < p:
         for c in range(_NREC):
             row[c] = _NAN
         return
     ua, va, _ = _ring_state(RB, mask, l, lo, hi, h, t_a)
     ub, vb, _ = _ring_state(RB, mask, l, lo, hi, h, t_b)
-    tp = p * h
-    tq = q * h
-    up = RB[p & mask, 0, l]
-    vp = RB[p & mask, 1, l]
-    uq = RB[q & mask, 0, l]
-    vq = RB[q & mask, 1, l]
-    for k in range(1, 4):
-        sr = 0.0
-        si = 0.0
-        for j in range(p, q + 1):
-            gr, gi, _, _ = _proj(k, j * h, RB[j & mask, 0, l], RB[j & mask, 1, l], b, f0, hb)
-            sr += gr
-            si += gi
-        gpr, gpi, dpr, dpi = _proj(k, tp, up, vp, b, f0, hb)
-        gqr, gqi, dqr, dqi = _proj(k, tq, uq, vq, b, f0, hb)
-        gar, gai, dar, dai = _proj(k, t_a, ua, va, b, f0, hb)
-        gbr, gbi, dbr, dbi = _proj(k, t_b, ub, vb, b, f0, hb)
-        h12 = h * h / 12.0
-        ea = tp - t_a
-        eb = t_b - tq
-        ir = h * (sr - 0.5 * (gpr + gqr)) + h12 * (dpr - dqr)
-        ii = h * (si - 0.5 * (gpi + gqi)) + h12 * (dpi - dqi)
-        ir += 0.5 * ea * (gar + gpr) + ea * ea / 12.0 * (dar - dpr)
-        ii += 0.5 * ea * (gai + gpi) + ea * ea / 12.0 * (dai - dpi)
-        ir += 0.5 * eb * (gqr + gbr) + eb * eb / 12.0 * (dqr - dbr)
-        ii += 0.5 * eb * (gqi + gbi) + eb * eb / 12.0 * (dqi - dbi)
-        row[2 * (k - 1)] = 2.0 * ir
-        row[2 * (k - 1) + 1] = 2.0 * ii
+    g = np.empty(12)
+    acc = np.zeros(6)
+    for j in range(p, q + 1):
+        _proj(j * h, RB[j & mask, 0, l], RB[j & mask, 1, l], b, f0, hb, g)
+        for c in range(6):
+            acc[c] += g[c]
+    gp = np.empty(12)
+    gq = np.empty(12)
+    ga = np.empty(12)
+    gb = np.empty(12)
+    _proj(p * h, RB[p & mask, 0, l], RB[p & mask, 1, l], b, f0, hb, gp)
+    _proj(q * h, RB[q & mask, 0, l], RB[q & mask, 1, l], b, f0, hb, gq)
+    _proj(t_a, ua, va, b, f0, hb, ga)
+    _proj(t_b, ub, vb, b, f0, hb, gb)
+    ea = p * h - t_a  # partial steps at the two ends
+    eb = t_b - q * h
+    for c in range(6):
+        # composite corrected trapezoid over [t_p, t_q], then the two end pieces
+        x = h * (acc[c] - 0.5 * (gp[c] + gq[c])) + h * h / 12.0 * (gp[6 + c] - gq[6 + c])
+        x += 0.5 * ea * (ga[c] + gp[c]) + ea * ea / 12.0 * (ga[6 + c] - gp[6 + c])
+        x += 0.5 * eb * (gq[c] + gb[c]) + eb * eb / 12.0 * (gq[6 + c] - gb[6 + c])
+        row[c] = 2.0 * x
     zk = kinds[iz] if iz >= 0 else -1
     ze = iz if iz >= 0 else 0
     fc = P[ic, 0] if ic >= 0 else 0.0
@@ -961,24 +993,29 @@ def _peak_cycle(tr, l, side, f0, hb):
 
 
 @njit(cache=True, error_model="numpy")
-def _cycle_closed(RB, mask, knode, l, ncl, tr, HS, SV, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic):
+def _cycle_closed(RB, mask, knode, l, ncl, tr, SR, smask, SV, SK, h, f0, hb):
     """Cycle ncl of lane l ended at step end knode: a side whose largest peak
     lies in the cycle before it (which no later peak has beaten for a whole
-    cycle) has that cycle evaluated into HS[l, side] (SV[l, side] = its number)."""
+    cycle) keeps that cycle's step ends in SR[side] (``_cycle_save``; SV[l,
+    side] = its number, SK[l, side] = the step end to evaluate it from)."""
     for side in range(2):
         b = _peak_cycle(tr, l, side, f0, hb)
         if b >= 0 and b == ncl - 1 and SV[l, side] != b:
-            _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, HS[l, side])
+            SK[l, side] = _cycle_save(RB, mask, knode, l, b, h, f0, hb, SR[side], smask)
             SV[l, side] = b
 
 
 @njit(cache=True, error_model="numpy")
-def _cycle_result(RB, mask, knode, l, ncur, tr, HS, SV, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, rec):
+def _cycle_result(
+    RB, mask, knode, l, ncur, tr, SR, smask, SV, SK, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, rec
+):
     """Record of the resonant cycle of lane l at its end (step end knode, cycle
     ncur open) into rec[_NREC] (left NaN if none): the cycle of the largest
-    peak on the side ``tracker_result`` takes f_res from; none if that
-    side's extreme is a sample rather than a peak, if the response is
-    constant, or if the cycle is still open (a peak in the last cycle)."""
+    peak on the side ``tracker_result`` takes f_res from, evaluated from the
+    copy kept in SR or, if it has not stood for a cycle yet, from the ring;
+    none if that side's extreme is a sample rather than a peak, if the
+    response is constant, or if the cycle is still open (a peak in the last
+    cycle)."""
     pmax = tr[l, 0]
     smax = tr[l, 20]
     pmin = tr[l, 10]
@@ -993,11 +1030,13 @@ def _cycle_result(RB, mask, knode, l, ncur, tr, HS, SV, h, f0, hb, p_amp, kinds,
     b = _peak_cycle(tr, l, side, f0, hb)
     if b < 0 or b >= ncur:
         return
-    if SV[l, side] != b:
-        _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, HS[l, side])
-        SV[l, side] = b
-    for c in range(_NREC):
-        rec[c] = HS[l, side, c]
+    if SV[l, side] == b:
+        if SK[l, side] >= 0:
+            _cycle_record(
+                SR[side], smask, SK[l, side], l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, rec
+            )
+    else:
+        _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx, iz, ic, rec)
 
 
 @njit(cache=True, error_model="numpy")
@@ -1509,8 +1548,10 @@ def _lanes_finalise(
     nl,
     RB,
     mask,
-    HS,
+    SR,
+    smask,
     SV,
+    SK,
     kinds,
     pars,
     sidx,
@@ -1542,8 +1583,10 @@ def _lanes_finalise(
                 l,
                 int(W[_CYC, l]),
                 tr,
-                HS,
+                SR,
+                smask,
                 SV,
+                SK,
                 W[_H, l],
                 W[_F0, l],
                 W[_HB, l],
@@ -1642,8 +1685,11 @@ def _run_lanes(
     nb = _ring_length(idx, f_start, f_end, h)
     mask = nb - 1
     RB = np.empty((nb, 3 if iz >= 0 else 2, nl))
-    HS = np.full((nl, 2, _NREC), _NAN)
+    # per side, the step ends of the cycle with the standing largest peak
+    smask = nb // 2 - 1
+    SR = np.empty((2, nb // 2, RB.shape[1], nl))
     SV = np.full((nl, 2), -1.0)
+    SK = np.full((nl, 2), -1, dtype=np.int64)
     for l in range(nl):
         RB[0, 0, l] = W[_U, l]
         RB[0, 1, l] = W[_V, l]
@@ -1879,8 +1925,8 @@ def _run_lanes(
         if ncyc > 0:
             for l in range(nl):
                 if W[_CN, l] != W[_CYC, l]:
-                    # the test of _cycle_closed written out: a call with
-                    # array arguments per cycle and lane costs ~20 %
+                    # _cycle_closed written out: a call with array
+                    # arguments per cycle and lane costs ~20 %
                     ncl = int(W[_CYC, l])
                     W[_CYC, l] = W[_CN, l]
                     if W[_ALIVE, l] == 0.0:
@@ -1888,23 +1934,8 @@ def _run_lanes(
                     for side in range(2):
                         b = _peak_cycle(tr, l, side, W[_F0, l], W[_HB, l])
                         if b >= 0 and b == ncl - 1 and SV[l, side] != b:
-                            _cycle_record(
-                                RB,
-                                mask,
-                                k + 1,
-                                l,
-                                b,
-                                W[_H, l],
-                                W[_F0, l],
-                                W[_HB, l],
-                                W[_AMP, l],
-                                kinds,
-                                pars[idx[l]],
-                                sidx,
-                                ridx,
-                                iz,
-                                ic,
-                                HS[l, side],
+                            SK[l, side] = _cycle_save(
+                                RB, mask, k + 1, l, b, W[_H, l], W[_F0, l], W[_HB, l], SR[side], smask
                             )
                             SV[l, side] = b
         if k + 1 == kend:
@@ -1924,8 +1955,10 @@ def _run_lanes(
                 nl,
                 RB,
                 mask,
-                HS,
+                SR,
+                smask,
                 SV,
+                SK,
                 kinds,
                 pars,
                 sidx,
@@ -2180,8 +2213,10 @@ def _run_coulomb(
     nb = _ring_length(one, np.array([f0]), np.array([f1]), hh)
     mask = nb - 1
     RB = np.empty((nb, 3, 1))
-    HS = np.full((1, 2, _NREC), _NAN)
+    smask = nb // 2 - 1
+    SR = np.empty((2, nb // 2, 3, 1))
     SV = np.full((1, 2), -1.0)
+    SK = np.full((1, 2), -1, dtype=np.int64)
     RB[0, 0, 0] = u
     RB[0, 1, 0] = v
     RB[0, 2, 0] = z
@@ -2223,12 +2258,30 @@ def _run_coulomb(
         t1 = (n + 1.0) * h
         cn = int(math.floor(t1 * (f0 + half_beta * t1)))
         if cn != cyc:
-            _cycle_closed(
-                RB, mask, n + 1, 0, cyc, tr, HS, SV, h, f0, half_beta, p_amp, kinds, P, sidx, ridx, iz, ic
-            )
+            _cycle_closed(RB, mask, n + 1, 0, cyc, tr, SR, smask, SV, SK, h, f0, half_beta)
             cyc = cn
     _cycle_result(
-        RB, mask, n_steps, 0, cyc, tr, HS, SV, h, f0, half_beta, p_amp, kinds, P, sidx, ridx, iz, ic, rec
+        RB,
+        mask,
+        n_steps,
+        0,
+        cyc,
+        tr,
+        SR,
+        smask,
+        SV,
+        SK,
+        h,
+        f0,
+        half_beta,
+        p_amp,
+        kinds,
+        P,
+        sidx,
+        ridx,
+        iz,
+        ic,
+        rec,
     )
     return 0, n_steps
 
