@@ -1,9 +1,10 @@
 #!/usr/bin/env python
 """At which measurement-noise level does each model stop being identifiable?
 
-Reads the study's out-of-fold predictions (``RESULTS/predictions.parquet``,
-one row per classified curve x noise level x number of levels x replicate;
-columns in docs/data.md) with DuckDB and, at the largest number of force
+Reads the study's predictions of its independent test set
+(``RESULTS/predictions.parquet``, rows with ``split = 'test'``: one row per
+classified curve x noise level x number of levels x replicate; columns in
+docs/data.md) with DuckDB and, at the largest number of force
 levels in the file (or ``--n-levels``), computes per method and true model id
 the **recall** (share of the model's curves predicted as exactly its id) at
 every noise level, pooled over force designs and replicates, and the
@@ -41,7 +42,7 @@ DEFAULT_THRESHOLD = 0.5
 
 #: recall per (method, model, noise) at one number of levels, with each model's noise limit
 QUERY = """
-with p as (select * from read_parquet($path)),
+with p as (select * from read_parquet($path) where split = 'test'),
 nl as (select coalesce($n_levels, max(n_levels)) as n from p),
 r as (
     select method, "true" as model, noise, count(*) as n_curves,

@@ -2,7 +2,8 @@
 """At which measurement-noise level does each model stop being identifiable? (polars)
 
 The same question and answer as ``noise_limit_duckdb.py``, with polars: from
-``RESULTS/predictions.parquet``, at the largest number of force levels (or
+``RESULTS/predictions.parquet`` (the independent test set's rows, ``split`` =
+``test``), at the largest number of force levels (or
 ``--n-levels``), the recall (share of a model's classified curves predicted
 as exactly its id) per method, true model id and noise level (relative
 standard deviation of the measured force and amplitude), and the lowest
@@ -28,7 +29,7 @@ import polars as pl
 
 def noise_limits(predictions: Path, threshold: float = 0.5, n_levels: int | None = None) -> pl.DataFrame:
     """Long table: method, model, n_levels, noise, n_curves, recall, noise_limit (str)."""
-    lf = pl.scan_parquet(predictions)
+    lf = pl.scan_parquet(predictions).filter(pl.col("split") == "test")  # the independent test set
     nl = n_levels if n_levels is not None else lf.select(pl.col("n_levels").max()).collect().item()
     rec = (
         lf.filter(pl.col("n_levels") == nl)

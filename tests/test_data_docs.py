@@ -47,7 +47,9 @@ def _named(section: str) -> set[str]:
 
 
 def _type(t) -> str:
-    s = str(t)
+    """Arrow type as documented: ``string`` for large_string, ``list<double>`` for a list of
+    doubles (the list's field name, ``item`` in memory and ``element`` in Parquet, left out)."""
+    s = re.sub(r"list<(item|element): ", "list<", str(t))
     return "string" if s == "large_string" else s
 
 

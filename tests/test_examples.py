@@ -18,6 +18,7 @@ pytestmark = pytest.mark.slow
 
 def _expected(pred: pd.DataFrame, threshold: float, n_levels: int | None) -> pd.DataFrame:
     """The same answer with pandas: recall per (method, model, noise), lowest noise below."""
+    pred = pred[pred["split"] == "test"]  # the examples read the independent test set
     nl = int(pred["n_levels"].max()) if n_levels is None else n_levels
     d = pred[pred["n_levels"] == nl].assign(hit=lambda x: x["pred"] == x["true"])
     rec = d.groupby(["method", "true", "noise"])["hit"].agg(["mean", "size"]).reset_index()
@@ -53,7 +54,8 @@ def test_noise_limit_matches_pandas(quick_results, tmp_path, threshold, n_levels
     pred = pd.read_parquet(quick_results / "predictions.parquet")
     want = _expected(pred, threshold, n_levels)
     assert list(got.columns) == list(want.columns)
-    assert len(got) == pred[["method", "true"]].drop_duplicates().shape[0] == len(want)
+    test = pred[pred["split"] == "test"]
+    assert len(got) == test[["method", "true"]].drop_duplicates().shape[0] == len(want)
     pd.testing.assert_frame_equal(
         got.drop(columns=[c for c in got if c.startswith("recall")]),
         want.drop(columns=[c for c in want if c.startswith("recall")]),
@@ -64,7 +66,7 @@ def test_noise_limit_matches_pandas(quick_results, tmp_path, threshold, n_levels
     np.testing.assert_allclose(got[rc].to_numpy(float), want[rc].to_numpy(float), rtol=0, atol=1e-12)
     # the printed table has the same limits
     lines = {tuple(ln.split()[:2]): ln.split()[-1] for ln in r.stdout.splitlines()[3:] if ln.strip()}
-    assert {k: v for k, v in lines.items() if k[0] in ("hb", "time")} == {
+    assert {k: v for k, v in lines.items() if k[0] in set(want["method"])} == {
         (a, b): c for a, b, c in zip(want["method"], want["model"], want["noise_limit"])
     }
     if threshold == 0.9:

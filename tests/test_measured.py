@@ -387,7 +387,7 @@ def test_method_choice(model_dir):
     forced = Mz.classify_measured(up, model_dir, method="time")
     assert forced["method"] == "time"
     assert any("one sweep only" in w for w in forced["warnings"])
-    with pytest.raises(Mz.MeasuredInputError, match="method must be one of auto, hb, time"):
+    with pytest.raises(Mz.MeasuredInputError, match="method must be one of auto, hb, hb_paper, time"):
         Mz.classify_measured(both, model_dir, method="fft")
     for top in (0, -1, 2.5, True):
         with pytest.raises(Mz.MeasuredInputError, match="top must be an integer >= 1"):

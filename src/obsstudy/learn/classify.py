@@ -1,6 +1,6 @@
 """Classifier of the nonlinearity type from linearity-plot features.
 
-Per method (hb, time) separately: each candidate model family is a
+Per method (hb, hb_paper, time) separately: each candidate model family is a
 scikit-learn ``Pipeline`` evaluated by grouped, stratified cross-validation
 (``StratifiedGroupKFold``, groups = ``cv_group`` of the feature table, the
 parameter set joined with every parameter set whose noise-free curves
