@@ -95,11 +95,13 @@ EXPECTED_TYPES = {
     "h3": "double",
     "h2_phase": "double",
     "h3_phase": "double",
-    "fs_u": "list<item: double>",
-    "fs_v": "list<item: double>",
-    "fs_r": "list<item: double>",
+    "fs_u": "list<element: double>",
+    "fs_v": "list<element: double>",
+    "fs_r": "list<element: double>",
     "design": "string",
     "grid_point": "int32",
+    "grid_strength": "int32",
+    "split": "string",
     "grid_coords": "string",
     "chunk": "int32",
     "p_ref": "double",
@@ -146,7 +148,7 @@ def test_linearity_dataset_contents(run):
     assert sorted(df["model"].unique()) == sorted(ids)
     levels = cfg["forces"]["levels"]
     for mid in ids:
-        pts = grid.grid_points(cfg, mid)
+        pts = grid.study_points(cfg, mid)  # the grid's and the test set's
         sub = df[df["model"] == mid]
         assert set(sub["param_id"]) == {p.param_id for p in pts}
         assert set(sub["grid_point"]) == {p.index for p in pts}
@@ -154,8 +156,10 @@ def test_linearity_dataset_contents(run):
             assert pts[gp].param_id == pid
             assert json.loads(g["grid_coords"].iloc[0]) == pts[gp].coords
         t = sub[sub["method"] == "time"]
-        # every grid point x design x level x sweep, once
-        assert len(t) == len(pts) * len(grid.designs(cfg, mid)) * levels * 2
+        # every grid point x design x level x sweep once; a test set in one design
+        n_test = sum(p.split == "test" for p in pts)
+        n_exp = (len(pts) - n_test) * len(grid.designs(cfg, mid)) + n_test
+        assert len(t) == n_exp * levels * 2
         assert not t.duplicated(["param_id", "design", "level", "sweep"]).any()
         h = sub[sub["method"] == "hb"]
         assert set(h["sweep"]) == {"phase_resonance"}
@@ -208,18 +212,21 @@ def test_grid_files(run):
         g = json.loads((d / "results" / "grid" / f"{mid}.json").read_text())
         assert g["model"] == mid
         assert g["config"] == grid.model_config(cfg, mid)
-        assert [p["param_id"] for p in g["points"]] == [p.param_id for p in grid.grid_points(cfg, mid)]
+        assert [p["param_id"] for p in g["points"]] == [p.param_id for p in grid.study_points(cfg, mid)]
         assert all(p["p_ref"] > 0 for p in g["points"])
+        n_grid = sum(p["split"] == "train" for p in g["points"])
         # every design with its forces per grid point
         assert set(g["designs"]) == set(grid.designs(cfg, mid))
         p_ref = np.array([p["p_ref"] for p in g["points"]])
         for des in g["designs"].values():
             pa = np.array(des["p_amp"])
-            assert pa.shape == (len(g["points"]), cfg["forces"]["levels"]) and (np.diff(pa, axis=1) > 0).all()
-            np.testing.assert_allclose(pa, p_ref[:, None] * np.array(des["factors"]), rtol=1e-14)
+            assert pa.shape == (len(g["points"]), cfg["forces"]["levels"])
+            pa, fa = pa[:n_grid], np.array(des["factors"])[:n_grid]  # the grid's (tests/test_test_set.py)
+            assert (np.diff(pa, axis=1) > 0).all()
+            np.testing.assert_allclose(pa, p_ref[:n_grid, None] * fa, rtol=1e-14)
             # blind design: the paired draws and the windows as placed, per grid point
-            assert des["draw"] == [i % cfg["forces"]["draws"] for i in range(len(g["points"]))]
-            np.testing.assert_allclose(np.log10(pa[:, -1] / pa[:, 0]), des["span"], rtol=1e-12)
+            assert des["draw"][:n_grid] == [i % cfg["forces"]["draws"] for i in range(n_grid)]
+            np.testing.assert_allclose(np.log10(pa[:, -1] / pa[:, 0]), des["span"][:n_grid], rtol=1e-12)
         # the sweep settings as the simulation jobs use them (the job sets threads)
         assert grid.batch(g, "time", 0).sweep_settings(1) == grid.sweep_settings(cfg, 1)
 
@@ -246,6 +253,9 @@ def test_predictions_grouped_folds(run):
     p = pd.read_parquet(d / "results" / "predictions.parquet")
     for c in ("true", "pred", "fold", "method", "param_id", "noise", "n_levels"):
         assert c in p.columns
+    assert set(p["split"]) == {"train", "test", "strength_out"}
+    assert (p.loc[p["split"] != "train", "fold"] == -1).all()
+    p = p[p["split"] == "train"]  # the grid's out-of-fold rows
     assert (p["fold"] >= 0).all()
     assert set(p["fold"]) <= set(range(cfg["classifier"]["folds"]))
     # no parameter set in a training and a test fold at once
