@@ -305,7 +305,7 @@ def strength_rank(config: Mapping, model_id: str, point: GridPoint) -> int:
 def test_design(config: Mapping, k: int) -> str:
     """The one design test set k is simulated in: design k mod the number of designs
     (in their configured order); a grid point is simulated in every design."""
-    names = list(designs(config, ""))
+    names = list(setting(config, "forces", "designs") or {})
     return names[int(k) % len(names)]
 
 

@@ -641,28 +641,22 @@ def run_observability(
                 trends[by].to_csv(tmp, index=False)
         prow = None
         if paper_rows_csv is not None:
+            windows = ["all", *(sorted(pred["design"].astype(str).unique()) if "design" in pred else [])]
 
-            def by_window(p, base):
-                out = {"all": base} if base is not None else {}
-                for dname in [None, *sorted(p["design"].astype(str).unique())] if "design" in p else [None]:
-                    if dname is None and base is not None:
-                        continue
-                    out[dname or "all"] = observability.build_table(
-                        p,
-                        paper_csv,
-                        {**cfg, "design": dname or "all"},
-                        features_df=feats,
-                        linearity_df=lin,
-                        equivalence=equiv,
-                        detection=detect,
-                    )
-                return out
+            def by_window(p, known):
+                """window -> the table of ``p`` at that window (``known``: tables already built)."""
+                kw = dict(features_df=feats, linearity_df=lin, equivalence=equiv, detection=detect)
+                return {
+                    w: known[w]
+                    if w in known
+                    else observability.build_table(p, paper_csv, {**cfg, "design": w}, **kw)
+                    for w in windows
+                }
 
             singles = None
             if singles_path is not None:
-                singles = by_window(evaluation_rows(pd.read_parquet(singles_path)), None)
-            base = table if cond["design"] == "all" else None
-            prow = observability.paper_rows(by_window(pred, base), paper_csv, singles)
+                singles = by_window(evaluation_rows(pd.read_parquet(singles_path)), {})
+            prow = observability.paper_rows(by_window(pred, {cond["design"]: table}), paper_csv, singles)
             with atomic_path(paper_rows_csv) as tmp:
                 prow.to_csv(tmp, index=False)
         observability.write_table(table, out_csv, out_md, trends, detect, leak, val, prow)
