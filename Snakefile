@@ -22,6 +22,7 @@ include: "workflow/rules/simulate.smk"
 include: "workflow/rules/features.smk"
 include: "workflow/rules/classify.smk"
 include: "workflow/rules/convergence.smk"
+include: "workflow/rules/techniques.smk"
 include: "workflow/rules/report.smk"
 
 
@@ -30,6 +31,7 @@ localrules:
     observability,
     confusion,
     trend_figure,
+    techniques,
 
 
 rule all:

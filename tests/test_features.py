@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from obsstudy.learn import features as F
+from obsstudy.learn import techniques
 from synthetic import synthetic_linearity
 
 CFG = {"noise": [0.0], "n_levels": [3, 4, 7, 10], "replicates": 1}
@@ -114,7 +115,8 @@ def test_output_schema_and_counts(synth):
     assert len(fe) == n_curves * 2 * (1 + 3)
     for c in F.KEY_COLUMNS + ("n_valid", "exclude_reason", "grid_point"):
         assert c in fe
-    assert [c for c in fe if c.startswith("feat_")] == list(F.FEATURES)
+    # the plot's features, then the measurements' (learn.techniques)
+    assert [c for c in fe if c.startswith("feat_")] == list(F.FEATURES) + list(techniques.all_features())
     ok = F.usable(fe)
     assert np.isfinite(ok[list(F.FEATURES)].to_numpy()).all()
     assert (ok["n_valid"] >= F.MIN_LEVELS).all()

@@ -13,6 +13,7 @@ from obsstudy.learn import detection as DT
 from obsstudy.learn import duplicates as D
 from obsstudy.learn import features as F
 from obsstudy.learn import observability as O
+from obsstudy.learn import techniques
 from obsstudy.learn import trials as T
 from synthetic import synthetic_linearity
 
@@ -117,11 +118,15 @@ def test_fit_evaluate_uses_cv_groups_and_repeats_seeds(lin):
     pd.testing.assert_frame_equal(pred, again)  # independent of row order, seeds included
 
 
-def test_u_mean_is_not_a_feature(lin):
+def test_u_mean_is_not_a_plot_feature(lin):
+    """The offset is a measurement of its own (technique 'offset'), not a feature of the plots."""
     assert not any("mean" in f and "dev" not in f for f in F.FEATURES)
     a = F.build_features(lin, {"noise": [0.02], "n_levels": [6]}, seed=1)
     b = F.build_features(lin.assign(u_mean=123.0), {"noise": [0.02], "n_levels": [6]}, seed=1)
-    pd.testing.assert_frame_equal(a, b)
+    plot = [c for c in a if c not in techniques.OFFSET_FEATURES]
+    pd.testing.assert_frame_equal(a[plot], b[plot])
+    hb = (a["method"] == "hb") & (a["exclude_reason"] == "")
+    assert not np.allclose(a.loc[hb, "feat_o_top"], b.loc[hb, "feat_o_top"])
 
 
 def test_cluster_bootstrap_against_enumeration():

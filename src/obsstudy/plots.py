@@ -4,7 +4,10 @@
   model (f/f_max against u/u_max above, u/u_max against p/p_max below), one
   column per force design, HB and time-domain curves overlaid, up/down
   sweeps told apart, every parameter-grid point as a thin line and the
-  median over the grid in bold;
+  median over the grid in bold; beside it, where the table has the swept
+  sine's resonant-cycle columns, the force-state map (r/R_max against
+  u/u_max, one closed loop per force level) and the harmonic distortion
+  (h2, h3 against u/u_max) of one representative swept-sine curve;
 * ``confusion_figure``: a row-normalised confusion matrix, legible up to
   60 classes, family blocks separated;
 * ``observability_trend``: recall per model against noise or n_levels
@@ -53,8 +56,153 @@ def _save(fig: Figure, path, dpi: int = 130) -> Path:
 # --------------------------------------------------------------------------
 
 
+#: force-state snapshot columns of a swept-sine row (docs/data.md)
+FS_COLUMNS = ("fs_u", "fs_v", "fs_r")
+#: harmonic distortion columns of a swept-sine row
+H_COLUMNS = ("h2", "h3")
+#: lower clip of the harmonic-distortion axis
+H_FLOOR = 1e-5
+#: scale of the force-state loops: "level" (each loop by its own max |u| and
+#: max |r|: the shapes of all levels at one size) or "curve" (all by the
+#: curve's largest, the law traced out over the amplitudes)
+FORCE_STATE_SCALE = "level"
+
+
+def _snapshot(row) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(u, v, r) of a row's force-state snapshot, None where it has none (HB, flagged, old tables)."""
+    out = []
+    for c in FS_COLUMNS:
+        x = row.get(c) if hasattr(row, "get") else None
+        if x is None or np.ndim(x) != 1 or len(x) < 2:
+            return None
+        x = np.asarray(x, float)
+        if not np.isfinite(x).all():
+            return None
+        out.append(x)
+    return out[0], out[1], out[2]
+
+
+def representative_time_curve(pts: pd.DataFrame, designs) -> tuple[pd.DataFrame, str] | None:
+    """The swept-sine curve whose resonant cycles the linearity figure shows.
+
+    ``pts``: ``features.curve_points`` of one model; ``designs``: the
+    figure's design order. The up sweep (else the down sweep) of the median
+    grid point (``grid_point``, training points first; else the median
+    ``param_id``) among those with a force-state snapshot or a finite h2/h3,
+    in the first design of ``designs`` that has it. Returns (its rows sorted
+    by level, a label), or None where the table has no such rows (HB only,
+    tables older than the resonant-cycle columns).
+    """
+    if not any(c in pts for c in FS_COLUMNS + H_COLUMNS):
+        return None
+    t = pts[pts["method"].astype(str) == "time"]
+    if t.empty:
+        return None
+    fs_cols = all(c in t for c in FS_COLUMNS)
+    has_fs = pd.Series(
+        [fs_cols and _snapshot(r) is not None for _, r in t.iterrows()], index=t.index, dtype=bool
+    )
+    has_h = pd.Series(False, index=t.index)
+    if all(c in t for c in H_COLUMNS):
+        h = t[list(H_COLUMNS)].apply(pd.to_numeric, errors="coerce")
+        has_h = np.isfinite(h).any(axis=1)
+    t = t[has_fs | has_h]
+    if t.empty:
+        return None
+    sweeps = set(t["sweep"].astype(str))
+    sweep = "up" if "up" in sweeps else sorted(sweeps)[0]
+    t = t[t["sweep"].astype(str) == sweep]
+    key = "grid_point" if "grid_point" in t and t["grid_point"].notna().all() else "param_id"
+    pool = t
+    if "split" in t and (t["split"].astype(str) == "train").any():
+        pool = t[t["split"].astype(str) == "train"]
+    keys = sorted(pool[key].unique())
+    chosen = keys[(len(keys) - 1) // 2]
+    c = t[t[key] == chosen]
+    dname = next(n for n in designs if (c["design"].astype(str) == n).any())
+    c = c[c["design"].astype(str) == dname].sort_values("level", kind="mergesort")
+    c = c.drop_duplicates("level", keep="last")
+    who = f"grid point {chosen}" if key == "grid_point" else f"parameter set {chosen}"
+    return c, f"swept sine, {sweep} sweep: {who}, design {dname}"
+
+
+def _force_state_panels(fig: Figure, ax_fs, ax_h, curve: pd.DataFrame, label: str) -> None:
+    """Force-state map (closed loops r/R_max against u/u_max, coloured by level; the scale
+    ``FORCE_STATE_SCALE``) on ``ax_fs`` and harmonic distortion h2, h3 (clipped at
+    ``H_FLOOR``) against u/u_max (u_amp over the curve's largest) on ``ax_h`` of one
+    swept-sine curve; one colour bar of the force level for both."""
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import BoundaryNorm
+    from matplotlib.ticker import MaxNLocator
+
+    levels = curve["level"].to_numpy(int)
+    lo, hi = int(levels.min()), int(levels.max())
+    cmap = colormaps["viridis"]
+    norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.5), cmap.N)
+    snaps = [_snapshot(r) for _, r in curve.iterrows()]
+    have = [(lev, s) for lev, s in zip(levels, snaps) if s is not None]
+    if have:
+        u_all = max(np.abs(s[0]).max() for _, s in have)
+        r_all = max(np.abs(s[2]).max() for _, s in have)
+        for lev, (u, _, r) in have:
+            u_max, r_max = (
+                (np.abs(u).max(), np.abs(r).max()) if FORCE_STATE_SCALE == "level" else (u_all, r_all)
+            )
+            ax_fs.plot(np.append(u, u[0]) / u_max, np.append(r, r[0]) / r_max, color=cmap(norm(lev)), lw=1.1)
+    else:
+        ax_fs.text(0.5, 0.5, "no force-state snapshot", ha="center", va="center", transform=ax_fs.transAxes)
+    ax_fs.set_xlim(-1.05, 1.05)
+    ax_fs.set_ylim(-1.05, 1.05)
+    ax_fs.axhline(0.0, color="0.5", ls=":", lw=1, zorder=0)
+    ax_fs.axvline(0.0, color="0.5", ls=":", lw=1, zorder=0)
+    each = " (each loop)" if FORCE_STATE_SCALE == "level" else ""
+    ax_fs.set_xlabel(f"u / u_max{each}")
+    ax_fs.set_ylabel(f"r / R_max{each},  r = p - m a")
+    ax_fs.set_title(f"force-state map\n{label}", fontsize=9)
+    u_amp = pd.to_numeric(curve["u_amp"], errors="coerce").to_numpy(float)
+    x = u_amp / np.nanmax(u_amp)
+    h_top = 0.0
+    for col, marker, ls in (("h2", "o", "-"), ("h3", "s", "--")):
+        if col not in curve:
+            continue
+        h = pd.to_numeric(curve[col], errors="coerce").to_numpy(float)
+        ok = np.isfinite(h) & np.isfinite(x)
+        if not ok.any():
+            continue
+        hc = np.clip(h[ok], H_FLOOR, None)
+        o = np.argsort(x[ok], kind="stable")
+        ax_h.plot(x[ok][o], hc[o], color="0.25", ls=ls, lw=1.2, zorder=1)
+        ax_h.scatter(
+            x[ok], hc, c=levels[ok], cmap=cmap, norm=norm, marker=marker, s=30, ec="0.2", lw=0.5, zorder=2
+        )
+        h_top = max(h_top, hc.max())
+    ax_h.set_yscale("log")
+    # a decade of headroom above the largest value for the legend
+    ax_h.set_ylim(0.7 * H_FLOOR, 10.0 * max(h_top, 10 * H_FLOOR))
+    ax_h.set_xlim(0, 1.03)
+    ax_h.grid(True, which="major", lw=0.3, alpha=0.5)
+    ax_h.set_xlabel("u / u_max")
+    ax_h.set_ylabel("harmonic distortion")
+    ax_h.set_title("harmonic distortion of the resonant cycle", fontsize=9)
+    if h_top > 0:
+        handles = [
+            Line2D([], [], color="0.25", ls="-", marker="o", mfc="w", label="H2/H1 = |U2|/|U1|"),
+            Line2D([], [], color="0.25", ls="--", marker="s", mfc="w", label="H3/H1 = |U3|/|U1|"),
+        ]
+        ax_h.legend(handles=handles, fontsize=8, loc="upper right", ncol=2, framealpha=0.8)
+    else:
+        ax_h.text(0.5, 0.5, "no harmonic distortion", ha="center", va="center", transform=ax_h.transAxes)
+    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=[ax_fs, ax_h], shrink=0.6, pad=0.02, aspect=30)
+    cb.set_label("force level (0 = smallest)", fontsize=8)
+    cb.ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    cb.ax.tick_params(labelsize=7)
+    cb.ax.minorticks_off()
+
+
 def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
-    """Two-panel linearity plot of ``model_id`` (see module docstring)."""
+    """Linearity plot of ``model_id`` with its force-state map and harmonic distortion
+    (see module docstring; the last two only where the table has them)."""
     d = linearity_df[linearity_df["model"].astype(str) == model_id]
     if d.empty:
         raise ValueError(f"no linearity rows for model {model_id!r}")
@@ -64,8 +212,18 @@ def linearity_figure(linearity_df: pd.DataFrame, model_id: str, path) -> Path:
     lp = np.log(pd.to_numeric(dd["p_amp"], errors="coerce").where(lambda v: v > 0))
     designs = list(lp.groupby(dd["design"]).median().sort_values(na_position="last").index)
     nc = len(designs)
-    fig = Figure(figsize=(4.4 * nc + 0.6, 7.2), layout="constrained")
-    axs = fig.subplots(2, nc, squeeze=False, sharex="col")
+    rep = representative_time_curve(pts, designs)
+    if rep is None:
+        fig = Figure(figsize=(4.4 * nc + 0.6, 7.2), layout="constrained")
+        axs = fig.subplots(2, nc, squeeze=False, sharex="col")
+    else:
+        fig = Figure(figsize=(3.8 * (nc + 1) + 1.2, 7.2), layout="constrained")
+        gs = fig.add_gridspec(2, nc + 1)
+        axs = np.empty((2, nc), dtype=object)
+        for j in range(nc):
+            axs[0, j] = fig.add_subplot(gs[0, j])
+            axs[1, j] = fig.add_subplot(gs[1, j], sharex=axs[0, j])
+        _force_state_panels(fig, fig.add_subplot(gs[0, nc]), fig.add_subplot(gs[1, nc]), *rep)
     n_sets = d["param_id"].nunique()
     for j, dname in enumerate(designs):
         axf, axu = axs[0, j], axs[1, j]
@@ -304,4 +462,53 @@ def observability_trend(trend_df: pd.DataFrame, path, x: str = "noise") -> Path:
         cb.set_label("recall (\u00d7: verdict 'not possible')", fontsize=fs + 1)
         cb.ax.tick_params(labelsize=fs)
     fig.suptitle(f"identifiability against {x.replace('_', ' ')}", fontsize=11)
+    return _save(fig, path)
+
+
+def technique_figure(summary_df: pd.DataFrame, path) -> Path:
+    """Identifiability per model and technique (``results/figures/techniques.png``).
+
+    ``summary_df``: ``technique_tables.summary_table``. One panel per method:
+    rows the model ids (family order), columns the techniques; the colour is
+    the lower bound of the label's recall interval, a dot marks 'possible',
+    grey cells the techniques the method does not record.
+    """
+    from .learn import techniques
+    from .learn.technique_tables import NOT_AVAILABLE
+
+    methods = sorted(summary_df["method"].astype(str).unique())
+    ts = [t for t in techniques.TECHNIQUES if t in set(summary_df["technique"])]
+    labels = label_order(summary_df["model"].astype(str).unique())
+    fig = Figure(
+        figsize=(3.0 + 1.6 * len(methods) * len(ts) / 5 + 1.0, 1.6 + 0.16 * len(labels)), layout="constrained"
+    )
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(methods), sharey=True, squeeze=False)[0]
+    im = None
+    for ax, m in zip(axes, methods, strict=True):
+        d = summary_df[summary_df["method"].astype(str) == m].set_index(["model", "technique"])
+        lo = np.full((len(labels), len(ts)), np.nan)
+        na = np.zeros_like(lo, bool)
+        ok = np.zeros_like(lo, bool)
+        for i, lab in enumerate(labels):
+            for j, t in enumerate(ts):
+                if (lab, t) not in d.index:
+                    continue
+                r = d.loc[(lab, t)]
+                na[i, j] = r["verdict"] == NOT_AVAILABLE
+                ok[i, j] = r["verdict"] == "possible"
+                lo[i, j] = float(r["recall_lo"]) if pd.notna(r["recall_lo"]) else np.nan
+        ax.imshow(np.where(na, 1.0, np.nan), cmap="Greys", vmin=0, vmax=4, aspect="auto")
+        im = ax.imshow(np.where(na, np.nan, lo), cmap="viridis", vmin=0, vmax=1, aspect="auto")
+        yi, xi = np.nonzero(ok)
+        ax.scatter(xi, yi, s=12, c="white", edgecolors="black", linewidths=0.5)
+        ax.set_xticks(range(len(ts)))
+        ax.set_xticklabels(ts, rotation=45, ha="right", fontsize=7)
+        ax.set_title(m, fontsize=9)
+    axes[0].set_yticks(range(len(labels)))
+    axes[0].set_yticklabels(labels, fontsize=6)
+    if im is not None:
+        cb = fig.colorbar(im, ax=list(axes), fraction=0.04, pad=0.02)
+        cb.set_label("recall lower bound", fontsize=7)
+    fig.suptitle("Identifiability by technique (dot: possible; grey: not recorded)", fontsize=9)
     return _save(fig, path)

@@ -80,4 +80,6 @@ def all_outputs():
         + expand("results/figures/linearity/{model}.png", model=MODELS)
         # convergence gate (workflow/rules/convergence.smk)
         + convergence_outputs()
+        # measurements beyond the plot (workflow/rules/techniques.smk)
+        + technique_outputs()
     )

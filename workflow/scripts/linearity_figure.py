@@ -1,4 +1,5 @@
-"""Rule linearity_figure: the paper-style linearity plot of one model."""
+"""Rule linearity_figure: the paper-style linearity plot of one model, beside it the force-state
+map and the harmonic distortion of one swept-sine curve (``plots.linearity_figure``)."""
 
 from obsstudy.study import jobs
 

@@ -49,6 +49,7 @@ from ..physics import models as M
 from ..physics.models import families
 from ..study.config import defaults as study_defaults
 from . import features as fx
+from . import techniques
 
 #: bump when the meaning of a saved bundle changes
 #: (2: per-method training summary, ``MethodModel.training``)
@@ -289,6 +290,8 @@ class ClassifierBundle:
     seed: int
     cfg: dict
     versions: dict = field(default_factory=dict)
+    #: the measurements the classifiers see (``techniques.TECHNIQUES``)
+    technique: str = "plot"
 
     def predict(self, features_df: pd.DataFrame) -> pd.DataFrame:
         """Predictions for new feature rows (any method in the bundle)."""
@@ -442,10 +445,18 @@ def _strength_out(name, cfg, X, y, labels, strength, seed):
 
 
 def fit_evaluate(
-    features_df: pd.DataFrame, cfg_classifier: Mapping | None = None, seed: int = 0
+    features_df: pd.DataFrame,
+    cfg_classifier: Mapping | None = None,
+    seed: int = 0,
+    technique: str = "plot",
 ) -> tuple[pd.DataFrame, ClassifierBundle]:
     """Grouped-CV model selection, out-of-fold predictions and final fit, per method;
     predictions of the independent test set and leave-one-strength-out.
+
+    ``technique`` (``techniques.TECHNIQUES``): the measurements the classifier
+    sees, the plot features and those of the technique's groups
+    (``techniques.feature_columns``); methods without the technique are
+    skipped, and so are rows with a non-finite feature of the technique.
 
     Rows with ``split`` = ``test`` (the test set) are never used for training
     or selection: the candidate is chosen by grouped CV on the other rows,
@@ -470,11 +481,16 @@ def fit_evaluate(
     df = fx.usable(features_df)
     if df.empty:
         raise ValueError("no usable feature rows to classify")
-    feats = fx.feature_columns(df)
+    plot = [c for c in fx.FEATURES if c in df]
     sort_keys = [c for c in fx.KEY_COLUMNS if c in df]
     parts, mms = [], {}
-    for method in sorted(df["method"].astype(str).unique()):
+    for method in sorted(techniques.methods_of(technique, df["method"].astype(str).unique())):
+        feats = techniques.feature_columns(technique, method, plot)
         d_all = df[df["method"].astype(str) == method].sort_values(sort_keys, kind="mergesort")
+        if technique != "plot":
+            d_all = d_all[np.isfinite(d_all[feats].to_numpy(np.float64)).all(axis=1)]
+            if d_all.empty:
+                continue
         is_test = (
             d_all[fx.SPLIT_COLUMN].astype(str).to_numpy() == "test"
             if fx.SPLIT_COLUMN in d_all
@@ -565,7 +581,9 @@ def fit_evaluate(
             if ok.any():
                 po = _prediction_frame(d[ok].reset_index(drop=True), labels, proba_s[ok], None, best)
                 parts.append(po.assign(split="strength_out", held_strength=strength[ok]))
-    bundle = ClassifierBundle(mms, int(seed), cfg, _versions())
+    if not parts:
+        raise ValueError(f"no usable feature rows for technique {technique!r}")
+    bundle = ClassifierBundle(mms, int(seed), cfg, _versions(), technique)
     return _concat_predictions(parts), bundle
 
 
@@ -589,6 +607,7 @@ def save_model(bundle: ClassifierBundle, directory) -> Path:
         "versions": bundle.versions,
         "seed": bundle.seed,
         "cfg": bundle.cfg,
+        "technique": bundle.technique,
         "methods": {},
     }
     for method, mm in bundle.methods.items():
@@ -659,4 +678,6 @@ def load_model(directory) -> ClassifierBundle:
             m.get("cv_scores", {}),
             m.get("training", {}),
         )
-    return ClassifierBundle(mms, int(meta.get("seed", 0)), meta.get("cfg", {}), v)
+    return ClassifierBundle(
+        mms, int(meta.get("seed", 0)), meta.get("cfg", {}), v, meta.get("technique", "plot")
+    )

@@ -28,6 +28,7 @@ import pandas as pd
 
 from ..io import HB_METHODS
 from ..study.config import defaults as study_defaults
+from . import techniques
 
 #: columns that identify a curve in the linearity table
 CURVE_KEYS = ("model", "stiffness", "damping", "param_id", "design", "method", "sweep")
@@ -74,6 +75,11 @@ FEATURES = (
     "feat_ud_df",  # max |f_up - f_down| / f_max over common levels
     "feat_ud_du",  # max |u_up - u_down| / u_max over common levels
 )
+
+#: noise ratios of the measurements beyond the plot (``learn.techniques``)
+MEASUREMENT_NOISE_KEYS = ("offset_noise_ratio", "harmonic_noise_ratio", "force_state_noise_ratio")
+#: the force-state snapshot columns of a linearity table (u, v, r)
+FS_COLUMNS = ("fs_u", "fs_v", "fs_r")
 
 #: feature values of a noise-free linear system
 LINEAR_REFERENCE = {
@@ -204,6 +210,7 @@ class _Curves:
             # upper branch does not see it, so only swept-sine jumps count
             jmp = pts["jump"].fillna(False).to_numpy(bool) & ~pts["method"].isin(list(HB_METHODS)).to_numpy()
             self.J[idx, lev] = jmp
+        self._measurements(pts, idx, lev, n, lmax)
         # carried columns (first value per curve)
         self.carry = {}
         for c in CARRY_COLUMNS:
@@ -226,27 +233,56 @@ class _Curves:
         # hb records a single curve per design: no up/down comparison
         self.partner[self.keys["method"].isin(list(HB_METHODS)).to_numpy()] = -1
 
+    def _measurements(self, pts, idx, lev, n, lmax):
+        """The measurements beyond the plot (``learn.techniques``): offset ratio
+        ``O`` = u_mean / u_amp and complex harmonic ratios ``H2``, ``H3`` (n, L_max),
+        and the force-state snapshots of each curve's lowest and largest level
+        ``FS`` (n, 2, 3, P) (``techniques.FS_LEVELS``; u, v, r)."""
+        self.O = np.full((n, lmax), np.nan)
+        self.H2 = np.full((n, lmax), np.nan, complex)
+        self.H3 = np.full((n, lmax), np.nan, complex)
+        if "u_mean" in pts:
+            self.O[idx, lev] = pts["u_mean"].to_numpy(float) / pts["u_amp"].to_numpy(float)
+        for k, H in (("h2", self.H2), ("h3", self.H3)):
+            if k in pts and f"{k}_phase" in pts:
+                H[idx, lev] = pts[k].to_numpy(float) * np.exp(1j * pts[f"{k}_phase"].to_numpy(float))
+        has_fs = all(c in pts for c in FS_COLUMNS) and len(pts) > 0
+        # points per cycle: those of the table (32 from the engine, docs/data.md)
+        npts = max((len(v) for v in pts["fs_u"] if v is not None), default=0) if has_fs else 0
+        self.FS = np.full((n, len(techniques.FS_LEVELS), 3, max(npts, 1)), np.nan)
+        for i, at in enumerate(techniques.FS_LEVELS):
+            # the lowest and the largest level of the curve
+            sel = (lev == 0) if at == "lo" else (lev == self.L[idx] - 1)
+            for j, c in enumerate(FS_COLUMNS if npts else ()):
+                vals = pts[c].to_numpy(object)[sel]
+                ok = np.array([v is not None and len(v) == npts for v in vals], bool)
+                if ok.any():
+                    self.FS[idx[sel][ok], i, j] = np.stack([np.asarray(v, float) for v in vals[ok]])
+
     def __len__(self):
         return len(self.keys)
 
-    def noise(self, seed: int, replicates: int, rows=None, salt: tuple = ()) -> np.ndarray:
-        """Standard normal draws (n_rows, replicates, 3, L_max): p, u, f.
+    def noise(self, seed: int, replicates: int, rows=None, salt: tuple = (), shape=None) -> np.ndarray:
+        """Standard normal draws (n_rows, replicates, *shape), by default shape (3, L_max): p, u, f.
 
         ``rows``: curve indices (default all); ``salt``: extra seed keys (a
-        different stream, e.g. the detection calibration's).
+        different stream, e.g. the detection calibration's or a measurement's,
+        ``techniques.SALT``); ``shape``: (k, P) draws per curve (default
+        (3, the curve's levels), zero-padded to L_max).
         """
         rows = np.arange(len(self)) if rows is None else np.asarray(rows)
         lmax = self.P.shape[1]
-        z = np.zeros((len(rows), replicates, 3, lmax))
+        full = (3, lmax) if shape is None else tuple(shape)
+        z = np.zeros((len(rows), replicates) + full)
         kv = self.keys[list(CURVE_KEYS)].to_numpy()
         # the HB variants are one phase-resonance test analysed two ways: the same draws
         im = CURVE_KEYS.index("method")
         kv[:, im] = ["hb" if m in HB_METHODS else m for m in kv[:, im]]
         for i, c in enumerate(rows):
-            L = int(self.L[c])
+            L = int(self.L[c]) if shape is None else full[1]
             for r in range(replicates):
                 rng = np.random.default_rng(curve_seed(seed, tuple(kv[c]) + tuple(salt), r))
-                z[i, r, :, :L] = rng.standard_normal((3, L))
+                z[i, r, :, :L] = rng.standard_normal((full[0], L))
         return z
 
 
@@ -503,15 +539,16 @@ def _cfg(cfg: Mapping | None) -> dict:
     nl = c["n_levels"]
     c["n_levels"] = [int(v) for v in (nl if isinstance(nl, (list, tuple)) else [nl])]
     c["replicates"] = int(c["replicates"])
-    c["freq_noise_ratio"] = float(c["freq_noise_ratio"])
     if any(v < 0 or not math.isfinite(v) for v in c["noise"]):
         raise ValueError(f"features.noise must be finite and >= 0, got {c['noise']}")
     if any(v < MIN_LEVELS for v in c["n_levels"]):
         raise ValueError(f"features.n_levels must be >= {MIN_LEVELS}, got {c['n_levels']}")
     if c["replicates"] < 1:
         raise ValueError("features.replicates must be >= 1")
-    if c["freq_noise_ratio"] < 0:
-        raise ValueError("features.freq_noise_ratio must be >= 0")
+    for k in ("freq_noise_ratio",) + MEASUREMENT_NOISE_KEYS:
+        c[k] = float(c[k])
+        if c[k] < 0 or not math.isfinite(c[k]):
+            raise ValueError(f"features.{k} must be finite and >= 0, got {c[k]}")
     return c
 
 
@@ -527,6 +564,20 @@ def apply_noise(P, U, F, z, noise: float, freq_noise_ratio: float):
     fu = np.maximum(1 + noise * z[:, 1], NOISE_FACTOR_MIN)
     ff = np.maximum(1 + noise * freq_noise_ratio * z[:, 2], NOISE_FACTOR_MIN)
     return P * fp, U * fu, F * ff
+
+
+def _measurement_features(P, U, F, O, H2, H3, fs) -> dict[str, np.ndarray]:
+    """The features of the offset and harmonics over the valid levels of curves
+    (n, L) (``techniques``), with the force-state features ``fs`` (per curve)."""
+    valid = _valid_levels(P, U, F)
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows
+        um = np.where(valid, U, np.nan)
+        y = um / np.nanmax(um, axis=1, keepdims=True)
+    out = techniques.offset_features(np.where(valid, O, np.nan), y)
+    out.update(techniques.harmonic_features(np.where(valid, H2, np.nan), np.where(valid, H3, np.nan), y))
+    out.update(fs)
+    return out
 
 
 def build_features(
@@ -547,7 +598,10 @@ def build_features(
     it; ``cv_group``, the cross-validation group of ``duplicates.cv_groups``), ``n_valid`` (levels used),
     ``p_span`` (force span [decades] of the levels used, ``force_span``; not a
     feature), ``exclude_reason`` ('' for a usable row; 'n_levels_gt_levels' or
-    'too_few_valid_levels' otherwise, with NaN features) and ``FEATURES``.
+    'too_few_valid_levels' otherwise, with NaN features), ``FEATURES`` and the
+    features of the measurements beyond the plot (``techniques.all_features``:
+    offset, harmonics, force state; NaN where the method does not record the
+    measurement, ``techniques.AVAILABLE``, or the row lacks it).
     """
     from . import duplicates
 
@@ -564,6 +618,19 @@ def build_features(
     R = cfg["replicates"]
     ratio = cfg["freq_noise_ratio"]
     Z = cur.noise(seed, R) if (n and any(s > 0 for s in noises)) else None
+    # the measurements beyond the plot: streams of their own (techniques.SALT)
+    lmax = cur.P.shape[1]
+    shapes = {
+        "offset": (1, lmax),
+        "harmonics": (4, lmax),
+        "force_state": (cur.FS.shape[1] * 3, cur.FS.shape[3]),
+    }
+    Zm = {
+        g: cur.noise(seed, R, salt=techniques.SALT[g], shape=shapes[g]) if Z is not None else None
+        for g in techniques.MEASUREMENTS
+    }
+    methods = cur.keys["method"].astype(str).to_numpy()
+    has = {g: np.isin(methods, techniques.AVAILABLE[g]) for g in techniques.MEASUREMENTS}
     blocks = []
     keydf = cur.keys
     partner = cur.partner
@@ -574,10 +641,17 @@ def build_features(
         for r in reps:
             if s > 0:
                 Pn, Un, Fn = apply_noise(cur.P, cur.U, cur.F, Z[:, r], s, ratio)
+                On = techniques.noisy_offset(cur.O, Zm["offset"][:, r, 0], s, cfg)
+                zh = Zm["harmonics"][:, r]
+                H2n = techniques.noisy_harmonic(cur.H2, zh[:, 0], zh[:, 1], s, cfg)
+                H3n = techniques.noisy_harmonic(cur.H3, zh[:, 2], zh[:, 3], s, cfg)
+                FSn = techniques.noisy_cycles(cur.FS, Zm["force_state"][:, r], s, cfg)
             else:
                 Pn, Un, Fn = cur.P, cur.U, cur.F
+                On, H2n, H3n, FSn = cur.O, cur.H2, cur.H3, cur.FS
+            fsf = techniques.force_state_features(FSn)
             for nl in cfg["n_levels"]:
-                feats = {k: np.full(n, np.nan) for k in FEATURES}
+                feats = {k: np.full(n, np.nan) for k in FEATURES + techniques.all_features()}
                 nvalid = np.zeros(n, np.int64)
                 pspan = np.full(n, np.nan)
                 reason = np.full(n, "", dtype=object)
@@ -604,6 +678,19 @@ def build_features(
                     )
                     for k in FEATURES:
                         feats[k][rows] = vals[k]
+                    vals = _measurement_features(
+                        Pn[rows][:, sel],
+                        Un[rows][:, sel],
+                        Fn[rows][:, sel],
+                        On[rows][:, sel],
+                        H2n[rows][:, sel],
+                        H3n[rows][:, sel],
+                        {k: v[rows] for k, v in fsf.items()},
+                    )
+                    for g, cols in techniques.GROUP_FEATURES.items():
+                        ok = (nv >= MIN_LEVELS) & has[g][rows]
+                        for k in cols:
+                            feats[k][rows] = np.where(ok, vals[k], np.nan)
                     nvalid[rows] = nv
                     pspan[rows] = force_span(Pn[rows][:, sel], Un[rows][:, sel], Fn[rows][:, sel])
                     reason[rows[nv < MIN_LEVELS]] = "too_few_valid_levels"
@@ -616,11 +703,15 @@ def build_features(
                 b["n_valid"] = nvalid
                 b["p_span"] = pspan
                 b["exclude_reason"] = reason.astype(str)
-                for k in FEATURES:
+                for k in feats:
                     b[k] = feats[k]
                 blocks.append(b)
     if not blocks:
-        cols = list(KEY_COLUMNS) + ["n_valid", "p_span", "exclude_reason"] + list(FEATURES)
+        cols = (
+            list(KEY_COLUMNS)
+            + ["n_valid", "p_span", "exclude_reason"]
+            + list(FEATURES + techniques.all_features())
+        )
         return pd.DataFrame(
             {c: pd.Series(dtype=float if c.startswith("feat_") or c == "p_span" else object) for c in cols}
         )

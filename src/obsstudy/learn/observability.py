@@ -361,6 +361,15 @@ def _sort_table(st: pd.DataFrame) -> pd.DataFrame:
 
 
 #: columns of the equivalence-class and seed verdicts (after ``verdict``)
+#: the label's confusion and its verdict over the seeds (columns of ``build_table``)
+VERDICT_COLUMNS = (
+    "confused_with",
+    "confused_share",
+    "n_seeds",
+    "n_seeds_possible",
+    "verdict_flips",
+    "verdict",
+)
 CLASS_COLUMNS = (
     "equivalence_class",
     "indistinguishable_from",
@@ -571,12 +580,7 @@ def build_table(
         "precision",
         "recall_stiffness",
         "recall_damping",
-        "confused_with",
-        "confused_share",
-        "n_seeds",
-        "n_seeds_possible",
-        "verdict_flips",
-        "verdict",
+        *VERDICT_COLUMNS,
         *CLASS_COLUMNS,
         "verdict_by_design",
         "paper_verdict",

@@ -326,6 +326,26 @@ properties:
         type: integer
         minimum: 1
         default: 1
+      offset_noise_ratio:
+        description: "noise of the measured offset u_mean / u_amp (additive, std noise x ratio; obsstudy.learn.techniques)"
+        $ref: "#/$defs/nonneg"
+        default: 0.1
+      harmonic_noise_ratio:
+        description: "noise floor of the measured harmonics U2 / U1, U3 / U1 (complex additive, std noise x ratio)"
+        $ref: "#/$defs/nonneg"
+        default: 0.1
+      force_state_noise_ratio:
+        description: "noise of the force-state snapshot u, v, r (additive, std noise x ratio x the cycle's max |u|, |v|, |r|)"
+        $ref: "#/$defs/nonneg"
+        default: 1.0
+
+  techniques:
+    description: "measurements the classifier may use, one observability table each (obsstudy.learn.techniques.TECHNIQUES): plot = the linearity plots (the paper); offset, harmonics, force_state add one measurement to them; all = every measurement (swept sine only)"
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items: {enum: [plot, offset, harmonics, force_state, all]}
+    default: [plot, offset, harmonics, force_state, all]
 
   classifier:
     description: classifier candidates and cross-validation (obsstudy.learn.classify.fit_evaluate)

@@ -729,3 +729,137 @@ def run_trend_figure(table_csv, x: str, out_png, *, log_path=None) -> None:
         clear_stale_temp(out_png)
         table = pd.read_csv(table_csv)
         plots.observability_trend(table, out_png, x)
+
+
+# --------------------------------------------------------------------------
+# techniques beyond the linearity plot (learn.techniques)
+# --------------------------------------------------------------------------
+
+
+#: the study-wide outputs of the technique comparison (``run_techniques``)
+TECHNIQUE_OUTPUTS = {
+    "summary": "results/techniques.csv",
+    "md": "results/techniques.md",
+    "first": "results/techniques_first.csv",
+    "split": "results/techniques_split.csv",
+    "figure": "results/figures/techniques.png",
+}
+
+
+def technique_dir(technique: str) -> str:
+    """Directory of one technique's classifier, predictions and table (``results/techniques/<t>``)."""
+    return f"results/techniques/{technique}"
+
+
+def technique_predictions(technique: str) -> str:
+    """Predictions of a technique (the plot's are the study's ``results/predictions.parquet``)."""
+    return (
+        "results/predictions.parquet"
+        if technique == "plot"
+        else f"{technique_dir(technique)}/predictions.parquet"
+    )
+
+
+def technique_confusion_paths(technique: str, methods: Sequence[str]) -> list[str]:
+    """Confusion matrices (model labels, reference condition) of a technique, one per method that has it."""
+    from ..learn.techniques import methods_of
+
+    return [f"{technique_dir(technique)}/confusion-{m}.csv" for m in methods_of(technique, methods)]
+
+
+def technique_table_path(technique: str) -> str:
+    """Observability table of a technique (``learn.technique_tables.technique_table``)."""
+    return f"{technique_dir(technique)}/observability.csv"
+
+
+def run_classify_technique(
+    cfg_classifier: Mapping,
+    seed: int,
+    technique: str,
+    features_path,
+    predictions_path,
+    model_dir,
+    *,
+    log_path=None,
+) -> None:
+    """Predictions and the saved classifier of one technique (``classify.fit_evaluate``)."""
+    from ..io import write_parquet
+    from ..learn import classify
+
+    with job_log(log_path):
+        clear_stale_temp(predictions_path, model_dir)
+        feats = pd.read_parquet(features_path)
+        pred, bundle = classify.fit_evaluate(feats, dict(cfg_classifier), int(seed), technique)
+        log.info("technique %s: %d predictions, methods %s", technique, len(pred), sorted(bundle.methods))
+        meta = {
+            "classifier_config": json.dumps(cfg_classifier, sort_keys=True),
+            "seed": str(seed),
+            "technique": technique,
+        }
+        write_parquet(pred, predictions_path, metadata=meta)
+        classify.save_model(bundle, model_dir)
+
+
+def run_techniques(
+    cfg_verdict: Mapping,
+    predictions: Mapping[str, str],
+    features_path,
+    equivalence_csv,
+    out_tables: Mapping[str, str],
+    out_summary,
+    out_first,
+    out_split,
+    out_md,
+    out_figure,
+    out_confusion: Sequence[str] = (),
+    *,
+    log_path=None,
+) -> None:
+    """Per technique its observability table (``out_tables``: technique -> csv), the
+    long summary (``out_md``: its markdown; ``out_figure``: ``plots.technique_figure``),
+    the wide table with the first technique that makes each model observable and
+    the equivalence classes each technique splits (``learn.technique_tables``);
+    ``out_confusion``: the confusion matrices of ``technique_confusion_paths`` (model
+    labels, test set at the reference condition)."""
+    from ..io import atomic_path
+    from ..learn import observability
+    from ..learn import technique_tables as tt
+    from ..learn.classify import evaluation_rows
+    from ..learn.features import at_condition
+
+    with job_log(log_path):
+        clear_stale_temp(
+            *out_tables.values(), out_summary, out_first, out_split, out_md, out_figure, *out_confusion
+        )
+        feats = pd.read_parquet(features_path)
+        equiv = pd.read_csv(equivalence_csv)
+        tables, conf = {}, {}
+        for t, path in predictions.items():
+            pred = pd.read_parquet(path)
+            tables[t] = tt.technique_table(pred, t, cfg_verdict, feats)
+            ev = evaluation_rows(pred)
+            ev = at_condition(ev, observability.reference_condition(ev, dict(cfg_verdict)))
+            for m in sorted(ev["method"].astype(str).unique()):
+                conf[f"{technique_dir(t)}/confusion-{m}.csv"] = observability.confusion(ev, "model", method=m)
+            log.info("technique %s: %d possible", t, int((tables[t]["verdict"] == "possible").sum()))
+        summary = tt.summary_table(tables, equiv)
+        outs = [(out_tables[t], tables[t]) for t in tables]
+        outs += [
+            (out_summary, summary),
+            (out_first, tt.first_technique(summary)),
+            (out_split, tt.split_table(summary)),
+        ]
+        if sorted(conf) != sorted(map(str, out_confusion)):
+            raise ValueError("technique confusion outputs do not match jobs.technique_confusion_paths")
+        for path, df in outs:
+            with atomic_path(path) as tmp:
+                df.to_csv(tmp, index=False)
+        for path, cm in conf.items():
+            with atomic_path(path) as tmp:
+                cm.to_csv(tmp)
+        t0 = next(iter(tables.values()))
+        cond = f"noise {t0['noise'].iloc[0]}, {t0['n_levels'].iloc[0]} levels, design {t0['design'].iloc[0]}"
+        write_text(out_md, tt.markdown(summary, tt.split_table(summary), cond))
+        from .. import plots
+
+        plots.technique_figure(summary, out_figure)
