@@ -19,6 +19,7 @@ from obsstudy.errors import InputError
 from obsstudy.learn import classify as C
 from obsstudy.learn import features as F
 from obsstudy.learn import measured as Mz
+from obsstudy.learn import measured_csv as Mc
 from obsstudy.physics import models as M
 from synthetic import synthetic_linearity
 
@@ -34,7 +35,18 @@ IDS = [
 ]
 TRAIN_LEVELS = [4, 7, 10]
 CFG = {"candidates": ["extra_trees"], "folds": 3, "extra_trees": {"n_estimators": 30}}
-KEYS = {"ranking", "stiffness", "damping", "method", "n_levels", "warnings", "model_dir", "classifier"}
+KEYS = {
+    "ranking",
+    "stiffness",
+    "damping",
+    "method",
+    "n_levels",
+    "warnings",
+    "technique",
+    "measurements",
+    "model_dir",
+    "classifier",
+}
 
 
 # --------------------------------------------------------------------------
@@ -351,6 +363,7 @@ def _check_result(res, model_dir, labels):
         assert set(fam) == {C.families(l)[k] for l in labels}
     assert res["model_dir"] == str(model_dir)
     assert res["classifier"] == "extra_trees"
+    assert res["technique"] == "plot" and res["measurements"] == ["plot"]
 
 
 def test_classify_structure_and_probabilities(model_dir):
@@ -447,7 +460,10 @@ def test_warning_unpaired_sweeps(model_dir):
 
 
 def test_feature_words_cover_every_feature():
+    from obsstudy.learn import techniques
+
     assert set(Mz.FEATURE_WORDS) == set(F.FEATURES)
+    assert set(Mz.TECHNIQUE_FEATURE_WORDS) == set(techniques.all_features())
 
 
 def test_training_summary_in_model_json(model_dir):
@@ -489,6 +505,8 @@ def test_cli_text_output(capsys, model_dir):
     out = capsys.readouterr().out
     res = Mz.classify_measured(EXAMPLE, model_dir)
     assert f"measured plot: {EXAMPLE}" in out
+    assert f"technique: plot (plot only), classifier {model_dir}\n" in out
+    assert f"method: time ({res['classifier']}); 7 force levels\n" in out
     assert "rank  model" in out and "probability" in out
     assert f"   1  {res['ranking'][0]['model']}" in out
     assert f"stiffness family:  {res['stiffness']['verdict']} (" in out
@@ -649,7 +667,8 @@ def valid_like_text(draw):
 
 
 def _valid_frame(df: pd.DataFrame):
-    assert set(df.columns) <= set(COLS) and {"p_amp", "u_amp", "f_res"} <= set(df.columns)
+    assert set(df.columns) <= set(COLS) | set(Mc.OPTIONAL_COLUMNS)
+    assert {"p_amp", "u_amp", "f_res"} <= set(df.columns)
     v = df[["p_amp", "u_amp", "f_res"]].to_numpy(np.float64)
     assert np.isfinite(v).all() and (v > 0).all()
     groups = df.groupby("sweep") if "sweep" in df else [(None, df)]

@@ -160,13 +160,19 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument(
         "measured",
         metavar="MEASURED.csv",
-        help="columns p_amp [N], u_amp [m], f_res [Hz], optional sweep (up|down)",
+        help="columns p_amp [N], u_amp [m], f_res [Hz], optional sweep (up|down); optional "
+        "measurements, each group complete: u_mean [m] (offset); h2, h3 [-] with h2_phase, h3_phase "
+        "[rad] (harmonics); fs_u [m], fs_v [m/s], fs_r [N] (force-state snapshot: space-separated "
+        "lists, needed at the lowest and the largest force of each sweep). The columns present choose "
+        "the classifier: plot only, one measurement, or all (docs/measured.md)",
     )
     c.add_argument(
         "--model-dir",
         default="results/model",
         metavar="DIR",
-        help="trained classifier (default results/model, written by the study)",
+        help="trained plot classifier (default results/model, written by the study); a plot with "
+        "measurement columns uses the technique's classifier beside it, "
+        "DIR/../techniques/TECHNIQUE/model (results/techniques/TECHNIQUE/model)",
     )
     c.add_argument("--top", type=int, default=5, metavar="N", help="model ids in the ranking (default 5)")
     c.add_argument(

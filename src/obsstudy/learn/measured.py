@@ -8,15 +8,23 @@ force level and the columns
 * ``f_res`` [Hz]: resonance frequency,
 * ``sweep`` (optional): ``up`` or ``down`` (swept-sine test). Without it, or
   with one direction only, the plot is a single curve (e.g. a
-  phase-resonance / force-appropriation test).
+  phase-resonance / force-appropriation test),
+
+and optionally the measurements beyond the plot (``learn.techniques``):
+``u_mean`` [m] (offset), ``h2``, ``h3`` [-], ``h2_phase``, ``h3_phase`` [rad]
+(harmonics), ``fs_u`` [m], ``fs_v`` [m/s], ``fs_r`` [N] (force-state
+snapshots; ``measured_csv``).
 
 ``measured_csv.read_measured`` validates it (``MeasuredInputError`` naming
 the file, column, row and the allowed values); ``measured_features`` computes the
-study's features of every curve (``features.features_from_arrays``, noise
-free: the measurement has its own noise); ``classify_measured`` applies the
-saved classifier (``classify.load_model``) and returns the ranking of model
-ids, the stiffness and damping family verdicts and warnings where the plot
-lies outside what the classifier was trained on.
+study's features of every curve (``features.features_from_arrays`` and, for
+the measurements, ``features._measurement_features``, as ``build_features``;
+noise free: the measurement has its own noise); ``choose_technique`` picks
+the technique from the measurement columns present and ``technique_model_dir``
+finds its classifier; ``classify_measured`` applies the saved classifier
+(``classify.load_model``) and returns the ranking of model ids, the
+stiffness and damping family verdicts and warnings where the plot lies
+outside what the classifier was trained on.
 """
 
 from __future__ import annotations
@@ -35,7 +43,17 @@ from ..jumps import JUMP_U_TOL, up_down_jump
 from ..physics.models import families
 from . import classify as C
 from . import features as fx
-from .measured_csv import SWEEP_COLUMN, SWEEPS, MeasuredInputError, read_measured, validate_measured
+from . import techniques
+from .measured_csv import (
+    FS_COLUMNS,
+    GROUP_COLUMNS,
+    SWEEP_COLUMN,
+    SWEEPS,
+    MeasuredInputError,
+    measurement_groups,
+    read_measured,
+    validate_measured,
+)
 
 #: ``method`` values of ``classify_measured``
 METHODS = ("auto", *SIM_METHODS)
@@ -64,6 +82,40 @@ FEATURE_WORDS = {
     "feat_ud_jump": "share of force levels with an up/down jump",
     "feat_ud_df": "largest up/down difference of the resonance frequency",
     "feat_ud_du": "largest up/down difference of the amplitude",
+}
+_ORD = {2: "2nd", 3: "3rd"}
+_AT = {"lo": "lowest", "hi": "largest"}
+#: the features of the measurements beyond the plot in words (warnings)
+TECHNIQUE_FEATURE_WORDS = {
+    "feat_o_top": "mean offset u_mean / u_amp at the largest amplitude",
+    "feat_o_maxabs": "largest mean offset |u_mean / u_amp| over the levels",
+    "feat_o_slope": "slope of the mean offset u_mean / u_amp against the amplitude",
+    **{
+        k: v
+        for h in (2, 3)
+        for k, v in (
+            (f"feat_h{h}_top", f"{_ORD[h]} harmonic |U{h}/U1| at the largest amplitude"),
+            (f"feat_h{h}_max", f"largest {_ORD[h]} harmonic |U{h}/U1| over the levels"),
+            (f"feat_h{h}_slope", f"slope of the {_ORD[h]} harmonic |U{h}/U1| against the amplitude"),
+            (f"feat_h{h}_cos", f"cosine of the {_ORD[h]} harmonic's phase at the largest amplitude"),
+            (f"feat_h{h}_sin", f"sine of the {_ORD[h]} harmonic's phase at the largest amplitude"),
+        )
+    },
+    **{
+        f"feat_fs_{at}_s_{'m' if x < 0 else 'p'}{abs(round(100 * x))}": (
+            f"departure of the stiffness section from its chord at x = {x:g} "
+            f"(force-state map at the {_AT[at]} force)"
+        )
+        for at in techniques.FS_LEVELS
+        for x in techniques.CHORD_X
+    },
+    **{
+        f"feat_fs_{at}_d_{round(100 * y)}": (
+            f"odd part of the damping section at y = {y:g} (force-state map at the {_AT[at]} force)"
+        )
+        for at in techniques.FS_LEVELS
+        for y in techniques.DAMPING_Y
+    },
 }
 
 
@@ -143,8 +195,10 @@ def measured_features(data, with_partner: bool = True) -> pd.DataFrame:
     pandas.DataFrame
         One row per curve (``sweep`` = 'up', 'down' or 'curve'):
         ``n_levels`` (levels of the curve), ``n_paired`` (levels with a
-        partner level, 0 without), ``p_span`` [decades] and the
-        ``features.FEATURES``. Noise free: no noise is added.
+        partner level, 0 without), ``p_span`` [decades], the
+        ``features.FEATURES`` and the features of each measurement group
+        the plot has (``techniques.GROUP_FEATURES``; ``measurement_features``).
+        Noise free: no noise is added.
     """
     df = _as_measured(data)
     cur = _curves(df)
@@ -185,7 +239,80 @@ def measured_features(data, with_partner: bool = True) -> pd.DataFrame:
     )
     for k in fx.FEATURES:
         out[k] = vals[k]
+    groups = measurement_groups(df.columns)
+    if groups:
+        meas = measurement_features(cur, groups)
+        for g in groups:
+            for k in techniques.GROUP_FEATURES[g]:
+                bad = np.flatnonzero(np.isinf(meas[k]))
+                if len(bad):
+                    raise MeasuredInputError(
+                        f"the {_curve_name(names[bad[0]])} gives an infinite {k} from the columns "
+                        f"{', '.join(GROUP_COLUMNS[g])}: their values are out of range (overflow)"
+                    )
+                out[k] = meas[k]
     return out
+
+
+def _snapshot_features(g: pd.DataFrame, at: str) -> dict[str, float]:
+    """The force-state features ``feat_fs_<at>_*`` of one curve (rows sorted by force):
+    the snapshot of its lowest (``at`` = 'lo') or largest ('hi') force level."""
+    row = 0 if at == "lo" else len(g) - 1
+    cyc = np.stack([np.asarray(g[c].iloc[row], np.float64) for c in FS_COLUMNS])  # (3, P)
+    # the same cycle in every slot (n = 1, len(FS_LEVELS), 3, P): the snapshots of a
+    # curve's two levels may have different P
+    arr = np.broadcast_to(cyc, (1, len(techniques.FS_LEVELS), *cyc.shape))
+    vals = techniques.force_state_features(arr)
+    return {k: float(v[0]) for k, v in vals.items() if k.startswith(f"feat_fs_{at}_")}
+
+
+def measurement_features(curves: Mapping[str, pd.DataFrame], groups) -> dict[str, np.ndarray]:
+    """Features of the measurements beyond the plot, as ``features.build_features`` (noise free).
+
+    Parameters
+    ----------
+    curves : mapping curve name -> DataFrame
+        Each curve's validated rows sorted by force (``_curves``), with the
+        columns of the measurement ``groups`` (``measured_csv.GROUP_COLUMNS``).
+    groups : iterable of str
+        Measurement groups (``techniques.MEASUREMENTS``) to compute.
+
+    Returns
+    -------
+    dict
+        Feature name -> array (n_curves,) for the ``techniques.GROUP_FEATURES``
+        of ``groups``: the offset ratio o = u_mean / u_amp and the complex
+        harmonic ratios h = |U_k/U_1| exp(i phase_k) against y = u / u_max
+        over the curve's levels (``features._measurement_features``), the
+        force-state features of the snapshots at the curve's lowest and
+        largest force (``techniques.force_state_features``).
+    """
+    groups = tuple(groups)
+    cur = list(curves.values())
+    n, L = len(cur), max(len(g) for g in cur)
+
+    def rows(fn, fill, dtype=np.float64):
+        return np.vstack([_pad(np.asarray(fn(g), dtype), L, fill) for g in cur])
+
+    P, U, F = (rows(lambda g, c=c: g[c], np.nan) for c in ("p_amp", "u_amp", "f_res"))
+    nan = np.full((n, L), np.nan)
+    O = rows(lambda g: g["u_mean"] / g["u_amp"], np.nan) if "offset" in groups else nan
+    H2, H3 = (
+        (
+            rows(lambda g, k=k: g[k] * np.exp(1j * g[f"{k}_phase"]), np.nan, complex)
+            if "harmonics" in groups
+            else nan.astype(complex)
+        )
+        for k in ("h2", "h3")
+    )
+    fs = {k: np.full(n, np.nan) for k in techniques.FORCE_STATE_FEATURES}
+    if "force_state" in groups:
+        for i, g in enumerate(cur):
+            for at in techniques.FS_LEVELS:
+                for k, v in _snapshot_features(g, at).items():
+                    fs[k][i] = v
+    vals = fx._measurement_features(P, U, F, O, H2, H3, fs)
+    return {k: vals[k] for g in groups for k in techniques.GROUP_FEATURES[g]}
 
 
 # --------------------------------------------------------------------------
@@ -219,6 +346,120 @@ def load_classifier(model_dir=DEFAULT_MODEL_DIR) -> C.ClassifierBundle:
         raise MeasuredInputError(
             f"classifier directory {d} is incomplete: {exc.filename} is missing; {todo}"
         ) from None
+
+
+#: the measurement groups in words (messages)
+GROUP_WORDS = {g: f"{g.replace('_', '-')} columns ({', '.join(c)})" for g, c in GROUP_COLUMNS.items()}
+
+
+def technique_model_dir(model_dir, technique: str) -> Path:
+    """Directory of the classifier of ``technique`` that belongs to the plot classifier ``model_dir``.
+
+    ``plot``: ``model_dir`` itself (the study's ``results/model``); any other
+    technique: ``<model_dir>/../techniques/<technique>/model``, where the study
+    saves it beside the plot classifier (``results/techniques/<technique>/model``,
+    ``study.jobs.technique_dir``).
+    """
+    d = Path(model_dir)
+    return d if technique == "plot" else d.parent / "techniques" / technique / "model"
+
+
+def found_classifiers(model_dir) -> dict[str, Path]:
+    """Technique -> directory of the classifiers that exist for ``model_dir`` (with a model.json)."""
+    out = {}
+    for t in techniques.TECHNIQUES:
+        d = technique_model_dir(model_dir, t)
+        if (d / "model.json").is_file():
+            out[t] = d
+    return out
+
+
+def technique_measurements(technique: str, method: str) -> list[str]:
+    """What the classifier of ``technique`` for ``method`` sees: 'plot' and its measurement groups."""
+    return ["plot", *(techniques.groups(technique, method) or ())]
+
+
+def _recorded(method: str) -> tuple[str, ...]:
+    """The measurement groups ``method`` records (``techniques.AVAILABLE``)."""
+    return tuple(g for g in techniques.MEASUREMENTS if techniques.groups(g, method) is not None)
+
+
+def _method_has(method: str) -> str:
+    """What ``method`` records (the plot and its measurement groups), in words."""
+    have = ["plot", *_recorded(method)]
+    return ", ".join(have) + (" only" if len(have) <= len(techniques.MEASUREMENTS) else "")
+
+
+def _technique_columns(technique: str) -> list[str]:
+    """The CSV columns of the measurements of ``technique`` (``all``: every group)."""
+    gs = () if technique == "plot" else techniques.MEASUREMENTS if technique == "all" else (technique,)
+    return [c for g in gs for c in GROUP_COLUMNS[g]]
+
+
+def choose_technique(groups, method: str, how: str = "") -> str:
+    """The technique of a plot with the measurement groups ``groups`` for ``method``.
+
+    No group: ``plot``; one group: that group; several: ``all`` if the method's
+    ``all`` classifier sees exactly those groups. ``how``: why the method was
+    chosen (messages). Raises ``MeasuredInputError`` naming the methods and
+    what they record where the method does not record a group of the plot,
+    or no technique sees exactly ``groups``.
+    """
+    groups = tuple(g for g in techniques.MEASUREMENTS if g in set(groups))
+    lacking = [g for g in groups if g not in _recorded(method)]
+    if lacking:
+        cols = [c for g in lacking for c in GROUP_COLUMNS[g]]
+        others = [m for m in SIM_METHODS if set(groups) <= set(_recorded(m))]
+        raise MeasuredInputError(
+            f"the measured plot has {' and '.join(GROUP_WORDS[g] for g in lacking)}, which the "
+            f"{method!r} classifier{how} does not use: {method} has {_method_has(method)}; "
+            + (f"choose --method {' or '.join(others)}, or " if others else "")
+            + f"leave out the column{'s' if len(cols) > 1 else ''} {', '.join(cols)}"
+        )
+    if len(groups) <= 1:
+        return groups[0] if groups else "plot"
+    full = techniques.groups("all", method)
+    if full is not None and groups == tuple(full):
+        return "all"
+    rec = _recorded(method)
+    extra = [c for g in (full or ()) if g not in groups for c in GROUP_COLUMNS[g]]
+    raise MeasuredInputError(
+        f"the measured plot has {' and '.join(GROUP_WORDS[g] for g in groups)}; the {method!r} "
+        f"classifiers see one measurement each ({', '.join(rec)})"
+        + (
+            f" or all of them (all: {' + '.join(full)}): add the columns {', '.join(extra)} or"
+            if full
+            else ":"
+        )
+        + " leave out the columns of all but one measurement"
+    )
+
+
+def load_technique_classifier(model_dir, technique: str) -> tuple[C.ClassifierBundle, Path]:
+    """The classifier of ``technique`` for the plot classifier ``model_dir`` and its directory
+    (``technique_model_dir``); ``MeasuredInputError`` naming the classifiers found if it is
+    missing, or if the directory holds another technique's classifier."""
+    d = technique_model_dir(model_dir, technique)
+    if technique != "plot" and not (d / "model.json").is_file():
+        found = found_classifiers(model_dir)
+        have = ", ".join(f"{t} ({p})" for t, p in found.items()) or "none"
+        cols = _technique_columns(technique)
+        raise MeasuredInputError(
+            f"no classifier for technique {technique!r}: {d} "
+            f"{'has no model.json' if d.is_dir() else 'does not exist'} (technique classifiers are "
+            f"taken from DIR/../techniques/<technique>/model beside the plot classifier DIR = "
+            f"{model_dir}); classifiers found: {have}; train it with the study "
+            f"(snakemake -j2 results/techniques/{technique}/model) or leave out the columns "
+            f"{', '.join(cols)}"
+        )
+    bundle = load_classifier(d)
+    if bundle.technique != technique:
+        raise MeasuredInputError(
+            f"classifier in {d} is the {bundle.technique!r} technique's, the measured plot needs the "
+            f"{technique!r} one; pass --model-dir the plot classifier (the study's results/model): the "
+            f"technique classifiers are found beside it"
+        )
+    return bundle, d
 
 
 def family_probabilities(proba: Mapping[str, float]) -> tuple[dict, dict]:
@@ -268,6 +509,12 @@ def _warnings(feats: pd.DataFrame, mm: C.MethodModel, method: str, single: bool)
                 f"outside the training range {span['min']:.2f} to {span['max']:.2f} "
                 f"decades: test over a force range like the training designs."
             )
+    miss = [f for f in mm.features if f in feats and not np.isfinite(feats[f].to_numpy(float)).all()]
+    if miss:
+        out.append(
+            f"The plot gives no value of {', '.join(miss)}: the classifier fills "
+            f"{'them' if len(miss) > 1 else 'it'} in (its imputation or missing-value handling)."
+        )
     q = tr.get("quantiles") or C.TRAINING_QUANTILES
     for f, st in (tr.get("features") or {}).items():
         if f not in feats or st.get("q_lo") is None or st.get("q_hi") is None:
@@ -281,8 +528,9 @@ def _warnings(feats: pd.DataFrame, mm: C.MethodModel, method: str, single: bool)
             if len(feats) > 1
             else f"{f} = {v[bad[0]]:.3g}"
         )
+        words = FEATURE_WORDS.get(f) or TECHNIQUE_FEATURE_WORDS.get(f, f)
         out.append(
-            f"The {FEATURE_WORDS.get(f, f)} ({vals}) is outside the training "
+            f"The {words} ({vals}) is outside the training "
             f"range {st['q_lo']:.3g} to {st['q_hi']:.3g} (the {100 * q[0]:g} % and "
             f"{100 * q[1]:g} % quantiles): the classifier extrapolates."
         )
@@ -322,15 +570,20 @@ def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5, method: s
     data : path, file-like or pandas.DataFrame
         The measured plot (checked as by ``read_measured``).
     model_dir : path
-        Directory written by ``classify.save_model`` (the study's
-        ``results/model``).
+        The plot classifier, a directory written by ``classify.save_model``
+        (the study's ``results/model``). A plot with measurement columns is
+        classified by the technique's classifier beside it
+        (``technique_model_dir``: ``results/techniques/<technique>/model``).
     top : int
         Number of model ids in the ranking (>= 1; all if fewer).
-    method : {'auto', 'hb', 'time'}
-        Classifier: ``time`` (swept sine) or ``hb`` (phase resonance);
-        ``auto`` = ``time`` if the plot has up and down sweeps, else ``hb``.
-        With both sweeps each sweep curve is classified and the two
-        probability vectors are averaged.
+    method : {'auto', 'hb', 'hb_paper', 'time'}
+        Classifier: ``time`` (swept sine), ``hb`` or ``hb_paper`` (phase resonance);
+        ``auto`` = ``time`` if the plot has up and down sweeps or a measurement
+        only a swept sine records (harmonics, force state), else ``hb``. With
+        both sweeps each sweep curve is classified and the two probability
+        vectors are averaged. The technique follows from the
+        measurement columns (``choose_technique``): none -> ``plot``, one
+        group -> that one, several -> ``all``.
 
     Returns
     -------
@@ -339,30 +592,51 @@ def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5, method: s
         most probable first), ``stiffness`` and ``damping`` (``verdict``:
         most probable family, ``probabilities``: family -> summed label
         probability), ``method``, ``n_levels`` (levels of the shortest
-        curve), ``warnings`` (sentences), ``model_dir``, ``classifier``
-        (chosen candidate).
+        curve), ``warnings`` (sentences), ``technique`` (``techniques.TECHNIQUES``),
+        ``measurements`` (what its classifier sees: 'plot' and the measurement
+        groups), ``model_dir`` (the directory of the classifier used),
+        ``classifier`` (chosen candidate).
 
     Raises
     ------
     MeasuredInputError
-        Bad plot, option or classifier directory, or the classifier lacks
-        the method.
+        Bad plot, option or classifier directory, the method does not
+        record the plot's measurements, the technique's classifier is
+        missing, or the classifier lacks the method.
     """
     top = _check_options(top, method)
     df = _as_measured(data)
-    bundle = load_classifier(model_dir)
     sweeps = set(df[SWEEP_COLUMN]) if SWEEP_COLUMN in df else set()
     both = sweeps == set(SWEEPS)
-    m = ("time" if both else "hb") if method == "auto" else method
+    groups = measurement_groups(df.columns)
+    # measurements only a swept sine records (harmonics, force state) mean a swept sine
+    sweep_only = [g for g in groups if "hb" not in techniques.AVAILABLE[g]]
+    m = ("time" if both or sweep_only else "hb") if method == "auto" else method
+    why = (
+        "the plot has up and down sweeps"
+        if both
+        else f"the plot has {', '.join(sweep_only)}, which only a swept sine records"
+        if sweep_only
+        else "the plot is a single curve"
+    )
+    how = f" (--method auto: {why})" if method == "auto" else ""
+    technique = choose_technique(groups, m, how)
+    bundle, d = load_technique_classifier(model_dir, technique)
     if m not in bundle.methods:
         have = ", ".join(sorted(bundle.methods)) or "none"
         raise MeasuredInputError(
-            f"classifier in {model_dir} has no {m!r} method (it has: {have}); "
+            f"classifier in {d} has no {m!r} method (it has: {have}); "
             f"choose --method {' or '.join(sorted(bundle.methods))} or retrain it with "
             f"methods [{m}]"
         )
     mm = bundle.methods[m]
     feats = measured_features(df, with_partner=(m == "time"))
+    missing = [c for c in mm.features if c not in feats]
+    if missing:
+        raise MeasuredInputError(
+            f"classifier in {d} needs the features {', '.join(missing)}, which the measured plot "
+            f"does not give (technique {technique!r})"
+        )
     proba = mm.predict_proba(feats, int(bundle.cfg.get("threads", C.DEFAULT_CFG["threads"]))).mean(axis=0)
     order = {l: i for i, l in enumerate(C.label_order(mm.labels))}
     ranked = sorted(proba.items(), key=lambda kv: (-kv[1], order[kv[0]]))
@@ -374,16 +648,20 @@ def classify_measured(data, model_dir=DEFAULT_MODEL_DIR, top: int = 5, method: s
         "method": m,
         "n_levels": int(feats["n_levels"].min()),
         "warnings": _warnings(feats, mm, m, single=not both),
-        "model_dir": str(model_dir),
+        "technique": technique,
+        "measurements": technique_measurements(technique, m),
+        "model_dir": str(d),
         "classifier": str(mm.chosen),
     }
 
 
 def format_result(res: Mapping) -> str:
     """The readable report of ``classify_measured``'s result (the CLI's output)."""
+    technique = res.get("technique", "plot")
+    meas = " + ".join(res.get("measurements", ["plot"])) + (" only" if technique == "plot" else "")
     lines = [
-        f"classifier: {res['model_dir']} (method {res['method']}, {res['classifier']}); "
-        f"{res['n_levels']} force levels",
+        f"technique: {technique} ({meas}), classifier {res['model_dir']}",
+        f"method: {res['method']} ({res['classifier']}); {res['n_levels']} force levels",
         "",
         f"{'rank':>4}  {'model':<40} probability",
     ]
