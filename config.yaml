@@ -97,7 +97,7 @@ sweep:
 convergence: {}
 
 # parameter sets per simulation job
-chunk_size: {hb: 64, hb_paper: 64, time: 9}
+chunk_size: {hb: 64, hb_paper: 64, time: 36}   # one job per model and method (job start-up dominated smaller chunks)
 
 # measurement model of the features
 features:

@@ -494,7 +494,7 @@ def test_snakemake_dry_run_of_default_study(workflow_copy):
         if len(parts) == 2 and parts[1].isdigit():
             counts[parts[0]] = int(parts[1])
     assert counts.get("simulate", 0) == len(grid.jobs(check(load())))
-    assert counts["total"] <= 440, counts  # 429: 240 simulations (hb, hb_paper, 2 time chunks)
+    assert counts["total"] <= 380, counts  # 374: 180 simulations (hb, hb_paper, time: one chunk each)
 
 
 # --------------------------------------------------------------------------

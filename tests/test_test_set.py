@@ -83,7 +83,8 @@ def test_one_design_per_test_set_and_own_window_draws(cfg):
         d = np.array(t["designs"][n]["departure_target"])
         tr, te = d[:n_grid], d[n_grid:]
         assert not np.isin(te[np.isfinite(te)], tr).any()
-    assert t["chunks"]["time"] == 2 and t["chunks"]["hb"] == 1
+    # 27 grid points and 9 test sets: one chunk of 36 per method (config.yaml's chunk_size)
+    assert t["chunks"]["time"] == 1 and t["chunks"]["hb"] == 1
 
 
 def test_no_test_set_leaves_the_grid_alone(cfg):
