@@ -43,6 +43,10 @@ ROOT = Path(__file__).resolve().parents[1]
 OBSERVABILITY_SNAPSHOT = "docs/results/observability.md"
 #: committed snapshot of the same run's results/convergence.md (README block "convergence")
 CONVERGENCE_SNAPSHOT = "docs/results/convergence.md"
+#: committed copy of results/techniques.md (the technique comparison of the same run)
+TECHNIQUES_SNAPSHOT = "docs/results/techniques.md"
+#: committed copy of results/figures/techniques.png (identifiability by technique)
+TECHNIQUE_FIGURE_SNAPSHOT = "docs/figures/techniques.png"
 #: committed copies of the study's linearity figures of the disagreeing models (docs/analysis.md)
 FIGURES_SNAPSHOT = "docs/figures/linearity"
 #: width of a committed figure copy [px]
@@ -241,6 +245,20 @@ def include(md: str) -> str:
     return md if md.endswith("\n") else md + "\n"
 
 
+def render_techniques(md: str) -> str:
+    """The models a measurement beyond the plot makes observable and the classes
+    it splits, from a techniques.md (``learn.technique_tables.markdown``)."""
+    from obsstudy.learn.technique_tables import BECOME_HEADING, SPLIT_HEADING
+
+    return _section(md, BECOME_HEADING) + "\n" + f"{SPLIT_HEADING}:\n\n" + _section(md, SPLIT_HEADING)
+
+
+def render_technique_tables(md: str) -> str:
+    """Every method's table of a techniques.md, headings two levels down."""
+    i = md.index("\n## method: ")
+    return "\n".join(("##" + ln) if ln.startswith("## ") else ln for ln in md[i + 1 :].splitlines()) + "\n"
+
+
 #: block name -> (renderer of the source text, default source path)
 RENDERERS: dict[str, tuple[Callable[[str], str], str]] = {
     "observability": (render_observability, OBSERVABILITY_SNAPSHOT),
@@ -249,6 +267,8 @@ RENDERERS: dict[str, tuple[Callable[[str], str], str]] = {
     "paper_rows": (render_paper_rows, OBSERVABILITY_SNAPSHOT),
     "paper_rows_summary": (render_paper_rows_summary, OBSERVABILITY_SNAPSHOT),
     "disagreements": (render_disagreements, OBSERVABILITY_SNAPSHOT),
+    "techniques": (render_techniques, TECHNIQUES_SNAPSHOT),
+    "technique_tables": (render_technique_tables, TECHNIQUES_SNAPSHOT),
 }
 
 
@@ -349,6 +369,10 @@ def update_snapshot(root: Path = ROOT, results: Path | None = None) -> Path:
     conv = src.with_name("convergence.md")
     if conv.is_file():  # the convergence gate's summary of the same run, verbatim
         (Path(root) / CONVERGENCE_SNAPSHOT).write_text(conv.read_text(encoding="utf-8"), encoding="utf-8")
+    tech = src.with_name("techniques.md")
+    if tech.is_file():  # the technique comparison of the same run, verbatim, and its figure
+        (Path(root) / TECHNIQUES_SNAPSHOT).write_text(tech.read_text(encoding="utf-8"), encoding="utf-8")
+        _small_png(src.parent / "figures" / "techniques.png", Path(root) / TECHNIQUE_FIGURE_SNAPSHOT)
     copy_figures(md, src.parent / "figures" / "linearity", Path(root) / FIGURES_SNAPSHOT)
     return dst
 
@@ -366,7 +390,6 @@ def disagreeing_models(md: str) -> list[str]:
 def copy_figures(md: str, src_dir: Path, dst_dir: Path) -> list[Path]:
     """Copies (``FIGURE_WIDTH`` px wide) of the study's linearity figures of the disagreeing
     models into ``dst_dir`` (128 colours: line plots); figures of other models there are removed."""
-    from PIL import Image
 
     dst_dir.mkdir(parents=True, exist_ok=True)
     want = disagreeing_models(md)
@@ -378,13 +401,23 @@ def copy_figures(md: str, src_dir: Path, dst_dir: Path) -> list[Path]:
         src = src_dir / f"{mid}.png"
         if not src.is_file():
             raise BlockError(f"{src} not found: the study writes a figure per model")
-        with Image.open(src) as im:
-            h = round(im.height * FIGURE_WIDTH / im.width)
-            small = im.convert("RGB").resize((FIGURE_WIDTH, h), Image.LANCZOS)
-            small = small.quantize(colors=128, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
-            small.save(dst_dir / f"{mid}.png", optimize=True)
-        out.append(dst_dir / f"{mid}.png")
+        out.append(_small_png(src, dst_dir / f"{mid}.png"))
     return out
+
+
+def _small_png(src: Path, dst: Path) -> Path:
+    """A ``FIGURE_WIDTH`` px wide, 128-colour copy of the figure ``src`` at ``dst``."""
+    from PIL import Image
+
+    if not src.is_file():
+        raise BlockError(f"{src} not found: the study writes it")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with Image.open(src) as im:
+        h = round(im.height * FIGURE_WIDTH / im.width)
+        small = im.convert("RGB").resize((FIGURE_WIDTH, h), Image.LANCZOS)
+        small = small.quantize(colors=128, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        small.save(dst, optimize=True)
+    return dst
 
 
 def main(argv: list[str] | None = None) -> int:
