@@ -33,12 +33,13 @@ rule classify_technique:
         "results/logs/classify_{technique}.log",
     conda:
         "../envs/obsstudy.yaml"
-    threads: 2
+    # one thread each: the technique classifiers run beside each other and the plot's
+    threads: 1
     resources:
         mem_mb=2000,
         runtime=60,
     params:
-        classifier=config["classifier"],
+        classifier={**config["classifier"], "threads": 1},
         seed=config["seed"],
     script:
         "../scripts/classify_technique.py"
