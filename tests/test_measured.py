@@ -463,7 +463,7 @@ def test_feature_words_cover_every_feature():
     from obsstudy.learn import techniques
 
     assert set(Mz.FEATURE_WORDS) == set(F.FEATURES)
-    assert set(Mz.TECHNIQUE_FEATURE_WORDS) == set(techniques.all_features())
+    assert set(techniques.FEATURE_WORDS) == set(techniques.all_features())
 
 
 def test_training_summary_in_model_json(model_dir):

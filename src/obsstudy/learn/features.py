@@ -566,7 +566,7 @@ def apply_noise(P, U, F, z, noise: float, freq_noise_ratio: float):
     return P * fp, U * fu, F * ff
 
 
-def _measurement_features(P, U, F, O, H2, H3, fs) -> dict[str, np.ndarray]:
+def measurements_from_arrays(P, U, F, O, H2, H3, fs) -> dict[str, np.ndarray]:
     """The features of the offset and harmonics over the valid levels of curves
     (n, L) (``techniques``), with the force-state features ``fs`` (per curve)."""
     valid = _valid_levels(P, U, F)
@@ -678,7 +678,7 @@ def build_features(
                     )
                     for k in FEATURES:
                         feats[k][rows] = vals[k]
-                    vals = _measurement_features(
+                    vals = measurements_from_arrays(
                         Pn[rows][:, sel],
                         Un[rows][:, sel],
                         Fn[rows][:, sel],

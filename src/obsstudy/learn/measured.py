@@ -18,7 +18,7 @@ snapshots; ``measured_csv``).
 ``measured_csv.read_measured`` validates it (``MeasuredInputError`` naming
 the file, column, row and the allowed values); ``measured_features`` computes the
 study's features of every curve (``features.features_from_arrays`` and, for
-the measurements, ``features._measurement_features``, as ``build_features``;
+the measurements, ``features.measurements_from_arrays``, as ``build_features``;
 noise free: the measurement has its own noise); ``choose_technique`` picks
 the technique from the measurement columns present and ``technique_model_dir``
 finds its classifier; ``classify_measured`` applies the saved classifier
@@ -82,40 +82,6 @@ FEATURE_WORDS = {
     "feat_ud_jump": "share of force levels with an up/down jump",
     "feat_ud_df": "largest up/down difference of the resonance frequency",
     "feat_ud_du": "largest up/down difference of the amplitude",
-}
-_ORD = {2: "2nd", 3: "3rd"}
-_AT = {"lo": "lowest", "hi": "largest"}
-#: the features of the measurements beyond the plot in words (warnings)
-TECHNIQUE_FEATURE_WORDS = {
-    "feat_o_top": "mean offset u_mean / u_amp at the largest amplitude",
-    "feat_o_maxabs": "largest mean offset |u_mean / u_amp| over the levels",
-    "feat_o_slope": "slope of the mean offset u_mean / u_amp against the amplitude",
-    **{
-        k: v
-        for h in (2, 3)
-        for k, v in (
-            (f"feat_h{h}_top", f"{_ORD[h]} harmonic |U{h}/U1| at the largest amplitude"),
-            (f"feat_h{h}_max", f"largest {_ORD[h]} harmonic |U{h}/U1| over the levels"),
-            (f"feat_h{h}_slope", f"slope of the {_ORD[h]} harmonic |U{h}/U1| against the amplitude"),
-            (f"feat_h{h}_cos", f"cosine of the {_ORD[h]} harmonic's phase at the largest amplitude"),
-            (f"feat_h{h}_sin", f"sine of the {_ORD[h]} harmonic's phase at the largest amplitude"),
-        )
-    },
-    **{
-        f"feat_fs_{at}_s_{'m' if x < 0 else 'p'}{abs(round(100 * x))}": (
-            f"departure of the stiffness section from its chord at x = {x:g} "
-            f"(force-state map at the {_AT[at]} force)"
-        )
-        for at in techniques.FS_LEVELS
-        for x in techniques.CHORD_X
-    },
-    **{
-        f"feat_fs_{at}_d_{round(100 * y)}": (
-            f"odd part of the damping section at y = {y:g} (force-state map at the {_AT[at]} force)"
-        )
-        for at in techniques.FS_LEVELS
-        for y in techniques.DAMPING_Y
-    },
 }
 
 
@@ -283,7 +249,7 @@ def measurement_features(curves: Mapping[str, pd.DataFrame], groups) -> dict[str
         Feature name -> array (n_curves,) for the ``techniques.GROUP_FEATURES``
         of ``groups``: the offset ratio o = u_mean / u_amp and the complex
         harmonic ratios h = |U_k/U_1| exp(i phase_k) against y = u / u_max
-        over the curve's levels (``features._measurement_features``), the
+        over the curve's levels (``features.measurements_from_arrays``), the
         force-state features of the snapshots at the curve's lowest and
         largest force (``techniques.force_state_features``).
     """
@@ -311,7 +277,7 @@ def measurement_features(curves: Mapping[str, pd.DataFrame], groups) -> dict[str
             for at in techniques.FS_LEVELS:
                 for k, v in _snapshot_features(g, at).items():
                     fs[k][i] = v
-    vals = fx._measurement_features(P, U, F, O, H2, H3, fs)
+    vals = fx.measurements_from_arrays(P, U, F, O, H2, H3, fs)
     return {k: vals[k] for g in groups for k in techniques.GROUP_FEATURES[g]}
 
 
@@ -528,7 +494,7 @@ def _warnings(feats: pd.DataFrame, mm: C.MethodModel, method: str, single: bool)
             if len(feats) > 1
             else f"{f} = {v[bad[0]]:.3g}"
         )
-        words = FEATURE_WORDS.get(f) or TECHNIQUE_FEATURE_WORDS.get(f, f)
+        words = FEATURE_WORDS.get(f) or techniques.FEATURE_WORDS.get(f, f)
         out.append(
             f"The {words} ({vals}) is outside the training "
             f"range {st['q_lo']:.3g} to {st['q_hi']:.3g} (the {100 * q[0]:g} % and "

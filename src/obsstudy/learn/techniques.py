@@ -74,12 +74,59 @@ CHORD_X = (-0.5, -0.25, 0.0, 0.25, 0.5)
 DAMPING_Y = (0.25, 0.5, 0.75)
 #: the levels whose force-state maps are features: the lowest and the largest force
 FS_LEVELS = ("lo", "hi")
+#: the levels in words
+FS_LEVEL_WORDS = {"lo": "lowest", "hi": "largest"}
+
+
+def _chord_name(x: float) -> str:
+    """Feature name (without the level) of the stiffness section's chord departure at x."""
+    return f"s_{'m' if x < 0 else 'p'}{abs(round(100 * x))}"
+
+
+def _damping_name(y: float) -> str:
+    """Feature name (without the level) of the damping section's odd part at y."""
+    return f"d_{round(100 * y)}"
+
+
 FORCE_STATE_FEATURES = tuple(
-    name
+    f"feat_fs_{at}_{name}"
     for at in FS_LEVELS
-    for name in tuple(f"feat_fs_{at}_s_{'m' if x < 0 else 'p'}{abs(round(100 * x))}" for x in CHORD_X)
-    + tuple(f"feat_fs_{at}_d_{round(100 * y)}" for y in DAMPING_Y)
+    for name in tuple(map(_chord_name, CHORD_X)) + tuple(map(_damping_name, DAMPING_Y))
 )
+_ORD = {2: "2nd", 3: "3rd"}
+#: every measurement feature in words (``obsstudy classify``'s warnings)
+FEATURE_WORDS = {
+    "feat_o_top": "mean offset u_mean / u_amp at the largest amplitude",
+    "feat_o_maxabs": "largest mean offset |u_mean / u_amp| over the levels",
+    "feat_o_slope": "slope of the mean offset u_mean / u_amp against the amplitude",
+    **{
+        k: v
+        for h in (2, 3)
+        for k, v in (
+            (f"feat_h{h}_top", f"{_ORD[h]} harmonic |U{h}/U1| at the largest amplitude"),
+            (f"feat_h{h}_max", f"largest {_ORD[h]} harmonic |U{h}/U1| over the levels"),
+            (f"feat_h{h}_slope", f"slope of the {_ORD[h]} harmonic |U{h}/U1| against the amplitude"),
+            (f"feat_h{h}_cos", f"cosine of the {_ORD[h]} harmonic's phase at the largest amplitude"),
+            (f"feat_h{h}_sin", f"sine of the {_ORD[h]} harmonic's phase at the largest amplitude"),
+        )
+    },
+    **{
+        f"feat_fs_{at}_{_chord_name(x)}": (
+            f"departure of the stiffness section from its chord at x = {x:g} "
+            f"(force-state map at the {FS_LEVEL_WORDS[at]} force)"
+        )
+        for at in FS_LEVELS
+        for x in CHORD_X
+    },
+    **{
+        f"feat_fs_{at}_{_damping_name(y)}": (
+            f"odd part of the damping section at y = {y:g} "
+            f"(force-state map at the {FS_LEVEL_WORDS[at]} force)"
+        )
+        for at in FS_LEVELS
+        for y in DAMPING_Y
+    },
+}
 #: the features of each measurement group
 GROUP_FEATURES = {
     "offset": OFFSET_FEATURES,
@@ -212,10 +259,9 @@ def _cycle_features(u, v, r) -> dict[str, np.ndarray]:
     lo, hi = s[:, xs.index(-e)], s[:, xs.index(e)]
     out = {}
     for x in CHORD_X:
-        name = f"s_{'m' if x < 0 else 'p'}{abs(round(100 * x))}"
-        out[name] = s[:, xs.index(x)] - 0.5 * (hi + lo) - x / e * 0.5 * (hi - lo)
+        out[_chord_name(x)] = s[:, xs.index(x)] - 0.5 * (hi + lo) - x / e * 0.5 * (hi - lo)
     for y in DAMPING_Y:
-        out[f"d_{round(100 * y)}"] = 0.5 * (d[:, ys.index(y)] - d[:, ys.index(-y)])
+        out[_damping_name(y)] = 0.5 * (d[:, ys.index(y)] - d[:, ys.index(-y)])
     return out
 
 
