@@ -289,18 +289,21 @@ def test_cli_check_and_rewrite(tmp_path, capsys):
 def test_technique_blocks_render_the_snapshot_of_a_study():
     """The README's technique block is the snapshot's list, and every model the snapshot
     calls observable by a measurement beyond the plot is 'possible' in its table."""
+    from obsstudy.learn.techniques import TECHNIQUES
+
     md = (ROOT / RT.TECHNIQUES_SNAPSHOT).read_text(encoding="utf-8")
     block = RT.render_techniques(md)
     assert "Possible per technique" in block and "split by" in block
     tables = RT.render_technique_tables(md)
-    for line in block.splitlines():
-        m = re.match(r"- (\w+): `([^`]+)` \(plot [0-9]+ %\): (.+)$", line)
-        if not m:
-            continue
+    lines = [
+        m
+        for m in (re.match(r"- (\w+): `([^`]+)` \(plot [0-9]+ %\): (.+)$", x) for x in block.splitlines())
+        if m
+    ]
+    assert lines, "no model line in the technique block"
+    for m in lines:
         method, model, by = m.groups()
         sec = tables.split(f"#### method: {method}\n")[1].split("#### method:")[0]
         row = next(r for r in sec.splitlines() if r.startswith(f"| `{model}` |"))
         for t in re.findall(r"(\w+): [0-9]+ %", by):
-            from obsstudy.learn.techniques import TECHNIQUES
-
             assert "**possible**" in row.split(" | ")[1 + TECHNIQUES.index(t)]
