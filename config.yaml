@@ -80,9 +80,10 @@ methods: [hb, hb_paper, time]
 
 # swept-sine design (obsstudy.physics.sweep.SweepSettings); omitted keys keep its (converged)
 # defaults. The study sweeps 3-10x faster than those: amplitudes within about 1 %
-# and resonance frequencies within 0.3 % of the converged sweeps (measured on linear,
-# cubic, clearance, quadratic-damping, Coulomb and elasto-slip models), with the
-# same bias on every force level of a linear system.
+# and resonance frequencies within 0.3 % of a 3x slower sweep (the convergence gate,
+# results/convergence.csv), with the same bias on every force level of a linear system.
+# A resonance steeper than a linear one (near the cusp of a hardening or softening
+# response) is swept up to slowdown_max (default 10) times slower (sweep.tracking).
 sweep:
   lag: 0.15                     # peak lag in half-bandwidths zeta f (default 0.05)
   lag_rel: 0.001                # and relative to f (default 2e-4)

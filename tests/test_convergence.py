@@ -181,6 +181,41 @@ def test_sample_points_extreme_and_median():
     assert convergence.sample_points(df[df["grid_point"] < 2], 2) == {1: "extreme", 0: "median"}
 
 
+def test_sample_adds_the_largest_level_without_jump_or_fold():
+    """Where every top level of a design is a jump or a fold, the rate is still checked: the
+    largest level below them that is neither joins the sample (both refinements)."""
+    rows = []
+    for gp, knl in ((0, 1.0), (1, 2.0)):
+        for level in range(6):
+            for sw in ("up", "down"):
+                rows.append(
+                    dict(
+                        method="time",
+                        grid_point=gp,
+                        param_id=f"p{gp}",
+                        design="d",
+                        level=level,
+                        sweep=sw,
+                        p_amp=1.0 + level,
+                        u_amp=(1.0 + level) * (1 + knl * level / 10),
+                        f_res=10.0 + knl * level,
+                        status="ok",
+                        jump=(gp == 1 and level >= 4),
+                    )
+                )
+    rows = pd.DataFrame(rows)
+    fold = {("p1", "d", 3): True}  # point 1: levels 4, 5 jump, 3 folds -> level 2 added
+    sel = convergence.sample_rows(rows, {"points": 2, "top_levels": 3}, fold)
+    levels = {gp: sorted(g["level"].unique()) for gp, g in sel.groupby("grid_point")}
+    assert levels == {0: [3, 4, 5], 1: [2, 3, 4, 5]}
+    assert sel.loc[(sel["grid_point"] == 1) & (sel["level"] == 3), "fold"].all()
+    assert not sel.loc[sel["grid_point"] == 0, "fold"].any()
+    # no level without jump or fold at all: nothing to add (the rate is "not checked")
+    every = {("p1", "d", lv): True for lv in range(6)}
+    sel = convergence.sample_rows(rows, {"points": 2, "top_levels": 3}, every)
+    assert sorted(sel.loc[sel["grid_point"] == 1, "level"].unique()) == [3, 4, 5]
+
+
 @pytest.mark.parametrize("max_cycles", [4e5, 50.0])  # the cap inactive and binding
 def test_refined_settings_scale_step_and_duration_exactly(max_cycles):
     model = models.get_model("cubic_hardening")
@@ -225,7 +260,13 @@ def test_small_case_sample(small_gate):
     # knl x 2 is the most nonlinear point; top 3 of 4 levels, 2 sweeps, 2 points, 2 refinements
     assert out.loc[out["sample"] == "extreme", "grid_point"].unique().tolist() == [2]
     assert out.loc[out["sample"] == "median", "grid_point"].unique().tolist() == [1]
-    assert sorted(out["level"].unique()) == [1, 2, 3] and len(out) == 3 * 2 * 2 * 2
+    # the top 3 of 4 levels at both points; level 0 only where all three are jumps or folds
+    top = out[out["level"] >= 1]
+    assert len(top) == 3 * 2 * 2 * 2
+    for _gp, g in out.groupby("grid_point"):
+        if (g["level"] == 0).any():
+            assert (g.loc[g["level"] >= 1, "jump"] | g.loc[g["level"] >= 1, "fold"]).all()
+            assert not (g.loc[g["level"] == 0, "jump"] | g.loc[g["level"] == 0, "fold"]).any()
     # the base is the study's own rows
     key = ["grid_point", "level", "sweep"]
     m = out.merge(rows[key + ["u_amp", "f_res"]], on=key, suffixes=("", "_study"))

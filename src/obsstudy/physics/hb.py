@@ -98,6 +98,7 @@ __all__ = [
     "amplitudes_at_forces",
     "amplitude_range",
     "backbone",
+    "forced_response",
     "loop",
     "length_scales",
     "engagement",
@@ -851,6 +852,95 @@ def phase_resonance(model: Model, A, with_bias: bool = False) -> dict:
             "p_amp": wr * ceq * a,
         }
     return {k: np.array(v).reshape(A.shape) for k, v in out.items()}
+
+
+# --------------------------------------------------------------------------
+# frequency response at a fixed force and its slow flow
+# --------------------------------------------------------------------------
+
+_FRF_ITERATIONS = 60
+_FRF_RTOL = 1e-12
+_DA = 1e-6  # relative amplitude step of the derivatives at fixed W
+
+
+_BIAS_NODES = 9  # amplitudes at which forced_response solves the bias (a spline between)
+
+
+def _bias_sampled(model: Model, a: np.ndarray) -> np.ndarray:
+    """:func:`bias` at ascending amplitudes a [m]: solved at ``_BIAS_NODES`` of them and
+    interpolated by a cubic spline in between (the bias varies slowly with A; each solve is a
+    root search over full restoring-force cycles)."""
+    if a.size <= _BIAS_NODES:
+        return bias(model, a)
+    from scipy.interpolate import CubicSpline
+
+    idx = np.unique(np.linspace(0, a.size - 1, _BIAS_NODES).round().astype(int))
+    return CubicSpline(a[idx], bias(model, a[idx]))(a)
+
+
+def forced_response(model: Model, p: float, A, with_bias: bool = False) -> dict:
+    """First-order HB frequency response at the force amplitude p [N], by amplitude.
+
+    For every amplitude A [m] (1-d array, ascending) the two excitation
+    frequencies at which the steady response has that amplitude,
+
+        A^2 [(keq(A) - m W^2)^2 + (W ceq(A, W))^2] = p^2,
+
+    below (``lo``) and above (``hi``) the backbone (fixed-point iteration in W;
+    NaN above the peak, where p is too small for A, or where W^2 <= 0), and
+    the decay rates of the averaged (slow-flow) equations about each of
+    these steady states. With the complex amplitude a of u = Re(a e^{iWt}),
+    2 i W m da/dt = p - Z(|a|) a, Z = keq - m W^2 + i W ceq, linearised in
+    the radial and tangential perturbation of a:
+
+        J = 1 / (2 W m) [[-W (ceq A)',  -(keq - m W^2)],
+                         [(keq A)' - m W^2,  -W ceq]]
+
+    (derivatives in A at fixed W). trace J = -((ceq A)' + ceq) / (2 m),
+    det J = d(p^2)/dA / (2 A (2 W m)^2): det J = 0 at a fold of the response
+    (saddle-node), det J < 0 on its unstable middle branch. A linear system
+    has both rates c / (2 m) = zeta W_n everywhere.
+
+    With ``with_bias`` the mean position is :func:`bias` (solved at a few of the
+    amplitudes, a cubic spline between). Returns a dict of arrays (shape of
+    A): ``A``; ``W_lo``, ``W_hi`` [rad/s];
+    ``rate_lo``, ``rate_hi`` [1/s]: the slowest decay rate -max Re(eig J)
+    (negative: unstable); ``det_lo``, ``det_hi`` [1/s^2]: det J.
+    """
+    a = np.asarray(A, dtype=float).ravel()
+    u0 = _bias_sampled(model, a) if with_bias else np.zeros_like(a)
+    r = _restoring(model, a, u0)
+    m = model.m
+    ka, wca = r.keq * a, r.wc * a  # [N]: in-phase and quadrature restoring-force amplitudes
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dka = np.gradient(ka, a, edge_order=2) if a.size > 2 else np.full_like(a, np.nan)
+        dwca = np.gradient(wca, a, edge_order=2) if a.size > 2 else np.full_like(a, np.nan)
+    out = {"A": a}
+    for side, sign in (("lo", -1.0), ("hi", 1.0)):
+        W = _resonance_w(model, r.keq)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for _ in range(_FRF_ITERATIONS):
+                ceq = _rate_ceq(model, a, W) + r.wc / W
+                disc = (p / a) ** 2 - (W * ceq) ** 2
+                w2 = (r.keq + sign * np.sqrt(np.where(disc >= 0, disc, np.nan))) / m
+                Wn = np.sqrt(np.where(w2 > 0, w2, np.nan))
+                done = np.all((np.abs(Wn - W) <= _FRF_RTOL * Wn) | ~np.isfinite(Wn))
+                W = Wn
+                if done:
+                    break
+            ceq = _rate_ceq(model, a, W) + r.wc / W
+            ap, am = a * (1 + _DA), a * (1 - _DA)
+            d_rate = (_rate_ceq(model, ap, W) * ap - _rate_ceq(model, am, W) * am) / (ap - am)
+            dca = d_rate + dwca / W  # (ceq A)' at fixed W
+            zr, zi = r.keq - m * W**2, W * ceq
+            wr, wi = dka - m * W**2, W * dca
+            s = 2.0 * W * m
+            tr = -(wi + zi) / s
+            det = (wi * zi + zr * wr) / s**2
+            q = 0.25 * tr**2 - det
+            rate = np.where(q > 0, -0.5 * tr - np.sqrt(np.abs(q)), -0.5 * tr)
+        out[f"W_{side}"], out[f"rate_{side}"], out[f"det_{side}"] = W, rate, det
+    return out
 
 
 # --------------------------------------------------------------------------

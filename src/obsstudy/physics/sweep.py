@@ -26,7 +26,14 @@ For viscous damping and light damping this is r = lag * 2 pi zeta^2 f^2:
 omega)^2 (alpha = 2 pi r). Friction-type damping (Coulomb, slipping Jenkins)
 widens the resonance (zeta) but hardly speeds up the amplitude relaxation
 (sigma); heavy damping flattens the peak, so its frequency needs the
-relative bound. The defaults (lag = 0.05, lag_rel = 2e-4) are measured, not
+relative bound. A resonance that is steeper than a linear one, or relaxes
+more slowly (the cusp of a hardening or softening response, just below the
+force at which it folds), needs a slower sweep for the same lag: the rate is
+divided by the ``slowdown`` of :func:`tracking` (1 for a linear resonance,
+at most ``slowdown_max``), from the HB response at this force and its
+slow-flow decay rates (``hb.forced_response``). A level whose response
+folds keeps the rate (its jump is delayed by nature, see below).
+The defaults (lag = 0.05, lag_rel = 2e-4) are measured, not
 assumed (tests/test_time_vs_hb.py; figures in docs/physics.md): halving the
 rate moves f_res and u_amp by less than 0.2 % / 0.5 % on the resonant
 branch. A passage through a jump (saddle-node) converges more slowly: its
@@ -89,6 +96,7 @@ class SweepSettings:
     jump_f_tol: up/down frequency difference that flags a jump, in zeta f [-]
     hb_bias: harmonic balance with the bias (mean offset) term
     u_limit_factor: |u| beyond this many times max(A_top, u_ref) is divergence
+    slowdown_max: largest reduction of the rate at a steep resonance (``tracking``) [-]
     threads: threads for the engine (None: numba's default)
     """
 
@@ -107,6 +115,7 @@ class SweepSettings:
     jump_f_tol: float = JUMP_F_TOL
     hb_bias: bool = True
     u_limit_factor: float = 50.0
+    slowdown_max: float = 10.0
     threads: int | None = None
 
     def __post_init__(self):
@@ -121,6 +130,7 @@ class SweepSettings:
             "jump_u_tol",
             "jump_f_tol",
             "u_limit_factor",
+            "slowdown_max",
         )
         for name in positive:
             x = getattr(self, name)
@@ -130,6 +140,8 @@ class SweepSettings:
             raise SweepError(f"sweep setting 'band_ratio' must be in (0, 1), got {self.band_ratio!r}")
         if not (0 <= self.margin_min < 1):
             raise SweepError(f"sweep setting 'margin_min' must be in [0, 1), got {self.margin_min!r}")
+        if self.slowdown_max < 1:
+            raise SweepError(f"sweep setting 'slowdown_max' must be >= 1, got {self.slowdown_max!r}")
         if self.points_per_cycle < 8:
             raise SweepError(
                 f"sweep setting 'points_per_cycle' must be >= 8 (RK4 accuracy), got {self.points_per_cycle!r}"
@@ -158,7 +170,9 @@ class SweepDesign:
     (see :func:`amplitude_relaxation`); rate [Hz/s]; duration [s]; dt [s];
     t_settle [s]; u_init [m] / v_init [m/s] at f_lo (up sweep) and f_hi
     (down sweep) as ``u_init_up`` etc.; u_limit [m]; margin [Hz]: band margin
-    beyond the backbone actually realised (smaller side).
+    beyond the backbone actually realised (smaller side); slowdown [-] and
+    fold (bool): the rate's reduction at a steep resonance and whether the
+    HB response folds in its resonant region (:func:`tracking`).
     """
 
     f_lo: np.ndarray
@@ -173,6 +187,8 @@ class SweepDesign:
     t_settle: np.ndarray
     u_limit: np.ndarray
     margin: np.ndarray
+    slowdown: np.ndarray
+    fold: np.ndarray
     init: dict = field(default_factory=dict)  # sweep -> (u_init, v_init)
 
 
@@ -257,6 +273,53 @@ def rising_branch(model: Model, a: np.ndarray, with_bias: bool) -> np.ndarray:
     return ~(hi < lo)
 
 
+#: amplitudes of the resonant region: A_top / sqrt(2) .. A_top (the half-power points)
+_TRACK_POINTS = 49
+
+
+def tracking(
+    model: Model, p: float, a_top: float, q_ref: float, settings: SweepSettings
+) -> tuple[float, bool]:
+    """(slowdown, fold) of the rate at one force level p [N] with top amplitude a_top [m].
+
+    A swept response lags its steady state by about e = (r / lambda) dA/df
+    (rate r [Hz/s], slow-flow decay rate lambda [1/s], slope of the response
+    dA/df [m/Hz]), relative to A: e / A = r / q with the *tracking rate*
+    q = lambda A |df/dA| [Hz/s]. On the resonant region of the HB response at
+    this force (A_top / sqrt(2) <= A < A_top, both sides of the peak,
+    ``hb.forced_response``) its smallest value q_min is compared with q_ref =
+    sigma 2 zeta f_peak [Hz/s], the linear system's (decay zeta omega,
+    A |df/dA| = 2 zeta f at the half-power points): the design's rate rule
+    holds e / A for a linear resonance, and the rate is divided by
+    slowdown = clip(q_ref / q_min, 1, ``slowdown_max``) where the resonance
+    is steeper or relaxes more slowly (near a fold: the cusp of a hardening
+    or softening response). ``fold``: the response folds in the resonant
+    region (det J <= 0, or f(A) turns on one side): the peak of one sweep is
+    then a passage through a saddle-node, delayed by the sweep by nature; its
+    rate is not reduced (slowdown 1).
+    """
+    if not (np.isfinite(a_top) and a_top > 0 and np.isfinite(q_ref) and q_ref > 0):
+        return 1.0, False
+    A = a_top * np.linspace(1.0 / math.sqrt(2.0), 1.0, _TRACK_POINTS)[:-1]
+    fr = hb.forced_response(model, p, A, with_bias=settings.hb_bias)
+    q_min, fold = math.inf, False
+    for side in ("lo", "hi"):
+        f = fr[f"W_{side}"] / (2 * math.pi)
+        ok = np.isfinite(f)
+        if ok.sum() < 3:
+            continue
+        a, f, lam, det = A[ok], f[ok], fr[f"rate_{side}"][ok], fr[f"det_{side}"][ok]
+        dfda = np.gradient(f, a, edge_order=2)
+        turns = np.any(np.diff(np.sign(dfda)) != 0)
+        if turns or np.any(det <= 0) or np.any(lam <= 0):
+            fold = True
+            continue
+        q_min = min(q_min, float(np.min(lam * a * np.abs(dfda))))
+    if fold or not math.isfinite(q_min):
+        return 1.0, fold
+    return float(min(max(q_ref / q_min, 1.0), settings.slowdown_max)), False
+
+
 def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDesign:
     """Sweep design for each force level p_amp [N] of one model (see module doc)."""
     p_amp = np.asarray(p_amp, dtype=float)
@@ -291,8 +354,10 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
             "t_settle",
             "u_limit",
             "margin",
+            "slowdown",
         )
     }
+    fold = np.zeros(n, dtype=bool)
     sigma_visc = model.c / (2 * model.m)
     for i in range(n):
         up = (
@@ -329,7 +394,8 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
             band_hi = min(hi + margin, f_pk / s.band_ratio)
         if s.band is not None:
             band_lo, band_hi = s.band
-        rate = sigma * f_pk * min(s.lag * z, s.lag_rel)
+        slowdown, fold[i] = tracking(model, float(p_amp[i]), out["A_top"][i], sigma * 2 * z * f_pk, s)
+        rate = sigma * f_pk * min(s.lag * z, s.lag_rel) / slowdown
         duration = (band_hi - band_lo) / rate
         f_mean = 0.5 * (band_lo + band_hi)
         duration = min(duration, s.max_cycles / f_mean)
@@ -349,6 +415,7 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         # margin realised on the tighter side (the band may be clipped by
         # band_ratio or an explicit band): the band-edge test uses it
         out["margin"][i] = max(min(margin, lo - band_lo, band_hi - hi), 0.0)
+        out["slowdown"][i] = slowdown
 
     # equivalent linear system at small amplitude for the initial state
     keq0, ceq0 = hb.describing_function(model, np.array([a_lo]), W=2 * math.pi * np.array([f_small]))
@@ -358,4 +425,4 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
             init[sweep] = _steady_state(model, p_amp, f0, float(keq0[0]), float(ceq0[0]))
         else:  # no stiffness at rest: start at rest in the gap
             init[sweep] = (np.zeros(n), np.zeros(n))
-    return SweepDesign(init=init, **out)
+    return SweepDesign(init=init, fold=fold, **out)

@@ -249,6 +249,7 @@ properties:
       jump_f_tol: {$ref: "#/$defs/positive"}
       hb_bias: {type: boolean}
       u_limit_factor: {$ref: "#/$defs/positive"}
+      slowdown_max: {type: number, minimum: 1}
 
   convergence:
     description: >

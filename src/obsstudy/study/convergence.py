@@ -15,24 +15,30 @@ nonlinear one (the "extreme strength") and the median one by the
 (ranges over the force levels: a linear system has index ~ 0; the rule needs
 no per-model choice of a "nonlinearity parameter" or of its direction). Ties
 go to the lower grid point. At each sampled point: the ``top_levels`` largest
-force levels of every force design, both sweeps.
+force levels of every force design, both sweeps; where each of them is a
+jump or a fold (see below), also the largest level below them that is
+neither, so that the rate is checked wherever the plot has such a level.
 
 Refinements, each compared with the study's rows read from the linearity
 Parquet (so the base is what the study actually used):
 
 * ``step``: ``points_per_cycle`` x ``step_factor`` (time step dt / 4);
 * ``rate``: the sweep ``rate_factor`` times slower over the same band:
-  ``lag`` and ``lag_rel`` / 3 (the rate is ``sigma f min(lag zeta, lag_rel)``)
+  ``lag`` and ``lag_rel`` / 3 (the rate is ``sigma f min(lag zeta, lag_rel) /
+  slowdown``, ``physics.sweep``)
   and ``max_cycles`` x 3 (the duration cap), an explicit ``duration`` x 3:
   the duration of every level is exactly 3x (``duration_ratio``).
 
-The whole sample of a model and refinement is one ``simulate_batch`` call.
+Each sampled point and refinement is one ``simulate_batch`` call.
 
 Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
-included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from jumps. At a jump level
-(the study's ``jump`` flag: up and down sweeps disagree,
-``physics.linearity.flag_jumps``) the jump frequency depends on the rate by
-nature (delayed jump): the rate deviations there are recorded (``gated``
+included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from jumps. A jump level is
+one where the study's up and down sweeps disagree (its ``jump`` flag,
+``physics.linearity.flag_jumps``) or where the HB response at that force
+folds in its resonant region (``fold``, ``physics.sweep.tracking``: a
+saddle-node, even when its hysteresis is too narrow for the sweeps to
+disagree). There the peak of one sweep is a passage through the fold,
+delayed by the sweep by nature: the rate deviations are recorded (``gated``
 False, ``converged`` empty) but not gated.
 
 ``results/convergence.csv`` (one row per model, point, design, level, sweep
@@ -64,7 +70,8 @@ duration_ratio     -     refined / base sweep duration (step: 1, rate: 3)
 du                 -     u_amp_refined / u_amp - 1
 df                 -     f_res_refined / f_res - 1
 jump                     the study's jump flag of this point and level
-gated                    the row counts for ``converged`` (False: rate at a jump)
+fold                     the HB response at this force folds (``sweep.tracking``)
+gated                    the row counts for ``converged`` (False: rate at a jump or fold)
 tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
 converged                gated row within tolerance and with the study's status
                          (empty where not gated); both rows ``no_motion``: True
@@ -75,7 +82,7 @@ converged                gated row within tolerance and with the study's status
 ``rate_n_failed`` (gated rows, and those not converged, per refinement: a
 rate verdict over 0 gated rows is vacuous, all sampled levels are jumps);
 ``step_du``, ``step_df`` (worst abs(du), abs(df) of the step refinement away
-from jumps), ``step_du_jump``, ``step_df_jump`` (at jumps), ``rate_du``,
+from jumps and folds), ``step_du_jump``, ``step_df_jump`` (at jumps and folds), ``rate_du``,
 ``rate_df``, ``rate_du_jump``, ``rate_df_jump`` (the same for the rate; the
 jump figures are the delayed-jump dependence, not gated);
 ``converged_step``, ``converged_rate`` (empty: no gated row) and
@@ -126,6 +133,7 @@ ROW_COLUMNS = (
     "du",
     "df",
     "jump",
+    "fold",
     "gated",
     "tol_u",
     "tol_f",
@@ -186,18 +194,45 @@ def sample_points(rows: pd.DataFrame, n_points: int) -> dict[int, str]:
     return picks
 
 
-def sample_rows(rows: pd.DataFrame, cfg: Mapping) -> pd.DataFrame:
-    """The study's time rows of the sample: sampled grid points (the test set's points lie in
-    the same parameter ranges), top levels of each design, both sweeps."""
+def _study_time_rows(rows: pd.DataFrame) -> pd.DataFrame:
+    """The study's grid time rows (the test set's points lie in the same parameter ranges)."""
     t = rows[rows["method"] == "time"]
     if "split" in t:
         t = t[t["split"].astype(str) != "test"]
     if t.empty:
         raise ValueError("no time rows: the convergence gate needs the swept-sine (time) method")
+    return t
+
+
+def sample_rows(rows: pd.DataFrame, cfg: Mapping, fold: Mapping | None = None) -> pd.DataFrame:
+    """The study's time rows of the sample: sampled grid points, top levels of each design,
+    both sweeps, with a ``fold`` column.
+
+    fold: (param_id, design, level) -> the HB response folds there (default: no fold).
+    Where none of a point's top levels of a design can be gated for the rate (each a jump
+    or a fold), the largest level below them that can is added, so that the rate is
+    checked wherever the plot has a level without a jump.
+    """
+    t = _study_time_rows(rows)
     picks = sample_points(t, int(cfg["points"]))
     idx = nonlinearity_index(t)
+    t = t[t["grid_point"].isin(list(picks))].copy()
+    fold = fold or {}
+    t["fold"] = [
+        bool(fold.get((p, g, int(lv)), False)) for p, g, lv in zip(t["param_id"], t["design"], t["level"])
+    ]
     top = t.groupby("design")["level"].transform("max")
-    sel = t[t["grid_point"].isin(list(picks)) & (t["level"] > top - int(cfg["top_levels"]))].copy()
+    t["_top"] = t["level"] > top - int(cfg["top_levels"])
+    level_jump = t.groupby(["grid_point", "design", "level"])["jump"].transform("any").astype(bool)
+    t["_gateable"] = ~(level_jump | t["fold"])
+    keep = t["_top"].copy()
+    for _, g in t.groupby(["grid_point", "design"]):
+        if g.loc[g["_top"], "_gateable"].any():
+            continue
+        below = g[~g["_top"] & g["_gateable"]]
+        if len(below):
+            keep |= (t.index.isin(g.index)) & (t["level"] == below["level"].max())
+    sel = t[keep].drop(columns=["_top", "_gateable"])
     sel["sample"] = sel["grid_point"].map(picks)
     sel["nl_index"] = sel["grid_point"].map(idx)
     return sel.sort_values(["grid_point", "design", "level", "sweep"]).reset_index(drop=True)
@@ -231,7 +266,8 @@ def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Map
         m["du"] = m["u_amp_refined"] / m["u_amp"] - 1.0
         m["df"] = m["f_res_refined"] / m["f_res"] - 1.0
     m["jump"] = m["jump"].astype(bool)
-    m["gated"] = ~m["jump"] if refinement == "rate" else True
+    m["fold"] = m["fold"].astype(bool) if "fold" in m else False  # sample_rows sets it
+    m["gated"] = ~(m["jump"] | m["fold"]) if refinement == "rate" else True
     m["tol_u"] = np.where(m["gated"], float(tol["u"]), np.nan)
     m["tol_f"] = np.where(m["gated"], float(tol["f"]), np.nan)
     within = (m["du"].abs() <= m["tol_u"]) & (m["df"].abs() <= m["tol_f"])  # NaN -> False
@@ -252,7 +288,7 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
             c = s.loc[s["gated"], "converged"].astype(bool)
             rec[f"{ref}_n_gated"], rec[f"{ref}_n_failed"] = len(c), int((~c).sum())
             for jump, tag in ((False, ""), (True, "_jump")):
-                part = s[s["jump"] == jump]
+                part = s[(s["jump"] | s["fold"]) == jump]
                 for q in ("du", "df"):
                     v = part[q].abs()
                     rec[f"{ref}_{q}{tag}"] = float(v.max()) if v.notna().any() else np.nan
@@ -340,40 +376,47 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
     cfg: ``config.convergence`` (points, top_levels, step_factor,
     rate_factor, tol_step, tol_rate).
     """
+    from ..physics.models import get_model
     from ..physics.simulate import simulate_batch
+    from ..physics.sweep import design
     from . import grid
 
     model_id = table["model"]
     mc = table["config"]
     base_settings = grid.sweep_settings(mc, threads)
     sc = grid.scaling(mc)
-    base = sample_rows(rows, cfg)
     params = {p["grid_point"]: p["params"] for p in table["points"]}
-    # one force vector per sampled point: the sample's (design, level) forces, ascending
-    pts = sorted(base["grid_point"].unique())
-    lv = base[base["sweep"] == base["sweep"].iloc[0]]
-    plan, forces = [], []
-    for gp in pts:
-        q = lv[lv["grid_point"] == gp].sort_values("p_amp", kind="stable")
-        plan.append(q[["param_id", "design", "level"]].to_numpy())
-        forces.append(q["p_amp"].to_numpy())
-    if len({f.size for f in forces}) != 1:
-        raise ValueError(f"model {model_id}: sampled points have different numbers of levels")
-    F = np.vstack(forces)
+    models = {}
+
+    def forces_of(q: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        q = q[q["sweep"] == q["sweep"].iloc[0]].sort_values("p_amp", kind="stable")
+        return q[["param_id", "design", "level"]].to_numpy(), q["p_amp"].to_numpy()
+
+    # the HB response folds at a force: the rate is not gated there (a delayed jump)
+    t = _study_time_rows(rows)
+    fold = {}
+    for gp in sample_points(t, int(cfg["points"])):
+        models[gp] = get_model(model_id, params[gp], sc)
+        keys, p = forces_of(t[t["grid_point"] == gp])
+        d = design(models[gp], p, base_settings)
+        fold.update({(k[0], k[1], int(k[2])): bool(f) for k, f in zip(keys, d.fold)})
+    base = sample_rows(rows, cfg, fold)
     frames = []
     for ref in REFINEMENTS:
         s = refined_settings(base_settings, ref, cfg)
         t0 = time.perf_counter()
-        df = simulate_batch(model_id, [params[gp] for gp in pts], F, "time", settings=s, scaling=sc)
+        parts = []
+        for gp, q in base.groupby("grid_point", sort=True):
+            keys, p = forces_of(q)
+            df = simulate_batch(model_id, [params[gp]], p[None, :], "time", settings=s, scaling=sc)
+            if (df["param_id"] != keys[0][0]).any():
+                raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
+            # rerun level j (ascending force) -> the study's (design, level)
+            df["design"] = [keys[int(j)][1] for j in df["level"]]
+            df["level"] = [int(keys[int(j)][2]) for j in df["level"]]
+            parts.append(df)
+        df = pd.concat(parts, ignore_index=True)
         log.info("%s convergence %s: %d sweeps in %.1f s", model_id, ref, len(df), time.perf_counter() - t0)
-        # rows of set i, sorted level j -> the study's (param_id, design, level)
-        pid_of = {i: plan[i][0][0] for i in range(len(pts))}
-        back = {(pid_of[i], j): tuple(plan[i][j]) for i in range(len(pts)) for j in range(F.shape[1])}
-        got = [back.get((p, int(j))) for p, j in zip(df["param_id"], df["level"])]
-        if any(g is None or g[0] != p for g, p in zip(got, df["param_id"])):
-            raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
-        df["design"] = [g[1] for g in got]
-        df["level"] = [int(g[2]) for g in got]
         tol = cfg["tol_step"] if ref == "step" else cfg["tol_rate"]
         frames.append(compare(base, df, ref, tol))
     out = pd.concat(frames, ignore_index=True)
