@@ -701,6 +701,45 @@ def _f(x, fmt):
     return "-" if x is None else format(x, fmt)
 
 
+#: issue goals: (case, measure, comparison, bound); measures from :func:`goal_figures`
+GOALS = (
+    ("cubic", "engine / plain wall time at equal error", "<=", 1.5),
+    ("saturation", "engine / plain wall time at equal error", "<", 1.0),
+    ("cubic", "solve_ivp RK45 / engine per simulation", ">=", 2000.0),
+    ("saturation", "solve_ivp RK45 / engine per simulation", ">=", 2000.0),
+)
+
+
+def goal_figures(case: dict) -> dict:
+    """The measures of :data:`GOALS` for one case of the JSON results (None if not timed)."""
+    eng, plain, rk = case["solvers"]["engine"], case["solvers"]["plain"], case["rk45"]
+    out = {k: None for _, k, _, _ in GOALS}
+    if eng["wall_s"] is not None and plain["wall_s"] is not None:
+        out["engine / plain wall time at equal error"] = eng["wall_s"] / plain["wall_s"]
+    if eng["wall_s"] is not None:
+        out["solve_ivp RK45 / engine per simulation"] = rk["wall_s_per_sim"] / (eng["wall_s"] / case["n_sys"])
+    return out
+
+
+def goals_markdown(results: dict) -> list[str]:
+    """Lines of the goals table: each goal, the measured figure and whether it is met."""
+    L = [
+        "Goals (wall times of the tables above):",
+        "",
+        "| case | measure | goal | measured | met |",
+        "|---|---|---|---:|---|",
+    ]
+    cases = {c["name"]: c for c in results["cases"]}
+    test = {"<=": lambda x, b: x <= b, "<": lambda x, b: x < b, ">=": lambda x, b: x >= b}
+    for name, measure, op, bound in GOALS:
+        if name not in cases:
+            continue
+        x = goal_figures(cases[name])[measure]
+        met = "-" if x is None else ("yes" if test[op](x, bound) else "**no**")
+        L.append(f"| {name} | {measure} | {op} {bound:g} | {_f(x, ',.2f')} | {met} |")
+    return L
+
+
 def render_markdown(results: dict) -> str:
     """The benchmark's markdown report, a pure function of the JSON results."""
     meta = results["meta"]
@@ -776,6 +815,7 @@ def render_markdown(results: dict) -> str:
             f"| {c['name']} | {len(rk['runs'])} | {rk['wall_s_per_sim']:.2f} | {_f(e_sim, '.2e')} "
             f"| {_f(ratio, ',.0f')}x | {_f(r_cpu, ',.0f')}x | {_e(rk['err_u_amp'])} | {_e(rk['err_f_res'])} |"
         )
+    L += ["", *goals_markdown(results)]
     L += ["", "Error against points per cycle (max of u_amp and f_res; single runs):", ""]
     for c in results["cases"]:
         L += [f"| {c['name']}: points/cycle | engine err | engine wall [s] | plain err | plain wall [s] |"]

@@ -80,3 +80,20 @@ def test_quick_mode_runs_and_writes_consistent_outputs(bench, tmp_path):
     for case in results["cases"]:
         for d in case["solvers"].values():
             assert d["ppc"] is not None and max(d["err_u_amp"], d["err_f_res"]) <= results["meta"]["target"]
+
+
+def test_goals_table_states_the_committed_figures(bench):
+    """The goals table is computed from the committed JSON: each figure is the ratio of the
+    tables' wall times, and 'met' follows the goal."""
+    results = json.loads((bench.RESULTS / bench.JSON_NAME).read_text())
+    md = bench.render_markdown(results)
+    cases = {c["name"]: c for c in results["cases"]}
+    for name, measure, op, bound in bench.GOALS:
+        c = cases[name]
+        x = bench.goal_figures(c)[measure]
+        eng, plain = c["solvers"]["engine"], c["solvers"]["plain"]
+        if measure.startswith("engine / plain"):
+            assert x == pytest.approx(eng["wall_s"] / plain["wall_s"], rel=1e-12)
+        met = {"<=": x <= bound, "<": x < bound, ">=": x >= bound}[op]
+        line = f"| {name} | {measure} | {op} {bound:g} | {x:,.2f} | {'yes' if met else '**no**'} |"
+        assert line in md

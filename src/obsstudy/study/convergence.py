@@ -322,10 +322,11 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
         f"deviation from the study's own rows when the step is refined 4x (tolerance "
         f"{_pct(tol_step['u'])} in u_amp, {_pct(tol_step['f'])} in f_res, jumps included) and when "
         f"the sweep is 3x slower (tolerance {_pct(tol_rate['u'])} / {_pct(tol_rate['f'])} away from "
-        "jumps; at jump levels the delayed-jump shift is reported, not gated).",
+        "jumps and folds; at a jump, or where the HB response folds, the delayed-jump shift is "
+        "reported, not gated).",
         "",
         f"Converged: {n_ok} of {n} models; not converged: {n_bad}; rate not checked (every sampled "
-        f"level a jump): {n - n_ok - n_bad}.",
+        f"level a jump or a fold): {n - n_ok - n_bad}.",
         "",
         "| model | step: du, df | step at jumps: du, df | rate: du, df | rate at jumps: du, df | converged |",
         "|---|---|---|---|---|---|",
