@@ -80,7 +80,7 @@ converged                gated row within tolerance and with the study's status
 ``results/convergence_summary.csv`` (one row per model, :func:`summarize`):
 ``model``; ``n_rows``; ``step_n_gated``, ``step_n_failed``, ``rate_n_gated``,
 ``rate_n_failed`` (gated rows, and those not converged, per refinement: a
-rate verdict over 0 gated rows is vacuous, all sampled levels are jumps);
+rate verdict over 0 gated rows is vacuous, all sampled levels are jumps or folds);
 ``step_du``, ``step_df`` (worst abs(du), abs(df) of the step refinement away
 from jumps and folds), ``step_du_jump``, ``step_df_jump`` (at jumps and folds), ``rate_du``,
 ``rate_df``, ``rate_du_jump``, ``rate_df_jump`` (the same for the rate; the
