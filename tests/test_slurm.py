@@ -211,8 +211,9 @@ def _slurm_env() -> dict:
 
 
 @pytest.fixture(scope="module")
-def study_runs(slurm_cluster, run_root):
-    """The quick study run locally (-j2) and through SLURM, in two directories."""
+def study_runs(slurm_cluster, run_root, quick_study):
+    """The quick study run locally (-j2: the session's ``quick_study``, the same code and
+    configuration) and through SLURM, in two directories."""
     if not (ROOT / QUICK).exists():
         pytest.fail(f"{QUICK} missing: the workflow is not complete")
     dry = subprocess.run(
@@ -222,9 +223,7 @@ def study_runs(slurm_cluster, run_root):
         f"dry run of the quick study fails:\n{dry.stdout[-3000:]}\n{dry.stderr[-3000:]}"
     )
 
-    local = _workdir(run_root, "local")
-    rc, out, local_wall = _snakemake(local, "-j2", "--configfile", QUICK)
-    assert rc == 0, f"local run failed:\n{out[-5000:]}"
+    local, _, local_wall = quick_study
 
     slurm = _workdir(run_root, "slurm")
     rc, out, slurm_wall = _snakemake(
