@@ -83,7 +83,7 @@ methods: [hb, hb_paper, time]
 # and resonance frequencies within 0.3 % of a 3x slower sweep (the convergence gate,
 # results/convergence.csv), with the same bias on every force level of a linear system.
 # A resonance steeper than a linear one (near the cusp of a hardening or softening
-# response) is swept up to slowdown_max (default 10) times slower (sweep.tracking).
+# response) is swept up to sweep.slowdown_max times slower (sweep.tracking).
 sweep:
   lag: 0.15                     # peak lag in half-bandwidths zeta f (default 0.05)
   lag_rel: 0.001                # and relative to f (default 2e-4)

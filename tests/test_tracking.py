@@ -25,29 +25,43 @@ def _w_closed(keq, p, A, sign):
     return np.sqrt((-b + sign * np.sqrt(b * b - 4 * a * c)) / (2 * a))
 
 
+def _det_closed(A, W, knl):
+    """det J = d(p^2)/dA at fixed W / (2 A (2 W m)^2), p^2 = A^2 [(keq - m W^2)^2 + (W c)^2]
+    (central difference of the closed form, step 1e-6 A)."""
+    h = 1e-6 * A
+
+    def p2(a):
+        return a**2 * ((K + 0.75 * knl * a**2 - M * W**2) ** 2 + (W * C) ** 2)
+
+    return (p2(A + h) - p2(A - h)) / (2 * h) / (2 * A * (2 * W * M) ** 2)
+
+
 @pytest.mark.parametrize("model_id, knl", [("linear", 0.0), ("cubic_hardening", KNL)])
 def test_forced_response_matches_the_closed_form(model_id, knl):
     model = models.get_model(model_id)
     p = 0.3
     a_top = hb.amplitudes_at_force(model, p)[-1]
-    A = a_top * np.linspace(1 / math.sqrt(2), 1, sweep._TRACK_POINTS)[:-1]  # the design's grid
-    fr = hb.forced_response(model, p, A)
-    keq = K + 0.75 * knl * A**2
-    for side, sign in (("lo", -1), ("hi", 1)):
-        W = _w_closed(keq, p, A, sign)
-        np.testing.assert_allclose(fr[f"W_{side}"], W, rtol=1e-10)
-        # det J = d(p^2)/dA at fixed W / (2 A (2 W m)^2), p^2 = A^2 [(keq - m W^2)^2 + (W c)^2]
-        h = 1e-6 * A
-
-        def p2(a, W=W):
-            return a**2 * ((K + 0.75 * knl * a**2 - M * W**2) ** 2 + (W * C) ** 2)
-
-        det = (p2(A + h) - p2(A - h)) / (2 * h) / (2 * A * (2 * W * M) ** 2)
-        # (keq A)' by second-order differences along the amplitude grid
-        np.testing.assert_allclose(fr[f"det_{side}"], det, rtol=1e-4, atol=1e-4 * np.abs(det).max())
-    if knl == 0.0:  # linear: both decay rates c / 2m everywhere
-        np.testing.assert_allclose(fr["rate_lo"], C / (2 * M), rtol=1e-9)
-        np.testing.assert_allclose(fr["rate_hi"], C / (2 * M), rtol=1e-9)
+    errors = []
+    for n in (sweep._TRACK_POINTS, 4 * sweep._TRACK_POINTS - 3):  # the design's grid, 4x finer
+        A = a_top * np.linspace(1 / math.sqrt(2), 1, n)[:-1]
+        fr = hb.forced_response(model, p, A)
+        keq = K + 0.75 * knl * A**2
+        err = 0.0
+        for side, sign in (("lo", -1), ("hi", 1)):
+            W = _w_closed(keq, p, A, sign)
+            np.testing.assert_allclose(fr[f"W_{side}"], W, rtol=1e-10)
+            det = _det_closed(A, W, knl)
+            ok = np.isfinite(det)
+            err = max(err, np.max(np.abs(fr[f"det_{side}"][ok] - det[ok])) / np.max(np.abs(det[ok])))
+        errors.append(err)
+        if knl == 0.0:  # linear: both decay rates c / 2m everywhere, (keq A)' exact
+            np.testing.assert_allclose(fr["rate_lo"], C / (2 * M), rtol=1e-9)
+            np.testing.assert_allclose(fr["rate_hi"], C / (2 * M), rtol=1e-9)
+    # (keq A)' by second-order differences along the amplitude grid: 1.4e-4 of max |det J| on
+    # the design's grid (cubic), about 16x less on a 4x finer one
+    assert errors[0] < 3e-4
+    if knl != 0.0:
+        assert errors[0] / errors[1] > 10
 
 
 def _duffing_multivalued(p):

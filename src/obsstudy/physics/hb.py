@@ -83,6 +83,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
 
 from . import elements as el
@@ -542,6 +543,12 @@ def _restoring(model: Model, A: np.ndarray, u0: np.ndarray) -> _Restoring:
     return res
 
 
+def _ceq(model: Model, a: np.ndarray, w: np.ndarray, r: _Restoring) -> np.ndarray:
+    """ceq [N s/m] at amplitudes a [m] and frequencies w [rad/s]: the rate elements' and the
+    hysteretic element's (W ceq = r.wc, rate independent)."""
+    return _rate_ceq(model, a, w) + r.wc / w
+
+
 def _resonance_w(model: Model, keq: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         return np.where(keq > 0, np.sqrt(np.where(keq > 0, keq, 0.0) / model.m), np.nan)
@@ -563,7 +570,7 @@ def describing_function(model: Model, A, W=None, u0=None) -> tuple[np.ndarray, n
     if W is None:
         w = _resonance_w(model, r.keq)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ceq = _rate_ceq(model, a, w) + r.wc / w
+        ceq = _ceq(model, a, w, r)
     return r.keq.reshape(shape), ceq.reshape(shape)
 
 
@@ -840,7 +847,7 @@ def phase_resonance(model: Model, A, with_bias: bool = False) -> dict:
     r = _restoring(model, a, u0)
     wr = _resonance_w(model, r.keq)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ceq = _rate_ceq(model, a, wr) + r.wc / wr
+        ceq = _ceq(model, a, wr, r)
         out = {
             "A": a,
             "u0": u0,
@@ -872,8 +879,6 @@ def _bias_sampled(model: Model, a: np.ndarray) -> np.ndarray:
     root search over full restoring-force cycles)."""
     if a.size <= _BIAS_NODES:
         return bias(model, a)
-    from scipy.interpolate import CubicSpline
-
     idx = np.unique(np.linspace(0, a.size - 1, _BIAS_NODES).round().astype(int))
     return CubicSpline(a[idx], bias(model, a[idx]))(a)
 
@@ -920,7 +925,7 @@ def forced_response(model: Model, p: float, A, with_bias: bool = False) -> dict:
         W = _resonance_w(model, r.keq)
         with np.errstate(invalid="ignore", divide="ignore"):
             for _ in range(_FRF_ITERATIONS):
-                ceq = _rate_ceq(model, a, W) + r.wc / W
+                ceq = _ceq(model, a, W, r)
                 disc = (p / a) ** 2 - (W * ceq) ** 2
                 w2 = (r.keq + sign * np.sqrt(np.where(disc >= 0, disc, np.nan))) / m
                 Wn = np.sqrt(np.where(w2 > 0, w2, np.nan))
@@ -928,7 +933,7 @@ def forced_response(model: Model, p: float, A, with_bias: bool = False) -> dict:
                 W = Wn
                 if done:
                     break
-            ceq = _rate_ceq(model, a, W) + r.wc / W
+            ceq = _ceq(model, a, W, r)
             ap, am = a * (1 + _DA), a * (1 - _DA)
             d_rate = (_rate_ceq(model, ap, W) * ap - _rate_ceq(model, am, W) * am) / (ap - am)
             dca = d_rate + dwca / W  # (ceq A)' at fixed W
