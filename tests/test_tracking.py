@@ -127,3 +127,27 @@ def test_forced_response_bias_spline_matches_the_solved_bias(model_id):
         A = a_top * np.linspace(1 / math.sqrt(2), 1, sweep._TRACK_POINTS)[:-1]
         exact = hb.bias(model, A)
         np.testing.assert_allclose(hb._bias_sampled(model, A), exact, rtol=0, atol=1e-5 * a_top)
+
+
+def test_forced_response_solves_where_the_fixed_point_does_not_settle(monkeypatch):
+    """clearance+quadratic_damping near its peak (a case of the default study's grid): the
+    fixed-point map in W has slope about -1 there, its iterates still alternate by 1e-6
+    after 60 steps. The bisection fallback must run and solve the response equation."""
+    model = models.get_model("clearance+quadratic_damping", {"b": 0.2, "c": 1.2, "cnl": 0.8})
+    p = 4911.240942008715
+    A = np.linspace(0.9, 1.2, 49)
+    calls = []
+    bisect = hb._frf_bisect
+    monkeypatch.setattr(hb, "_frf_bisect", lambda *a: calls.append(a[-1].sum()) or bisect(*a))
+    fr = hb.forced_response(model, p, A, with_bias=True)
+    assert calls and max(calls) >= 3  # the fallback ran on the unsettled lanes
+    u0 = hb._bias_sampled(model, A)
+    r = hb._restoring(model, A, u0)
+    for side in ("lo", "hi"):
+        W = fr[f"W_{side}"]
+        ok = np.isfinite(W)
+        assert ok.sum() >= 10
+        res = ((r.keq - model.m * W**2) ** 2 + (W * hb._ceq(model, A, W, r)) ** 2) / (p / A) ** 2 - 1
+        assert np.max(np.abs(res[ok])) < 1e-10
+    w = fr["W_hi"][np.isfinite(fr["W_hi"])]
+    assert np.all(np.diff(w) < 0)  # one branch: W_hi falls with A through the unsettled lanes

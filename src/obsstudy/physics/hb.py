@@ -867,6 +867,7 @@ def phase_resonance(model: Model, A, with_bias: bool = False) -> dict:
 
 _FRF_ITERATIONS = 60
 _FRF_RTOL = 1e-12
+_FRF_BISECTIONS = 80  # fallback where the fixed point has not settled: bracket / 2^80
 _DA = 1e-6  # relative amplitude step of the derivatives at fixed W
 
 
@@ -883,6 +884,37 @@ def _bias_sampled(model: Model, a: np.ndarray) -> np.ndarray:
     return CubicSpline(a[idx], bias(model, a[idx]))(a)
 
 
+def _frf_bisect(model: Model, p: float, a: np.ndarray, r: _Restoring, sign: float, lanes):
+    """W [rad/s] of the response at amplitudes a [m] on one side of the backbone (sign -1:
+    below, +1: above) by bisection, for the ``lanes`` (bool mask) where the fixed-point
+    iteration did not settle (near the peak its map can have slope about -1).
+
+    The root of h(W) = (keq - m W^2)^2 + (W ceq)^2 - (p/A)^2 in the side's bracket:
+    [W_r, sqrt((keq + p/A)/m)] above, [sqrt(max(keq - p/A, 0)/m), W_r] below (W_r =
+    sqrt(keq/m); h >= 0 at the outer end, h(W_r) < 0 where A is reachable). NaN where h has no
+    sign change (A above the peak; below the backbone, A smaller than the static response)."""
+    m = model.m
+    w_r = _resonance_w(model, r.keq)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        outer = np.sqrt(np.maximum(r.keq + sign * p / a, 0.0) / m)
+        outer = np.where(outer > 0, outer, 1e-9 * w_r)  # W -> 0: ceq's hysteretic part is wc / W
+
+        def h(w):
+            return (r.keq - m * w**2) ** 2 + (w * _ceq(model, a, w, r)) ** 2 - (p / a) ** 2
+
+        inner = np.where(lanes, w_r, np.nan)
+        h_in, h_out = h(inner), h(np.where(lanes, outer, np.nan))
+        ok = lanes & (h_in < 0) & (h_out >= 0)
+        lo, hi = np.where(ok, inner, np.nan), np.where(ok, outer, np.nan)  # h(lo) < 0 <= h(hi)
+        for _ in range(_FRF_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            neg = h(mid) < 0
+            lo, hi = np.where(neg, mid, lo), np.where(neg, hi, mid)
+            if not np.any(np.abs(hi - lo) > _FRF_RTOL * np.abs(hi)):
+                break
+    return 0.5 * (lo + hi)
+
+
 def forced_response(model: Model, p: float, A, with_bias: bool = False) -> dict:
     """First-order HB frequency response at the force amplitude p [N], by amplitude.
 
@@ -891,8 +923,10 @@ def forced_response(model: Model, p: float, A, with_bias: bool = False) -> dict:
 
         A^2 [(keq(A) - m W^2)^2 + (W ceq(A, W))^2] = p^2,
 
-    below (``lo``) and above (``hi``) the backbone (fixed-point iteration in W;
-    NaN above the peak, where p is too small for A, or where W^2 <= 0), and
+    below (``lo``) and above (``hi``) the backbone (fixed-point iteration in W,
+    bisection in the side's bracket where it has not settled after
+    ``_FRF_ITERATIONS``; NaN above the peak, where p is too small for A, or
+    where W^2 <= 0), and
     the decay rates of the averaged (slow-flow) equations about each of
     these steady states. With the complex amplitude a of u = Re(a e^{iWt}),
     2 i W m da/dt = p - Z(|a|) a, Z = keq - m W^2 + i W ceq, linearised in
@@ -929,10 +963,12 @@ def forced_response(model: Model, p: float, A, with_bias: bool = False) -> dict:
                 disc = (p / a) ** 2 - (W * ceq) ** 2
                 w2 = (r.keq + sign * np.sqrt(np.where(disc >= 0, disc, np.nan))) / m
                 Wn = np.sqrt(np.where(w2 > 0, w2, np.nan))
-                done = np.all((np.abs(Wn - W) <= _FRF_RTOL * Wn) | ~np.isfinite(Wn))
+                unsettled = np.isfinite(Wn) & ~(np.abs(Wn - W) <= _FRF_RTOL * Wn)
                 W = Wn
-                if done:
+                if not np.any(unsettled):
                     break
+            if np.any(unsettled):
+                W = np.where(unsettled, _frf_bisect(model, p, a, r, sign, unsettled), W)
             ceq = _ceq(model, a, W, r)
             ap, am = a * (1 + _DA), a * (1 - _DA)
             d_rate = (_rate_ceq(model, ap, W) * ap - _rate_ceq(model, am, W) * am) / (ap - am)
