@@ -73,9 +73,11 @@ Integration
   - a stop whose flag (``elements.stop_engaged``) differs at an RK4 stage
     point or at the end from its frozen branch was crossed. The crossing is
     the first point where the cubic Hermite interpolant of the sub-step
-    leaves the branch (16-point scan, bisection), refined by Newton
-    iterations on the length of an RK4 sub-step from the sub-step start
-    (d u / d h = v; to 1e-13 of the step). The sub-step ends there with
+    leaves the branch (16-point scan, bisection to ``_KINK_S_TOL`` of the
+    sub-step: only a start, the interpolant is O(h^4) off the RK4 sub-step),
+    refined on the length of an RK4 sub-step from the sub-step start (one
+    Newton iteration with d u / d h = v, then secant iterations; to 1e-13 of
+    the step). The sub-step ends there with
     u = a, and the rest of the step restarts on the other branch (at most
     ``_MAX_SUB`` crossings per step). A crossing seen only at stage points
     and not by the interpolant (a graze) is accepted as it is;
@@ -258,6 +260,9 @@ _TWO_PI = 2.0 * math.pi
 _INF = math.inf
 _NAN = math.nan
 _MAX_SUB = 16  # sub-steps per step in the Coulomb automaton (crossings + breakaways)
+# fraction of a sub-step to which the Hermite estimate of a kink crossing is bisected: the
+# start of _kink_locate, which converges to 1e-13 from it (the estimate itself is O(h^4) off)
+_KINK_S_TOL = 1e-7
 
 _L = 32  # lanes: systems integrated in lock step (SIMD over systems)
 _SPRING = el.SPRING
@@ -568,7 +573,8 @@ def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
     umin, umax: range of u over the RK4 stage points and the end. A stop
     whose flag differs at some stage point from its branch was crossed; its
     crossing is the first s in (0, 1] where the Hermite interpolant of the
-    sub-step leaves the branch (a 16-point scan, then bisection). Returns
+    sub-step leaves the branch (a 16-point scan, then bisection to
+    ``_KINK_S_TOL``). Returns
     (s, j) of the earliest crossing, (2.0, -1) if none (also when only a
     stage point left the branch but the interpolant does not: a graze)."""
     s_best = 2.0
@@ -592,8 +598,8 @@ def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
             lo = sq
         if hi < 0.0 or lo >= s_best:
             continue
-        for _ in range(60):
-            if hi - lo <= 1e-15:
+        for _ in range(40):
+            if hi - lo <= _KINK_S_TOL:
                 break
             mid = 0.5 * (lo + hi)
             if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, mid)) != on:
@@ -672,21 +678,30 @@ def _kink_locate(
     rm,
 ):
     """Sub-step length hx in (0, hs] at which the sub-step on the branches rm
-    reaches the kink u = a: Newton iterations on the length of an RK4
-    sub-step started at ta (d u / d hx = v), from the Hermite estimate hx,
-    to 1e-13 of hs. Returns (hx, u, v, z) there (u = a exactly)."""
+    reaches the kink u = a: root of g(hx) = u_RK4(hx) - a for an RK4
+    sub-step started at ta, from the Hermite estimate hx, to 1e-13 of hs. The
+    first iteration is Newton's with d u / d hx = v; the later ones are secant
+    steps through the last two iterates (dg/dhx differs from v by O(h^4), so
+    Newton's with v would converge only linearly). Returns (hx, u, v, z) there
+    (u = a exactly)."""
     ux = a
     vx = v
     zx = z
+    hp = -1.0
+    gp = 0.0
     for _ in range(8):
         pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
         pcx = _excite(p_amp, f0, half_beta, ta + hx)
         ux, vx, zx, _, _ = _rk4(
             kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx, rm
         )
-        if vx == 0.0:
+        g = ux - a
+        slope = (g - gp) / (hx - hp) if hp >= 0.0 and hx != hp else vx
+        if slope == 0.0:
             break
-        hn = hx - (ux - a) / vx
+        hp = hx
+        gp = g
+        hn = hx - g / slope
         if hn > hs:
             hn = hs
         if hn <= 0.0:
