@@ -18,7 +18,7 @@ install: $(BIN)/.installed
 study: install          ## the full default study (config.yaml) on $(JOBS) cores
 	$(BIN)/snakemake -j$(JOBS)
 
-quick: install          ## the small study (config/quick.yaml), about 3 minutes
+quick: install          ## the small study (config/quick.yaml), about 6 minutes (docs/workflow.md, Performance)
 	$(BIN)/snakemake -j$(JOBS) --configfile config/quick.yaml
 
 test: install           ## the test suite (the command CI runs)

@@ -1,4 +1,4 @@
-# obsstudy: the quick study (CI and first tries; < 3 min with snakemake -j2).
+# obsstudy: the quick study (CI and first tries; about 6 min with snakemake -j2, docs/workflow.md Performance).
 #   snakemake -j2 --configfile config/quick.yaml
 # Merged over config.yaml (Snakemake deep-merges --configfile over the
 # configfile directive): keys not given here keep the default study's values.
