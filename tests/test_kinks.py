@@ -1,7 +1,7 @@
 """Kink-aware stepping of the stops (STOP_UP / STOP_DOWN, force dk (u - a)
-beyond u = a): the engine ends a time step at every kink crossing and
-restarts on the other branch, so RK4 keeps its fourth order on the
-piecewise-linear models (issue 10)."""
+beyond u = a) and of the exact Jenkins element at its slip onset: the engine
+ends a time step at every kink crossing and restarts on the other branch, so
+RK4 keeps its fourth order on the piecewise-linear models (issue 10)."""
 
 from __future__ import annotations
 
@@ -61,6 +61,20 @@ def test_fourth_order_across_the_stops():
     assert err[0] / err[1] > 10.0
     assert err[1] / err[2] > 10.0
     assert err[2] / ref < 1e-7
+
+
+@pytest.mark.parametrize("p", [15.18, 29.06])
+def test_jenkins_slip_onset_is_located(p):
+    # elasto_slip (exact Jenkins element: z = clip(z_n + k1 du, -Fs, Fs)), up sweep
+    # 1.0 -> 2.6 Hz in 30 s through its resonance, at 3 and 10 slip lengths Fs/k1: the
+    # force z(t) has a slope jump where the element starts to slip. With the onset
+    # located (a kink of the stuck branch), 40 and 80 steps per period agree with 1280
+    # to 1e-6 (measured 1.1e-7 / 3.1e-8 at 15.18 N, 2.9e-7 / 3.9e-9 at 29.06 N); with
+    # the onset stepped across they were 3.6e-6 / 1.2e-5 and 1.7e-5 / 5.1e-6
+    ref = _sweep("elasto_slip", p, 1.0, 2.6, 30.0, 1280)
+    assert ref > 2 * 0.15  # beyond the slip length Fs/k1 = 0.15 m: the element slips every cycle
+    for n in (40, 80):
+        assert _sweep("elasto_slip", p, 1.0, 2.6, 30.0, n) == pytest.approx(ref, rel=1e-6)
 
 
 def test_no_kink_crossed_keeps_the_vector_path_bitwise():

@@ -84,7 +84,19 @@ Integration
   - the state element is committed per sub-step (split at a turning point
     as above); the tracker registers every sub-step;
   - in the Coulomb automaton each slip sub-step is also ended at a kink
-    crossing (unless v reaches zero first, on the frozen branch).
+    crossing (unless v reaches zero first, on the frozen branch);
+  - the exact Jenkins element (s = 0) has a kink too: its force z(t) has a
+    slope jump where it starts to slip (dz/dt = k1 v while stuck, 0 while
+    slipping). A sub-step that starts stuck (|z| < Fs, or at a slip limit
+    and moving back) is integrated on the stuck branch continued beyond
+    the onset (z_n + k1 du, no clip; ``_ZK_STUCK``), and the onsets
+    u = u_n + (+-Fs - z_n) / k1, known at its start, are kinks of that
+    branch, located as above; the sub-step ends there with z = +-Fs
+    exactly and the rest restarts slipping. (The other transition, slip to
+    stick at a turning point, has a continuous dz/dt and is left to the
+    commit split above.) In the vector path the lanes whose stuck element
+    reached an onset at a stage point or the end redo the step
+    (``_lanes_kinks``).
 
   The observed order is four again: clearance, 2 -> 5 Hz in 30 s at 20 N,
   u_amp errors 3.3e-6, 2.6e-7, 1.7e-8 (relative, against a 8x finer step)
@@ -273,6 +285,9 @@ _VISCOUS = el.VISCOUS
 _QUADRATIC = el.QUADRATIC
 _JENKINS = el.JENKINS
 _VALANIS = el.VALANIS
+# the stuck branch of an exact Jenkins element (s = 0) continued beyond its slip onset,
+# z = z_n + k1 du (no clip): the law a sub-step integrates up to the onset (``_kink_step``)
+_ZK_STUCK = -2
 
 # --------------------------------------------------------------------------
 # peak / envelope tracker (shared by the kernel and extract_series)
@@ -588,33 +603,46 @@ def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
         on = (rm >> j) & 1 != 0
         if on == stop_engaged(kd, a, umin) and on == stop_engaged(kd, a, umax):
             continue
-        lo = 0.0
-        hi = -1.0
-        for q in range(1, 17):
-            sq = q / 16.0
-            if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, sq)) != on:
-                hi = sq
-                break
-            lo = sq
-        if hi < 0.0 or lo >= s_best:
-            continue
-        for _ in range(40):
-            if hi - lo <= _KINK_S_TOL:
-                break
-            mid = 0.5 * (lo + hi)
-            if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, mid)) != on:
-                hi = mid
-            else:
-                lo = mid
-        if hi < s_best:
-            s_best = hi
+        sx = _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_best)
+        if sx < s_best:
+            s_best = sx
             j_best = j
     return s_best, j_best
 
 
 @njit(cache=True, error_model="numpy")
+def _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_max):
+    """First fraction s in (0, 1] of a sub-step at which its cubic Hermite
+    interpolant leaves the branch on = stop_engaged(kd, a, u) (a 16-point
+    scan, then bisection to ``_KINK_S_TOL``); 2.0 if it does not leave it
+    (a graze) or only after s_max."""
+    lo = 0.0
+    hi = -1.0
+    for q in range(1, 17):
+        sq = q / 16.0
+        if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, sq)) != on:
+            hi = sq
+            break
+        lo = sq
+    if hi < 0.0 or lo >= s_max:
+        return 2.0
+    for _ in range(40):
+        if hi - lo <= _KINK_S_TOL:
+            break
+        mid = 0.5 * (lo + hi)
+        if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, mid)) != on:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@njit(cache=True, error_model="numpy")
 def _state_update(zk, z0, z1, z2, z3, z, u, du):
-    """Force of the state element after an increment du from (u, z); 0 without one."""
+    """Force of the state element after an increment du from (u, z); 0 without one
+    (zk = _ZK_STUCK: the stuck Jenkins branch z + k1 du, k1 = z0)."""
+    if zk == _ZK_STUCK:
+        return z + z0 * du
     if zk == _JENKINS:
         return jenkins_update(z0, z1, z2, z, du, 0.0)
     if zk == _VALANIS:
@@ -727,13 +755,28 @@ def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
 
 
 @njit(cache=True, error_model="numpy")
+def _jenkins_branch(zk, k1, fs, s, z, v):
+    """The state law of a sub-step starting at (z, v): ``_ZK_STUCK`` where an
+    exact Jenkins element (s = 0) is stuck (|z| < Fs, or at a slip limit and
+    moving back from it), else zk. Its force z(t) has a slope discontinuity
+    where it starts to slip (dz/dt = k1 v, then 0): ``_kink_step`` ends the
+    sub-step there like at a stop's kink."""
+    if zk != _JENKINS or s != 0.0 or k1 <= 0.0:
+        return zk
+    if abs(z) < fs or (z >= fs and v < 0.0) or (z <= -fs and v > 0.0):
+        return _ZK_STUCK
+    return zk
+
+
+@njit(cache=True, error_model="numpy")
 def _kink_step(
     kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j
 ):
     """Step n (t = n h to (n+1) h) without crossing a kink: sub-steps on
-    frozen stop branches, each ended at the first kink crossing (located by
-    ``_kink_cross`` and ``_kink_locate``) and restarted there on the other
-    branch; at most _MAX_SUB crossings per step. Registers every sub-step in
+    frozen stop branches (and a stuck exact Jenkins element on its stuck
+    branch), each ended at the first kink crossing or slip onset (located by
+    ``_kink_cross`` / ``_branch_exit`` and ``_kink_locate``) and restarted
+    there on the other branch; at most _MAX_SUB crossings per step. Registers every sub-step in
     tracker row j and commits the state element per sub-step. Returns
     (u, v, z)."""
     ta = n * h
@@ -744,11 +787,26 @@ def _kink_step(
     for nsub in range(_MAX_SUB + 1):
         hs = tc - ta
         rm = _branches(kinds, P, sidx, u, v)
+        zks = _jenkins_branch(zk, z0, z1, z2, z, v)
         un, vn, zn, umin, umax = _rk4(
-            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
+            kinds, P, sidx, ridx, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
         )
         sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
-        if jx < 0 or nsub == _MAX_SUB:
+        ax = P[sidx[jx], 1] if jx >= 0 else 0.0
+        onset = False
+        z_on = 0.0
+        if zks == _ZK_STUCK:  # the slip onsets u = u_n + (+-Fs - z_n) / k1, as kinks
+            a_hi = u + (z1 - z) / z0
+            a_lo = u - (z1 + z) / z0
+            if umax > a_hi:
+                sj = _branch_exit(_STOP_UP, a_hi, False, hs, u, v, un, vn, sx)
+                if sj < sx:
+                    sx, ax, onset, z_on = sj, a_hi, True, z1
+            if umin < a_lo:
+                sj = _branch_exit(_STOP_DOWN, a_lo, False, hs, u, v, un, vn, sx)
+                if sj < sx:
+                    sx, ax, onset, z_on = sj, a_lo, True, -z1
+        if sx > 1.0 or nsub == _MAX_SUB:
             zn = _z_commit(zk, z0, z1, z2, z3, z, hs, u, v, un, vn)
             tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
             return un, vn, zn
@@ -757,7 +815,7 @@ def _kink_step(
             P,
             sidx,
             ridx,
-            zk,
+            zks,
             z0,
             z1,
             z2,
@@ -769,7 +827,7 @@ def _kink_step(
             z,
             hs,
             sx * hs,
-            P[sidx[jx], 1],
+            ax,
             p_amp,
             f0,
             half_beta,
@@ -777,7 +835,10 @@ def _kink_step(
             pa,
             rm,
         )
-        zx = _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
+        # at a slip onset the element force is the slip force exactly (the next
+        # sub-step starts slipping); at a stop's kink the stuck branch has not
+        # reached it (the onset would have come first): the return map's force
+        zx = z_on if onset else _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
         tx = ta + hx
         tracker_step(tr, j, t_settle, ta, u, v, tx, ux, vx)
         u = ux
@@ -1385,12 +1446,24 @@ def _lanes_range(W, ru, first, nl):
 
 
 @njit(inline="always", error_model="numpy")
-def _lanes_kinks(W, Q, kinds, sidx, ou, nl):
+def _lanes_kinks(W, Q, kinds, sidx, ou, ov, cz, jz, jenkins, nl):
     """Flag in W[_KX] the lanes whose step evaluated a stop on both sides of
     its kink (its flag at a stage point or the end differs from the one at
-    the step start W[ou]); returns their number. One loop per stop."""
+    the step start W[ou]), and with ``jenkins`` (an exact Jenkins element in
+    row jz of Q, force W[cz] at the step start) those whose stuck element
+    would have slipped (a stage point or the end beyond a slip onset
+    u + (+-Fs - z) / k1); returns their number. One loop per stop."""
     for l in range(nl):
         W[_KX, l] = 0.0
+    if jenkins:
+        for l in range(nl):
+            k1 = Q[jz, 0, l]
+            fs = Q[jz, 1, l]
+            z = W[cz, l]
+            v = W[ov, l]
+            stuck = (abs(z) < fs) | ((z >= fs) & (v < 0.0)) | ((z <= -fs) & (v > 0.0))
+            x = stuck & ((W[_UMX, l] > W[ou, l] + (fs - z) / k1) | (W[_UMN, l] < W[ou, l] - (fs + z) / k1))
+            W[_KX, l] = 1.0 if x else 0.0
     for j in range(sidx.shape[0]):
         e = sidx[j]
         kd = kinds[e]
@@ -1722,8 +1795,9 @@ def _run_lanes(
         for l in range(nl):
             if Q[jz, 2, l] != 0.0:
                 zmode = _ZM_JENKINS
-    # stops have a kink: lanes whose step crossed one redo it in scalar sub-steps
-    kinky = False
+    # stops have a kink, an exact Jenkins element one at its slip onset: lanes whose
+    # step crossed one redo it in scalar sub-steps
+    kinky = zmode == _ZM_JENKINS_EXACT
     for j in range(sidx.shape[0]):
         if kinds[sidx[j]] == _STOP_UP or kinds[sidx[j]] == _STOP_DOWN:
             kinky = True
@@ -1898,7 +1972,7 @@ def _run_lanes(
         cu, ou = ou, cu
         cv, ov = ov, cv
         cpa, cpc = cpc, cpa
-        nk = _lanes_kinks(W, Q, kinds, sidx, ou, nl) if kinky else 0
+        nk = _lanes_kinks(W, Q, kinds, sidx, ou, ov, cz, jz, zmode == _ZM_JENKINS_EXACT, nl) if kinky else 0
         if ic >= 0:
             _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl)
         elif nk > 0 or nfix > 0:
