@@ -9,12 +9,14 @@
 * The quick study killed (SIGKILL to its process group) as soon as its first
   simulation output exists, then rerun, gives the same values as an
   uninterrupted run (results/linearity, features, predictions, observability
-  and confusion tables); a second run from scratch gives the same values.
+  and confusion tables), and the same provenance: two runs from scratch in
+  separate copies, one of them interrupted, agree.
 * A simulation that diverges is a flagged row, the feature row of its curve
   is excluded and the observability table counts it.
 
-Cost: the shared quick study of tests/conftest.py plus two quick-study runs
-(the killed-and-rerun one and the one from scratch).
+Cost: the shared quick study of tests/conftest.py plus one quick-study run
+(the killed-and-rerun one; a third, uninterrupted run from scratch would
+repeat what these two runs from scratch already compare).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import QUICK_ARGS, ROOT, copy_workflow, failed_logs, quick_run, run_snakemake
+from conftest import QUICK_ARGS, ROOT, copy_workflow, failed_logs, run_snakemake
 from obsstudy import io
 from obsstudy.learn import features as F
 from obsstudy.learn import observability
@@ -274,7 +276,7 @@ def _quick_config() -> dict:
 
 
 # --------------------------------------------------------------------------
-# (b), (c) killed and rerun; rerun from scratch
+# (b), (c) killed and rerun; two runs from scratch
 # --------------------------------------------------------------------------
 
 
@@ -405,14 +407,6 @@ def killed_run(tmp_path_factory, code_snapshot):
     }
 
 
-@pytest.fixture(scope="module")
-def scratch_run(tmp_path_factory, code_snapshot):
-    """The quick study a second time, from scratch, in a new copy: its directory."""
-    d = copy_workflow(tmp_path_factory.mktemp("scratch_study"))
-    quick_run(d)
-    return d
-
-
 @pytest.mark.slow
 def test_kill_left_only_complete_artifacts(killed_run):
     assert killed_run["group_alive"] == [], "jobs survived the kill of the process group"
@@ -470,19 +464,21 @@ def test_rerun_after_kill_gives_identical_values(killed_run, quick_study):
 
 
 @pytest.mark.slow
-def test_rerun_from_scratch_gives_identical_values(scratch_run, quick_study):
-    d = quick_study[0]
+def test_second_run_from_scratch_gives_identical_provenance(killed_run, quick_study):
+    """Two runs from scratch in separate copies (the session's quick study and the killed
+    one, which started from an empty results/ too): besides the values (the test above),
+    the provenance of every partition file and what the classifiers were trained with."""
+    d, other = quick_study[0], killed_run["dir"]
     ref = _read_outputs(d / "results")
-    _assert_same_values(ref, _read_outputs(scratch_run / "results"))
     # provenance: same configuration hash and version in every partition file
     for f in ref["linearity files"]:
         a = io.read_metadata(d / "results" / f)
-        b = io.read_metadata(scratch_run / "results" / f)
+        b = io.read_metadata(other / "results" / f)
         for k in ("config_hash", "study_config", "obsstudy_version", "model", "method", "chunk"):
             assert a[k] == b[k], (f, k)
     # the trained classifiers agree on what they were trained with
     ma = json.loads((d / "results" / "model" / "model.json").read_text())
-    mb = json.loads((scratch_run / "results" / "model" / "model.json").read_text())
+    mb = json.loads((other / "results" / "model" / "model.json").read_text())
     for m in ma["methods"]:
         for k in ("features", "labels", "chosen"):
             assert ma["methods"][m][k] == mb["methods"][m][k]
