@@ -754,16 +754,29 @@ def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
     return _state_update(zk, z0, z1, z2, z3, z, u0, u1 - u0)
 
 
+@njit(inline="always", error_model="numpy")
+def _jenkins_stuck(fs, z, v):
+    """True where a Jenkins element of slip force fs [N] at force z [N], the
+    motion at velocity v [m/s], sticks: |z| < Fs, or at a slip limit and
+    moving back from it."""
+    return (abs(z) < fs) | ((z >= fs) & (v < 0.0)) | ((z <= -fs) & (v > 0.0))
+
+
+@njit(inline="always", error_model="numpy")
+def _slip_onsets(k1, fs, z, u):
+    """Displacements (a_lo, a_hi) [m] at which a Jenkins element stuck at
+    (u, z) starts to slip: u + (-Fs - z) / k1 and u + (Fs - z) / k1."""
+    return u - (fs + z) / k1, u + (fs - z) / k1
+
+
 @njit(cache=True, error_model="numpy")
 def _jenkins_branch(zk, k1, fs, s, z, v):
     """The state law of a sub-step starting at (z, v): ``_ZK_STUCK`` where an
-    exact Jenkins element (s = 0) is stuck (|z| < Fs, or at a slip limit and
-    moving back from it), else zk. Its force z(t) has a slope discontinuity
-    where it starts to slip (dz/dt = k1 v, then 0): ``_kink_step`` ends the
-    sub-step there like at a stop's kink."""
-    if zk != _JENKINS or s != 0.0 or k1 <= 0.0:
-        return zk
-    if abs(z) < fs or (z >= fs and v < 0.0) or (z <= -fs and v > 0.0):
+    exact Jenkins element (s = 0) is stuck (``_jenkins_stuck``), else zk. Its
+    force z(t) has a slope discontinuity where it starts to slip (dz/dt =
+    k1 v, then 0): ``_kink_step`` ends the sub-step there like at a stop's
+    kink."""
+    if zk == _JENKINS and s == 0.0 and k1 > 0.0 and _jenkins_stuck(fs, z, v):
         return _ZK_STUCK
     return zk
 
@@ -796,8 +809,7 @@ def _kink_step(
         onset = False
         z_on = 0.0
         if zks == _ZK_STUCK:  # the slip onsets u = u_n + (+-Fs - z_n) / k1, as kinks
-            a_hi = u + (z1 - z) / z0
-            a_lo = u - (z1 + z) / z0
+            a_lo, a_hi = _slip_onsets(z0, z1, z, u)
             if umax > a_hi:
                 sj = _branch_exit(_STOP_UP, a_hi, False, hs, u, v, un, vn, sx)
                 if sj < sx:
@@ -1457,12 +1469,10 @@ def _lanes_kinks(W, Q, kinds, sidx, ou, ov, cz, jz, jenkins, nl):
         W[_KX, l] = 0.0
     if jenkins:
         for l in range(nl):
-            k1 = Q[jz, 0, l]
             fs = Q[jz, 1, l]
             z = W[cz, l]
-            v = W[ov, l]
-            stuck = (abs(z) < fs) | ((z >= fs) & (v < 0.0)) | ((z <= -fs) & (v > 0.0))
-            x = stuck & ((W[_UMX, l] > W[ou, l] + (fs - z) / k1) | (W[_UMN, l] < W[ou, l] - (fs + z) / k1))
+            a_lo, a_hi = _slip_onsets(Q[jz, 0, l], fs, z, W[ou, l])
+            x = _jenkins_stuck(fs, z, W[ov, l]) & ((W[_UMX, l] > a_hi) | (W[_UMN, l] < a_lo))
             W[_KX, l] = 1.0 if x else 0.0
     for j in range(sidx.shape[0]):
         e = sidx[j]
