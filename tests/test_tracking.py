@@ -151,3 +151,92 @@ def test_forced_response_solves_where_the_fixed_point_does_not_settle(monkeypatc
         assert np.max(np.abs(res[ok])) < 1e-10
     w = fr["W_hi"][np.isfinite(fr["W_hi"])]
     assert np.all(np.diff(w) < 0)  # one branch: W_hi falls with A through the unsettled lanes
+
+
+# --------------------------------------------------------------------------
+# the top of the frequency response, where the sweep holds its lag
+# --------------------------------------------------------------------------
+
+
+def _rising_top(model, p):
+    """The largest phase-resonance amplitude on a rising branch at each force (the design's A_top)."""
+    out = []
+    for r in hb.amplitudes_at_forces(model, p):
+        r = np.asarray(r)
+        out.append(r[sweep.rising_branch(model, r, False)].max())
+    return np.array(out)
+
+
+def test_amplitude_peak_matches_the_closed_forms():
+    """Linear (zeta 0.32): A_max = p / (2 k zeta sqrt(1 - zeta^2)) at W_n sqrt(1 - 2 zeta^2).
+    Quadratic damping alone (ceq = 8/(3 pi) cnl W A): |Z|^2 = (k - m x)^2 + (kappa A x)^2
+    in x = W^2 is least at x = k m / (m^2 + kappa^2 A^2), where p = k kappa A^2 /
+    sqrt(m^2 + kappa^2 A^2) (log-linear between the scan's amplitudes: 1e-4)."""
+    p = np.array([1.0, 10.0, 100.0])
+    lin = models.get_model("linear", {"c": 60.0})
+    z, wn = 60.0 / (2 * math.sqrt(K * M)), math.sqrt(K / M)
+    a, w = hb.amplitude_peak(lin, p, _rising_top(lin, p))
+    np.testing.assert_allclose(a, p / (2 * K * z * math.sqrt(1 - z**2)), rtol=1e-12)
+    np.testing.assert_allclose(w, wn * math.sqrt(1 - 2 * z**2), rtol=1e-8)
+    quad = models.get_model("quadratic_damping", {"c": 0.0, "cnl": 8.0})
+    kap = 8 * 8.0 / (3 * math.pi)
+    a, w = hb.amplitude_peak(quad, p, _rising_top(quad, p))
+    np.testing.assert_allclose(K * kap * a**2 / np.sqrt(M**2 + kap**2 * a**2), p, rtol=1e-4)
+    np.testing.assert_allclose(w**2, K * M / (M**2 + kap**2 * a**2), rtol=2e-4)
+    assert w[-1] < 0.97 * wn  # below the phase resonance, more so the larger the amplitude
+
+
+def test_amplitude_peak_stays_on_the_bounded_branch_of_a_softening_response():
+    """cubic_softening: the top of the response the sweep rides, just above the phase-resonance
+    amplitude (viscous damping), not the escape branch beyond the potential barrier."""
+    model = models.get_model("cubic_softening")
+    p = np.array([0.05, 0.2, 0.5])
+    top = _rising_top(model, p)
+    a, w = hb.amplitude_peak(model, p, top)
+    f_pr = hb.phase_resonance(model, top)["f_res"]
+    assert np.all(a >= top) and np.all(a <= top * (1 + 1e-3))
+    assert np.all(w / (2 * math.pi) < f_pr) and np.all(w / (2 * math.pi) > 0.999 * f_pr)
+
+
+def test_rate_is_held_at_the_amplitude_peak():
+    """clearance+quadratic_damping at a default-study grid point (c 3.2, cnl 2.4): the phase
+    resonance (9.15 Hz) has a damping ratio of 1.01, the response peaks at about 2.4 Hz; the
+    rate holds the lag there (sigma and f at the peak: about 15x slower) or, where the peak lies
+    below the band, at the band's low end. A lightly damped linear resonance keeps its rate
+    (f_amp = f_r sqrt(1 - 2 zeta^2))."""
+    model = models.get_model("clearance+quadratic_damping", {"c": 3.2, "cnl": 2.4})
+    p = np.array([14723.924014, 195639.640882])
+    s = sweep.SweepSettings(lag=0.15, lag_rel=0.001, max_cycles=1e5)
+    d = sweep.design(model, p, s)
+    a, w = hb.amplitude_peak(model, p, d.A_top, with_bias=True)
+    f_amp = w / (2 * math.pi)
+    assert f_amp[0] == pytest.approx(2.39, rel=0.01) and d.f_peak[0] == pytest.approx(9.15, rel=0.01)
+    assert f_amp[1] < d.f_lo[1]  # the second level peaks below the band (quasi-static)
+    f_r = np.maximum(f_amp, d.f_lo)
+    sig = np.array([sweep.amplitude_relaxation(model, a[i], 2 * math.pi * f_r[i]) for i in range(2)])
+    sig = np.minimum(sig, 2 * math.pi * f_r * d.zeta)
+    np.testing.assert_allclose(d.rate, sig * f_r * s.lag_rel / d.slowdown, rtol=1e-9)
+    old = d.sigma * d.f_peak * s.lag_rel / d.slowdown  # at the phase resonance
+    assert np.all(d.rate < old / 10)
+    lin = models.get_model("linear")
+    q = np.array([0.1, 1.0]) * lin.u_ref * lin.k_ref
+    dl = sweep.design(lin, q, sweep.SweepSettings())
+    z = dl.zeta
+    np.testing.assert_allclose(
+        dl.rate * dl.slowdown, dl.sigma * dl.f_peak * np.minimum(0.05 * z, 2e-4) * (1 - 2 * z**2), rtol=1e-6
+    )
+
+
+def test_band_edge_is_judged_on_the_observed_part_of_the_band():
+    """The extraction starts after t_settle: an up sweep over 1 -> 11 Hz in 100 s (0.1 Hz/s)
+    with t_settle 20 s is observed from 3 Hz. A largest response there (a response falling
+    across the band) is at the band's edge, as at the end; inside, it is a resonance."""
+    from obsstudy.physics.linearity import time_status
+
+    args = (1.0, 1.0, 11.0, 0.0, 1.0)  # u_amp, f_lo, f_hi, margin, u_ref
+    assert time_status(0, 3.0 + 0.01, *args, "up", 20.0, 100.0) == "band_edge"  # within a cycle
+    assert time_status(0, 3.5, *args, "up", 20.0, 100.0) == "ok"
+    assert time_status(0, 1.02, *args, "down", 20.0, 100.0) == "band_edge"  # the end of the band
+    assert time_status(0, 3.0 + 0.01, *args, "down", 20.0, 100.0) == "ok"  # seen from 11 to 1 Hz
+    assert time_status(0, 8.995, *args, "down", 20.0, 100.0) == "band_edge"  # seen from 9 Hz
+    assert time_status(0, 3.0 + 0.01, *args[:1], 1.0, 11.0, 0.0, 1.0) == "ok"  # no settle: from 1 Hz

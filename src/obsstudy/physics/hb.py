@@ -100,6 +100,7 @@ __all__ = [
     "amplitude_range",
     "backbone",
     "forced_response",
+    "amplitude_peak",
     "loop",
     "length_scales",
     "engagement",
@@ -1174,6 +1175,86 @@ def amplitudes_at_force(model: Model, p: float, with_bias: bool = False) -> list
     return amplitudes_at_forces(model, [p], with_bias)[0]
 
 
+_PEAK_SCAN = 64  # values of W^2 in (0, W_r^2] scanned per amplitude before the refinement
+_PEAK_ITERATIONS = 60  # golden-section steps (bracket x 0.618^60, about 3e-13)
+_PEAK_CACHE: OrderedDict = OrderedDict()
+
+
+def _min_impedance(model: Model, curve: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, p_min, W_min) on the valid amplitudes of a backbone scan: p_min(A) = A min_W |Z(A, W)|
+    [N], Z = keq - m W^2 + i W ceq(A, W), over 0 < W <= W_r (above W_r both parts of |Z| grow),
+    and its minimiser W_min [rad/s]."""
+    ok = np.isfinite(curve["W_r"]) & (curve["W_r"] > 0) & np.isfinite(curve["ceq"])
+    a, keq, wr = curve["A"][ok], curve["keq"][ok], curve["W_r"][ok]
+    m = model.m
+    with np.errstate(invalid="ignore", divide="ignore"):
+        wc = wr * curve["ceq"][ok] - wr * _rate_ceq(model, a, wr)  # hysteretic W ceq (rate independent)
+
+        def g(x):  # |Z|^2 at W^2 = x (one x per amplitude)
+            w = np.sqrt(x)
+            return (keq - m * x) ** 2 + (wc + w * _rate_ceq(model, a, w)) ** 2
+
+        x_r = wr**2
+        xs = x_r[:, None] * (np.arange(1, _PEAK_SCAN + 1) / _PEAK_SCAN)[None, :]
+        gs = np.stack([g(xs[:, j]) for j in range(_PEAK_SCAN)], axis=1)
+        j = np.argmin(np.where(np.isfinite(gs), gs, np.inf), axis=1)
+        lo = x_r * np.maximum(j, 1e-9) / _PEAK_SCAN  # the scan's neighbours bracket the minimum
+        hi = x_r * np.minimum(j + 2, _PEAK_SCAN) / _PEAK_SCAN
+        r = (math.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(_PEAK_ITERATIONS):
+            x1, x2 = hi - r * (hi - lo), lo + r * (hi - lo)
+            left = g(x1) < g(x2)  # the minimum lies in [lo, x2]
+            lo, hi = np.where(left, lo, x1), np.where(left, x2, hi)
+        x = 0.5 * (lo + hi)
+        return a, a * np.sqrt(g(x)), np.sqrt(x)
+
+
+def amplitude_peak(model: Model, forces, a_from, with_bias: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Largest amplitude A_amp [m] of the first-order HB response at each force amplitude in
+    ``forces`` [N] on the branch through the amplitude ``a_from`` [m] (the phase-resonance
+    amplitude the sweep rides, e.g. the largest root of :func:`amplitudes_at_forces`), and its
+    frequency W_amp [rad/s]: the top of the frequency response (arrays of the shape of ``forces``).
+
+    The steady response (A, W) needs the force p = A |Z(A, W)|, Z = keq(A) - m W^2 + i W
+    ceq(A, W). On the amplitudes of the cached backbone scan (:func:`backbone`) the smallest
+    such force p_min(A) = A min_W |Z| is found (W^2 scanned, then golden section); from a_from
+    up, A_amp(p) is where p_min(A) first exceeds p (log-linear between scan amplitudes: about
+    1e-4 relative), W_amp the minimiser there (a softening response beyond its potential
+    barrier, where p_min falls again, is another branch). With rate-independent damping alone
+    (hysteretic, Coulomb: W ceq does not depend on W) it is the phase resonance, A_amp =
+    a_from; viscous damping puts it lower, at W_r sqrt(1 - 2 zeta^2) for a linear system, and
+    heavy quadratic damping far lower, towards the quasi-static response. NaN where a_from is
+    not finite or p_min(a_from) > p.
+    """
+    forces = np.asarray(forces, dtype=float)
+    a_from = np.broadcast_to(np.asarray(a_from, dtype=float), forces.shape).ravel()
+    key = _cache_key(model, with_bias)
+    if key not in _PEAK_CACHE:
+        _PEAK_CACHE[key] = _min_impedance(model, _scan(model, with_bias))
+        if len(_PEAK_CACHE) > _CACHE_SIZE:
+            _PEAK_CACHE.popitem(last=False)
+    a, pm, wm = _PEAK_CACHE[key]
+    a_out = np.full(forces.size, np.nan)
+    w_out = np.full(forces.size, np.nan)
+    for i, p in enumerate(forces.ravel()):
+        js = int(np.searchsorted(a, a_from[i], side="right")) - 1  # scan amplitude <= a_from
+        if not (np.isfinite(a_from[i]) and js >= 0 and pm[js] <= p):
+            continue
+        above = np.nonzero(~(pm[js:] <= p))[0]  # NaN (keq <= 0) ends the branch too
+        if not above.size:  # reached at every larger amplitude of the scan
+            a_out[i], w_out[i] = a[-1], wm[-1]
+            continue
+        j = js + int(above[0]) - 1
+        if not np.isfinite(pm[j + 1]) or pm[j] <= 0:
+            a_out[i], w_out[i] = a[j], wm[j]
+            continue
+        t = math.log(p / pm[j]) / math.log(pm[j + 1] / pm[j])
+        a_out[i] = math.exp(math.log(a[j]) + t * math.log(a[j + 1] / a[j]))
+        w_out[i] = wm[j] + t * (wm[j + 1] - wm[j])
+    return a_out.reshape(forces.shape), w_out.reshape(forces.shape)
+
+
 def clear_cache() -> None:
     """Forget the cached amplitude scans (e.g. after changing module constants)."""
     _SCAN_CACHE.clear()
+    _PEAK_CACHE.clear()

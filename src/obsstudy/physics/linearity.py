@@ -8,8 +8,13 @@ history is stored. This module turns engine results into row statuses:
 * ``diverged`` / ``non_finite``: the engine stopped the system;
 * ``no_motion``: the response stayed at rest (e.g. stuck Coulomb friction);
 * ``band_edge``: the peak lies within a quarter of the band margin (the one
-  realised beyond the backbone, ``SweepDesign.margin``) of an end of the
-  band, or on it, so the resonance may lie outside it;
+  realised beyond the backbone, ``SweepDesign.margin``), or one excitation
+  cycle, of an end of the part of the band the sweep observes (the
+  extraction starts after ``t_settle``: an up sweep is seen from f_lo +
+  rate t_settle, a down sweep up to f_hi - rate t_settle), or on it, so the
+  resonance may lie outside it (a response that falls across the whole band,
+  e.g. an overdamped level whose largest response is quasi-static, peaks
+  where the observation starts or ends);
 * ``ok`` otherwise.
 
 ``jump``: the up and down sweeps at one force level disagree, by more than
@@ -31,9 +36,22 @@ from .engine import STATUS_NAMES
 
 
 def time_status(
-    code: int, f_res: float, u_amp: float, f_lo: float, f_hi: float, margin: float, u_ref: float
+    code: int,
+    f_res: float,
+    u_amp: float,
+    f_lo: float,
+    f_hi: float,
+    margin: float,
+    u_ref: float,
+    sweep: str = SWEEPS[0],
+    t_settle: float = 0.0,
+    duration: float = math.inf,
 ) -> str:
-    """Status string of one swept-sine simulation (see module doc)."""
+    """Status string of one swept-sine simulation (see module doc).
+
+    f_res, f_lo, f_hi, margin [Hz]; u_amp, u_ref [m]; sweep ``up`` or ``down``; t_settle,
+    duration [s] (the sweep's rate is (f_hi - f_lo) / duration).
+    """
     if code != 0:
         return STATUS_NAMES.get(code, "non_finite")
     # stuck throughout (f_res is NaN): at rest, or held where the start-up
@@ -42,8 +60,11 @@ def time_status(
         return "no_motion"
     if not (math.isfinite(f_res) and math.isfinite(u_amp)):
         return "non_finite"
-    edge = 0.25 * margin
-    if f_res <= f_lo + edge or f_res >= f_hi - edge:
+    rate = (f_hi - f_lo) / duration
+    seen_lo = f_lo + (rate * t_settle if sweep == SWEEPS[0] else 0.0)
+    seen_hi = f_hi - (0.0 if sweep == SWEEPS[0] else rate * t_settle)
+    edge = max(0.25 * margin, rate / f_res)  # one excitation cycle at least
+    if f_res <= seen_lo + edge or f_res >= seen_hi - edge:
         return "band_edge"
     return "ok"
 

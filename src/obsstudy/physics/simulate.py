@@ -216,6 +216,9 @@ def time_rows(
             d.f_hi[level],
             d.margin[level],
             models[mi].u_ref,
+            sw,
+            d.t_settle[level],
+            d.duration[level],
         )
         f0, f1 = arr["f0"][k], arr["f1"][k]
         rows.append(

@@ -19,7 +19,17 @@ resonance's own zeta omega), so a sweep at rate r [Hz/s] makes the observed
 peak lag by about r / sigma. The rate keeps this lag below ``lag``
 half-bandwidths zeta f and below ``lag_rel`` f:
 
-    r = sigma * f * min(lag * zeta, lag_rel)       (sigma, zeta, f at A_top)
+    r = sigma * f * min(lag * zeta, lag_rel)       (zeta at A_top; sigma, f at the peak)
+
+sigma and f are taken where the sweep finds its largest response: the top of
+the HB frequency response on the branch through A_top (``hb.amplitude_peak``).
+With rate-independent damping that is the phase resonance; viscous damping
+puts it lower by a factor sqrt(1 - 2 zeta^2); heavy rate-dependent damping
+far lower (clearance+quadratic_damping: zeta 1.01 at a phase resonance of
+9.15 Hz, its response peaks at 2.4 Hz, where the phase-resonance rate made
+the up sweep lag by 18 %). A peak below the band (an overdamped level whose
+largest response tends to the quasi-static one) is held at the band's low
+end, where the sweep then finds its maximum (status ``band_edge``).
 
 For viscous damping and light damping this is r = lag * 2 pi zeta^2 f^2:
 ``lag`` is the classical dimensionless sweep rate eta = alpha / (zeta
@@ -170,9 +180,11 @@ class SweepDesign:
     (see :func:`amplitude_relaxation`); rate [Hz/s]; duration [s]; dt [s];
     t_settle [s]; u_init [m] / v_init [m/s] at f_lo (up sweep) and f_hi
     (down sweep) as ``u_init_up`` etc.; u_limit [m]; margin [Hz]: band margin
-    beyond the backbone actually realised (smaller side); slowdown [-] and
-    fold (bool): the rate's reduction at a steep resonance and whether the
-    HB response folds in its resonant region (:func:`tracking`).
+    beyond the backbone actually realised (smaller side); slowdown [-]: the
+    rate's reduction at a steep resonance (:func:`tracking`); fold (bool): the
+    HB response at this force is multi-valued, i.e. it folds in its resonant
+    region (:func:`tracking`) or the phase-resonance force p(A) has more than
+    one root on rising branches.
     """
 
     f_lo: np.ndarray
@@ -395,7 +407,18 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         if s.band is not None:
             band_lo, band_hi = s.band
         slowdown, fold[i] = tracking(model, float(p_amp[i]), out["A_top"][i], sigma * 2 * z * f_pk, s)
-        rate = sigma * f_pk * min(s.lag * z, s.lag_rel) / slowdown
+        fold[i] |= len(up) > 1  # several amplitudes on rising branches: multi-valued too
+        # the lag is held where the sweep finds its largest response: the amplitude peak
+        # (below the phase resonance with rate-dependent damping), at most down to the band
+        f_r, sigma_r = f_pk, sigma
+        if up:
+            a_amp, w_amp = hb.amplitude_peak(model, p_amp[i], out["A_top"][i], with_bias=s.hb_bias)
+            f_amp = float(w_amp) / (2 * math.pi)
+        if up and f_amp < f_pk:
+            f_r = max(f_amp, band_lo)
+            sigma_r = amplitude_relaxation(model, float(a_amp), 2 * math.pi * f_r)
+            sigma_r = min(max(sigma_r, s.zeta_floor * 2 * math.pi * f_r), 2 * math.pi * f_r * z)
+        rate = sigma_r * f_r * min(s.lag * z, s.lag_rel) / slowdown
         duration = (band_hi - band_lo) / rate
         f_mean = 0.5 * (band_lo + band_hi)
         duration = min(duration, s.max_cycles / f_mean)
