@@ -40,7 +40,7 @@ def test_cfg_matches_the_schema_defaults():
 # --------------------------------------------------------------------------
 
 
-def _base(n_levels=3, jump_levels=()):
+def _base(n_levels=3, jump_levels=(), fold_levels=()):
     rows = []
     for lv in range(n_levels):
         for sw in ("up", "down"):
@@ -61,6 +61,7 @@ def _base(n_levels=3, jump_levels=()):
                     f_res=10.0,
                     status="ok",
                     jump=lv in jump_levels,
+                    fold=lv in fold_levels,
                     dt=1e-3,
                     duration=100.0,
                 )
@@ -78,8 +79,8 @@ def _refined(base, du, df, status="ok", dt=1e-3, duration=100.0):
 
 
 def test_compare_deviations_tolerances_and_verdicts():
-    base = _base(jump_levels=(2,))
-    #          level 0 up/down      level 1 up/down      level 2 (jump) up/down
+    base = _base(jump_levels=(2,), fold_levels=(2,))
+    #          level 0 up/down      level 1 up/down      level 2 (jump, fold) up/down
     du = [0.004, -0.0049, 0.006, 0.0, 0.02, -0.02]
     df = [0.0009, 0.0, 0.0, -0.0011, 0.002, 0.0]
     step = convergence.compare(base, _refined(base, du, df, dt=2.5e-4), "step", TOL["step"])
@@ -94,11 +95,25 @@ def test_compare_deviations_tolerances_and_verdicts():
 
     rate = convergence.compare(base, _refined(base, du, df, duration=300.0), "rate", TOL["rate"])
     np.testing.assert_allclose(rate["duration_ratio"], 3.0)
-    # rate: 1 % / 0.3 % away from jumps; at the jump recorded, not gated
+    # rate: 1 % / 0.3 % away from folds; at the fold (a jump of the system) recorded, not gated
     assert list(rate["gated"]) == [True, True, True, True, False, False]
     assert list(rate["converged"].iloc[:4]) == [True, True, True, True]
     assert rate["converged"].iloc[4:].isna().all() and rate["tol_u"].iloc[4:].isna().all()
     assert rate["du"].iloc[4] == pytest.approx(0.02)
+
+
+def test_sweeps_disagreeing_where_hb_is_single_valued_are_gated():
+    """Up and down sweeps that disagree (the study's jump flag) where the HB response is
+    single-valued lag the steady state; the lag vanishes as the rate goes to zero, so the rate
+    is gated there (clearance+quadratic_damping: 24 such rows, all off by 6 to 60 %)."""
+    base = _base(jump_levels=(1, 2), fold_levels=(2,))
+    du = [0.0, 0.0, 0.3, -0.2, 0.3, -0.2]
+    rate = convergence.compare(base, _refined(base, du, [0.0] * 6, duration=300.0), "rate", TOL["rate"])
+    assert list(rate["gated"]) == [True, True, True, True, False, False]
+    assert list(rate["converged"].iloc[:4]) == [True, True, False, False]
+    s = convergence.summarize(rate.assign(model="m")).iloc[0]
+    assert s["rate_n_failed"] == 2 and not s["converged_rate"]
+    assert s["rate_du"] == pytest.approx(0.3) and s["rate_du_jump"] == pytest.approx(0.3)
 
 
 def test_compare_status_change_nan_and_rest():
@@ -109,13 +124,23 @@ def test_compare_status_change_nan_and_rest():
     out = convergence.compare(base, ref, "step", TOL["step"])
     # status changed by the refinement; NaN deviation; both at rest (converged whatever the figures)
     assert list(out["converged"]) == [False, False, True, True]
+    # both left out of the plots at the band's edge: converged; diverged twice (NaN) is not
+    base.loc[[0, 1], "status"] = ["band_edge", "diverged"]
+    ref = _refined(base, [0.3, np.nan, 0.0, 0.0], [0.2, np.nan, 0.0, 0.0])
+    ref["status"] = ["band_edge", "diverged", "no_motion", "no_motion"]
+    out = convergence.compare(base, ref, "rate", TOL["rate"])
+    assert list(out["converged"]) == [True, False, True, True]
+    s = convergence.summarize(out.assign(model="m")).iloc[0]
+    assert np.isnan(s["rate_du"])  # no row of a plot: no worst figure
 
 
 def _rows(model, step_devs, rate_devs, jumps):
-    """Convergence rows of one model: (du, df) per row, jump flag per row."""
+    """Convergence rows of one model: (du, df) per row, jump flag per row (a jump of the system:
+    the HB response folds there too)."""
     frames = []
     for ref, devs in (("step", step_devs), ("rate", rate_devs)):
-        b = _base(n_levels=len(devs) // 2, jump_levels=[i // 2 for i, j in enumerate(jumps) if j])
+        at = [i // 2 for i, j in enumerate(jumps) if j]
+        b = _base(n_levels=len(devs) // 2, jump_levels=at, fold_levels=at)
         frames.append(convergence.compare(b, _refined(b, *zip(*devs)), ref, TOL[ref]).assign(model=model))
     return pd.concat(frames, ignore_index=True)
 
@@ -181,9 +206,10 @@ def test_sample_points_extreme_and_median():
     assert convergence.sample_points(df[df["grid_point"] < 2], 2) == {1: "extreme", 0: "median"}
 
 
-def test_sample_adds_the_largest_level_without_jump_or_fold():
-    """Where every top level of a design is a jump or a fold, the rate is still checked: the
-    largest level below them that is neither joins the sample (both refinements)."""
+def test_sample_adds_the_largest_level_without_fold():
+    """Where every top level of a design is a fold, the rate is still checked: the largest
+    level below them that is not joins the sample (both refinements). A jump flag without a
+    fold does not count: the rate is gated there."""
     rows = []
     for gp, knl in ((0, 1.0), (1, 2.0)):
         for level in range(6):
@@ -204,13 +230,16 @@ def test_sample_adds_the_largest_level_without_jump_or_fold():
                     )
                 )
     rows = pd.DataFrame(rows)
-    fold = {("p1", "d", 3): True}  # point 1: levels 4, 5 jump, 3 folds -> level 2 added
+    fold = {("p1", "d", lv): True for lv in (3, 4, 5)}  # point 1: levels 3-5 fold -> level 2 added
     sel = convergence.sample_rows(rows, {"points": 2, "top_levels": 3}, fold)
     levels = {gp: sorted(g["level"].unique()) for gp, g in sel.groupby("grid_point")}
     assert levels == {0: [3, 4, 5], 1: [2, 3, 4, 5]}
+    # levels 4, 5 jump but only 3 folds: level 4 and 5 are gated, nothing added
+    sel = convergence.sample_rows(rows, {"points": 2, "top_levels": 3}, {("p1", "d", 3): True})
+    assert sorted(sel.loc[sel["grid_point"] == 1, "level"].unique()) == [3, 4, 5]
     assert sel.loc[(sel["grid_point"] == 1) & (sel["level"] == 3), "fold"].all()
     assert not sel.loc[sel["grid_point"] == 0, "fold"].any()
-    # no level without jump or fold at all: nothing to add (the rate is "not checked")
+    # no level without a fold at all: nothing to add (the rate is "not checked")
     every = {("p1", "d", lv): True for lv in range(6)}
     sel = convergence.sample_rows(rows, {"points": 2, "top_levels": 3}, every)
     assert sorted(sel.loc[sel["grid_point"] == 1, "level"].unique()) == [3, 4, 5]
@@ -260,13 +289,13 @@ def test_small_case_sample(small_gate):
     # knl x 2 is the most nonlinear point; top 3 of 4 levels, 2 sweeps, 2 points, 2 refinements
     assert out.loc[out["sample"] == "extreme", "grid_point"].unique().tolist() == [2]
     assert out.loc[out["sample"] == "median", "grid_point"].unique().tolist() == [1]
-    # the top 3 of 4 levels at both points; level 0 only where all three are jumps or folds
+    # the top 3 of 4 levels at both points; level 0 only where all three are folds
     top = out[out["level"] >= 1]
     assert len(top) == 3 * 2 * 2 * 2
     for _gp, g in out.groupby("grid_point"):
         if (g["level"] == 0).any():
-            assert (g.loc[g["level"] >= 1, "jump"] | g.loc[g["level"] >= 1, "fold"]).all()
-            assert not (g.loc[g["level"] == 0, "jump"] | g.loc[g["level"] == 0, "fold"]).any()
+            assert g.loc[g["level"] >= 1, "fold"].all()
+            assert not g.loc[g["level"] == 0, "fold"].any()
     # the base is the study's own rows
     key = ["grid_point", "level", "sweep"]
     m = out.merge(rows[key + ["u_amp", "f_res"]], on=key, suffixes=("", "_study"))

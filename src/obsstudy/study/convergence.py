@@ -16,8 +16,8 @@ nonlinear one (the "extreme strength") and the median one by the
 no per-model choice of a "nonlinearity parameter" or of its direction). Ties
 go to the lower grid point. At each sampled point: the ``top_levels`` largest
 force levels of every force design, both sweeps; where each of them is a
-jump or a fold (see below), also the largest level below them that is
-neither, so that the rate is checked wherever the plot has such a level.
+fold (see below), also the largest level below them that is not, so that
+the rate is checked wherever the plot has such a level.
 
 Refinements, each compared with the study's rows read from the linearity
 Parquet (so the base is what the study actually used):
@@ -32,14 +32,17 @@ Parquet (so the base is what the study actually used):
 Each sampled point and refinement is one ``simulate_batch`` call.
 
 Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
-included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from jumps. A jump level is
-one where the study's up and down sweeps disagree (its ``jump`` flag,
-``physics.linearity.flag_jumps``) or where the HB response at that force
-folds in its resonant region (``fold``, ``physics.sweep.tracking``: a
+included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from folds. A fold level is
+one where the HB response at that force is multi-valued (``fold``,
+``physics.sweep.SweepDesign``: it folds in its resonant region, a
 saddle-node, even when its hysteresis is too narrow for the sweeps to
-disagree). There the peak of one sweep is a passage through the fold,
-delayed by the sweep by nature: the rate deviations are recorded (``gated``
-False, ``converged`` empty) but not gated.
+disagree, or p(A) has several rising roots). There the peak of one sweep is
+a passage through the fold, delayed by the sweep by nature: the rate
+deviations are recorded (``gated`` False, ``converged`` empty) but not
+gated. Where the study's up and down sweeps disagree (its ``jump`` flag,
+``physics.linearity.flag_jumps``) but the HB response is single-valued, the
+disagreement is no jump of the system: it vanishes as the rate goes to zero
+(a lag of the sweeps), and the rate is gated like anywhere else.
 
 ``results/convergence.csv`` (one row per model, point, design, level, sweep
 and refinement):
@@ -69,22 +72,24 @@ dt_ratio           -     refined / base time step (step: 1/4, rate: 1)
 duration_ratio     -     refined / base sweep duration (step: 1, rate: 3)
 du                 -     u_amp_refined / u_amp - 1
 df                 -     f_res_refined / f_res - 1
-jump                     the study's jump flag of this point and level
-fold                     the HB response at this force folds (``sweep.tracking``)
-gated                    the row counts for ``converged`` (False: rate at a jump or fold)
+jump                     the study's jump flag of this point and level (up and down disagree)
+fold                     the HB response at this force is multi-valued (``sweep.design``)
+gated                    the row counts for ``converged`` (False: rate at a fold)
 tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
 converged                gated row within tolerance and with the study's status
-                         (empty where not gated); both rows ``no_motion``: True
+                         (empty where not gated); both rows ``no_motion`` or both
+                         ``band_edge`` (left out of the plots): True
 =================  ====  ==========================================================
 
 ``results/convergence_summary.csv`` (one row per model, :func:`summarize`):
 ``model``; ``n_rows``; ``step_n_gated``, ``step_n_failed``, ``rate_n_gated``,
 ``rate_n_failed`` (gated rows, and those not converged, per refinement: a
-rate verdict over 0 gated rows is vacuous, all sampled levels are jumps or folds);
+rate verdict over 0 gated rows is vacuous, all sampled levels are folds);
 ``step_du``, ``step_df`` (worst abs(du), abs(df) of the step refinement away
-from jumps and folds), ``step_du_jump``, ``step_df_jump`` (at jumps and folds), ``rate_du``,
-``rate_df``, ``rate_du_jump``, ``rate_df_jump`` (the same for the rate; the
-jump figures are the delayed-jump dependence, not gated);
+from folds, over the rows a plot uses: base or rerun ``ok``), ``step_du_jump``,
+``step_df_jump`` (at folds: the system's jumps), ``rate_du``, ``rate_df``,
+``rate_du_jump``, ``rate_df_jump`` (the same for the rate; the jump figures
+are the delayed-jump dependence, not gated);
 ``converged_step``, ``converged_rate`` (empty: no gated row) and
 ``converged`` (False if a refinement failed, empty if one was not checked,
 else True).
@@ -139,6 +144,10 @@ ROW_COLUMNS = (
     "tol_f",
     "converged",
 )
+
+#: statuses of rows the linearity plots leave out for a physical reason (at rest; the largest
+#: response at an end of the observed band): a row and its rerun both with one of them converge
+DROPPED_STATUSES = ("no_motion", "band_edge")
 
 #: verdict columns of the summary (nullable booleans: empty = not checked)
 VERDICTS = ("converged_step", "converged_rate", "converged")
@@ -208,10 +217,10 @@ def sample_rows(rows: pd.DataFrame, cfg: Mapping, fold: Mapping | None = None) -
     """The study's time rows of the sample: sampled grid points, top levels of each design,
     both sweeps, with a ``fold`` column.
 
-    fold: (param_id, design, level) -> the HB response folds there (default: no fold).
-    Where none of a point's top levels of a design can be gated for the rate (each a jump
-    or a fold), the largest level below them that can is added, so that the rate is
-    checked wherever the plot has a level without a jump.
+    fold: (param_id, design, level) -> the HB response is multi-valued there (default:
+    no fold). Where none of a point's top levels of a design can be gated for the rate
+    (each a fold), the largest level below them that can is added, so that the rate is
+    checked wherever the plot has a level without a jump of the system.
     """
     t = _study_time_rows(rows)
     picks = sample_points(t, int(cfg["points"]))
@@ -223,8 +232,7 @@ def sample_rows(rows: pd.DataFrame, cfg: Mapping, fold: Mapping | None = None) -
     ]
     top = t.groupby("design")["level"].transform("max")
     t["_top"] = t["level"] > top - int(cfg["top_levels"])
-    level_jump = t.groupby(["grid_point", "design", "level"])["jump"].transform("any").astype(bool)
-    t["_gateable"] = ~(level_jump | t["fold"])
+    t["_gateable"] = ~t["fold"]
     keep = t["_top"].copy()
     for _, g in t.groupby(["grid_point", "design"]):
         if g.loc[g["_top"], "_gateable"].any():
@@ -267,12 +275,13 @@ def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Map
         m["df"] = m["f_res_refined"] / m["f_res"] - 1.0
     m["jump"] = m["jump"].astype(bool)
     m["fold"] = m["fold"].astype(bool) if "fold" in m else False  # sample_rows sets it
-    m["gated"] = ~(m["jump"] | m["fold"]) if refinement == "rate" else True
+    m["gated"] = ~m["fold"] if refinement == "rate" else True
     m["tol_u"] = np.where(m["gated"], float(tol["u"]), np.nan)
     m["tol_f"] = np.where(m["gated"], float(tol["f"]), np.nan)
     within = (m["du"].abs() <= m["tol_u"]) & (m["df"].abs() <= m["tol_f"])  # NaN -> False
-    at_rest = (m["status"] == "no_motion") & (m["status_refined"] == "no_motion")
-    ok = (within & (m["status"] == m["status_refined"])) | at_rest
+    # both rows dropped from the plots for the same physical reason: nothing to converge
+    dropped = (m["status"] == m["status_refined"]) & m["status"].isin(DROPPED_STATUSES)
+    ok = (within & (m["status"] == m["status_refined"])) | dropped
     m["converged"] = pd.array(np.where(m["gated"], ok, False), dtype="boolean")
     m.loc[~m["gated"], "converged"] = pd.NA
     return m[list(ROW_COLUMNS)]
@@ -287,8 +296,9 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
             s = g[g["refinement"] == ref]
             c = s.loc[s["gated"], "converged"].astype(bool)
             rec[f"{ref}_n_gated"], rec[f"{ref}_n_failed"] = len(c), int((~c).sum())
+            used = (s["status"] == "ok") | (s["status_refined"] == "ok")  # in a plot
             for jump, tag in ((False, ""), (True, "_jump")):
-                part = s[(s["jump"] | s["fold"]) == jump]
+                part = s[(s["fold"] == jump) & used]
                 for q in ("du", "df"):
                     v = part[q].abs()
                     rec[f"{ref}_{q}{tag}"] = float(v.max()) if v.notna().any() else np.nan
@@ -322,11 +332,11 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
         f"deviation from the study's own rows when the step is refined 4x (tolerance "
         f"{_pct(tol_step['u'])} in u_amp, {_pct(tol_step['f'])} in f_res, jumps included) and when "
         f"the sweep is 3x slower (tolerance {_pct(tol_rate['u'])} / {_pct(tol_rate['f'])} away from "
-        "jumps and folds; at a jump, or where the HB response folds, the delayed-jump shift is "
-        "reported, not gated).",
+        "folds; where the HB response is multi-valued, a jump of the system, the delayed-jump "
+        "shift is reported, not gated).",
         "",
         f"Converged: {n_ok} of {n} models; not converged: {n_bad}; rate not checked (every sampled "
-        f"level a jump or a fold): {n - n_ok - n_bad}.",
+        f"level a fold): {n - n_ok - n_bad}.",
         "",
         "| model | step: du, df | step at jumps: du, df | rate: du, df | rate at jumps: du, df | converged |",
         "|---|---|---|---|---|---|",
@@ -393,7 +403,7 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
         q = q[q["sweep"] == q["sweep"].iloc[0]].sort_values("p_amp", kind="stable")
         return q[["param_id", "design", "level"]].to_numpy(), q["p_amp"].to_numpy()
 
-    # the HB response folds at a force: the rate is not gated there (a delayed jump)
+    # the HB response is multi-valued at a force: the rate is not gated there (a delayed jump)
     t = _study_time_rows(rows)
     fold = {}
     for gp in sample_points(t, int(cfg["points"])):
