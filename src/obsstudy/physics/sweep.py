@@ -414,10 +414,10 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         if up:
             a_amp, w_amp = hb.amplitude_peak(model, p_amp[i], out["A_top"][i], with_bias=s.hb_bias)
             f_amp = float(w_amp) / (2 * math.pi)
-        if up and f_amp < f_pk:
-            f_r = max(f_amp, band_lo)
-            sigma_r = amplitude_relaxation(model, float(a_amp), 2 * math.pi * f_r)
-            sigma_r = min(max(sigma_r, s.zeta_floor * 2 * math.pi * f_r), 2 * math.pi * f_r * z)
+            if f_amp < f_pk:
+                f_r = max(f_amp, band_lo)
+                sigma_r = amplitude_relaxation(model, float(a_amp), 2 * math.pi * f_r)
+                sigma_r = min(max(sigma_r, s.zeta_floor * 2 * math.pi * f_r), 2 * math.pi * f_r * z)
         rate = sigma_r * f_r * min(s.lag * z, s.lag_rel) / slowdown
         duration = (band_hi - band_lo) / rate
         f_mean = 0.5 * (band_lo + band_hi)
