@@ -42,7 +42,9 @@ deviations are recorded (``gated`` False, ``converged`` empty) but not
 gated. Where the study's up and down sweeps disagree (its ``jump`` flag,
 ``physics.linearity.flag_jumps``) but the HB response is single-valued, the
 disagreement is no jump of the system: it vanishes as the rate goes to zero
-(a lag of the sweeps), and the rate is gated like anywhere else.
+(a lag of the sweeps), and the rate is gated like anywhere else. HB's fold
+test looks at the resonant region only (``sweep.tracking``): a multi-valued
+response it misses is gated too, and fails rather than passes.
 
 ``results/convergence.csv`` (one row per model, point, design, level, sweep
 and refinement):
