@@ -239,4 +239,4 @@ def test_band_edge_is_judged_on_the_observed_part_of_the_band():
     assert time_status(0, 1.02, *args, "down", 20.0, 100.0) == "band_edge"  # the end of the band
     assert time_status(0, 3.0 + 0.01, *args, "down", 20.0, 100.0) == "ok"  # seen from 11 to 1 Hz
     assert time_status(0, 8.995, *args, "down", 20.0, 100.0) == "band_edge"  # seen from 9 Hz
-    assert time_status(0, 3.0 + 0.01, *args[:1], 1.0, 11.0, 0.0, 1.0) == "ok"  # no settle: from 1 Hz
+    assert time_status(0, 3.0 + 0.01, *args) == "ok"  # defaults: up sweep, no settle, from 1 Hz

@@ -272,6 +272,12 @@ def amplitude_relaxation(model: Model, a: float, w: float) -> float:
     return float((ceq[1] * aa[1] - ceq[0] * aa[0]) / (aa[1] - aa[0]) / (2 * model.m))
 
 
+def _bounded_relaxation(sigma: float, f: float, zeta: float, zeta_floor: float) -> float:
+    """The amplitude relaxation rate sigma [1/s] at f [Hz], at least zeta_floor 2 pi f and never
+    faster than the resonance's own zeta omega (zeta [-]: the damping ratio at A_top)."""
+    return min(max(sigma, zeta_floor * 2 * math.pi * f), 2 * math.pi * f * zeta)
+
+
 def rising_branch(model: Model, a: np.ndarray, with_bias: bool) -> np.ndarray:
     """True where the phase-resonance force grows with amplitude, dp/dA > 0.
 
@@ -392,8 +398,7 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
             f_pk, z_pk, sigma = f_small, zeta_small, sigma_visc
             lo = hi = f_small
         z = max(z_pk, s.zeta_floor)
-        # amplitude relaxation, but never faster than the resonance's own zeta omega
-        sigma = min(max(sigma, s.zeta_floor * 2 * math.pi * f_pk), 2 * math.pi * f_pk * z)
+        sigma = _bounded_relaxation(sigma, f_pk, z, s.zeta_floor)
         margin = max(s.margin_bandwidths * 2 * z * f_pk, s.margin_min * f_pk)
         if k0 > 0:
             # the band always holds the backbone [lo, hi] (an up sweep of a
@@ -417,7 +422,7 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
             if f_amp < f_pk:
                 f_r = max(f_amp, band_lo)
                 sigma_r = amplitude_relaxation(model, float(a_amp), 2 * math.pi * f_r)
-                sigma_r = min(max(sigma_r, s.zeta_floor * 2 * math.pi * f_r), 2 * math.pi * f_r * z)
+                sigma_r = _bounded_relaxation(sigma_r, f_r, z, s.zeta_floor)
         rate = sigma_r * f_r * min(s.lag * z, s.lag_rel) / slowdown
         duration = (band_hi - band_lo) / rate
         f_mean = 0.5 * (band_lo + band_hi)
