@@ -197,3 +197,62 @@ def test_leakage_check_is_empty_without_window_variables():
     rows = _rows().drop(columns=list(leakage.DRAWN + leakage.PLACED))
     t = leakage.leakage_table(rows)
     assert t.empty and leakage.passed(t) is None
+
+
+class _GapReader:
+    """A stand-in for a trained ``classify.ClassifierBundle``: names every usable
+    feature row by its own label, or, if ``reads_gaps``, by ``source`` wherever
+    the curve lost levels (n_valid < n_levels): a classifier that reads the gaps."""
+
+    methods = {"time": None}
+
+    def __init__(self, source: str, reads_gaps: bool):
+        self.source, self.reads_gaps = source, reads_gaps
+
+    def predict(self, fe: pd.DataFrame) -> pd.DataFrame:
+        from obsstudy.learn import features as fx
+
+        fe = fx.usable(fe)
+        out = fe[list(fx.CURVE_KEYS)].reset_index(drop=True)
+        out["true"] = out["model"].astype(str)
+        gaps = (fe["n_valid"] < fe["n_levels"]).to_numpy()
+        out["pred"] = np.where(gaps & self.reads_gaps, self.source, out["true"])
+        return out
+
+
+def _rows_with_gaps():
+    """Synthetic swept-sine rows of four labels; cubic_hardening loses its top three
+    levels (band_edge) on every sweep of its first parameter set."""
+    from synthetic import synthetic_linearity
+
+    lin = synthetic_linearity(
+        ["linear", "arctan_pos", "quadratic_damping", "cubic_hardening"], n_params=3, methods=("time",)
+    )
+    lin["split"] = np.where(lin["grid_point"] >= 1, "test", "train")
+    gap = (lin["model"] == "cubic_hardening") & (lin["grid_point"] == 0) & (lin["level"] >= 7)
+    lin.loc[gap, "status"] = "band_edge"
+    lin.loc[gap, ["u_amp", "f_res"]] = np.nan
+    return lin
+
+
+def test_missing_level_check_fails_a_classifier_that_reads_the_gaps():
+    lin = _rows_with_gaps()
+    cheat = leakage.missing_levels_table(lin, _GapReader("cubic_hardening", True)).iloc[0]
+    assert cheat["sources"] == "cubic_hardening" and cheat["n_patterns"] == 2  # its two designs
+    # the complete test curves of the three other labels (2 parameter sets x 2 designs x 2 sweeps)
+    assert cheat["n_curves"] == 24
+    assert cheat["share_before"] == 0 and cheat["share_after"] == 1
+    assert (cheat["n_into"], cheat["n_out"]) == (24, 0)
+    assert cheat["p_value"] == pytest.approx(0.5**24) and not cheat["passed"]
+    honest = leakage.missing_levels_table(lin, _GapReader("cubic_hardening", False)).iloc[0]
+    assert (honest["n_into"], honest["n_out"], honest["p_value"]) == (0, 0, 1.0) and honest["passed"]
+    assert honest["accuracy_before"] == honest["accuracy_after"] == 1.0
+
+
+def test_missing_level_check_without_gaps_has_nothing_to_read():
+    lin = _rows_with_gaps()
+    lin["status"] = "ok"
+    t = leakage.missing_levels_table(lin, _GapReader("cubic_hardening", True))
+    assert list(t.columns) == list(leakage.MISSING_COLUMNS)
+    r = t.iloc[0]
+    assert r["sources"] == "" and r["n_patterns"] == 0 and r["n_curves"] == 0 and r["passed"]

@@ -11,6 +11,8 @@ rule observability:
         paper=config["paper_table"],
         # per-model convergence figures and `converged` (empty list: gate disabled)
         convergence=convergence_outputs()[1:],
+        # the trained classifiers, for the missing-level check (learn.leakage)
+        model="results/model",
     output:
         csv=report(
             "results/observability.csv",
@@ -24,6 +26,8 @@ rule observability:
         equivalence="results/equivalence.csv",
         # can the force design alone tell the labels apart? (learn.leakage)
         leakage="results/leakage.csv",
+        # can the classifiers read which levels a curve lost? (learn.leakage)
+        missing_levels="results/missing_levels.csv",
         # recall on the test set, in grouped CV and leave-one-strength-out (learn.validation)
         validation="results/validation.csv",
         # every row of the paper's Table 2 at the force window it speaks of

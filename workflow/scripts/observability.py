@@ -15,6 +15,8 @@ jobs.run_observability(
     duplicates_csv=snakemake.output.duplicates,
     equivalence_csv=snakemake.output.equivalence,
     leakage_csv=snakemake.output.leakage,
+    missing_csv=snakemake.output.missing_levels,
+    model_dir=snakemake.input.model,
     validation_csv=snakemake.output.validation,
     paper_rows_csv=snakemake.output.paper_rows,
     singles_path=snakemake.input.singles,

@@ -37,6 +37,8 @@ design must pass).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import pandas as pd
 
@@ -178,3 +180,136 @@ def passed(table: pd.DataFrame) -> bool | None:
     """True if every gated check passed (None: no check, e.g. rule reference)."""
     g = table[table["gated"].astype(bool)] if len(table) else table
     return None if g.empty else bool(g["passed"].astype(bool).all())
+
+
+# --------------------------------------------------------------------------
+# missing levels: can the classifier read which levels a curve lost?
+# --------------------------------------------------------------------------
+#: columns of ``results/missing_levels.csv`` (``missing_levels_table``)
+MISSING_COLUMNS = (
+    "method",
+    "sources",
+    "n_patterns",
+    "n_curves",
+    "share_before",
+    "share_after",
+    "n_into",
+    "n_out",
+    "accuracy_before",
+    "accuracy_after",
+    "p_value",
+    "alpha",
+    "passed",
+)
+
+
+def _lost_levels(df: pd.DataFrame) -> pd.Series:
+    """Per experiment (model, param_id, design): {sweep: ((level, status), ...)} of its
+    rows whose status is not ``ok`` (an empty dict for a complete experiment)."""
+    bad = df[df["status"].astype(str) != "ok"]
+    keys = ["model", "param_id", "design"]
+    lost = {
+        k: {
+            sw: tuple(zip(s["level"].astype(int), s["status"].astype(str)))
+            for sw, s in g.groupby("sweep", sort=True)
+        }
+        for k, g in bad.groupby(keys, sort=True, observed=True)
+    }
+    exps = df[keys].drop_duplicates()
+    return pd.Series(
+        [lost.get(tuple(r), {}) for r in exps.itertuples(index=False)], index=pd.MultiIndex.from_frame(exps)
+    )
+
+
+def missing_levels_table(
+    linearity_df: pd.DataFrame, bundle, cfg_features: Mapping | None = None, seed: int = 0
+) -> pd.DataFrame:
+    """The missing-level check of a trained classifier (``classify.ClassifierBundle``).
+
+    A level a simulation leaves out of the plot (a status other than ``ok``:
+    ``band_edge``, ``no_motion``, ...) is physics, but *which* levels a curve
+    lost is also a pattern the classifier might read instead of the plot. Per
+    method of the bundle: the **sources** are the labels with an experiment
+    that lost a level while keeping at least ``features.MIN_LEVELS`` on some
+    sweep; their patterns (the lost levels of each sweep, with their status)
+    are imposed, one pattern per experiment drawn with ``seed``, on every
+    complete experiment of the other labels on the test split (all rows
+    without one). Both versions are classified noise-free at all levels
+    (``cfg_features`` otherwise, e.g. the frequency noise ratio, as the
+    study's). A classifier that reads the pattern moves curves *into* the
+    source labels: ``n_into`` curves are predicted as a source after and not
+    before, ``n_out`` the reverse; ``p_value`` is the one-sided exact
+    McNemar (sign) test of n_into against n_out, ``passed`` = p >= ``ALPHA``.
+    ``accuracy_*``: share of the curves predicted as their own label (the
+    lost levels take part of the plot away; that may cost accuracy without
+    leaking). One row per method; no source: n_patterns 0 and passed True
+    (nothing to read)."""
+    from scipy.stats import binomtest
+
+    from . import features as fx
+
+    rows = []
+    rng = np.random.default_rng(seed)
+    for method in sorted(bundle.methods):
+        df = linearity_df[linearity_df["method"].astype(str) == method]
+        if df.empty:
+            continue
+        n_lev = int(df["level"].max()) + 1
+        lost = _lost_levels(df)
+        keep = [p for p in lost if p and any(n_lev - len(v) >= fx.MIN_LEVELS for v in p.values())]
+        src_models = sorted({k[0] for k, p in lost.items() if p in keep})
+        row = dict(method=method, sources=";".join(src_models), n_patterns=len(keep))
+        split = df[fx.SPLIT_COLUMN].astype(str) if fx.SPLIT_COLUMN in df else pd.Series("", index=df.index)
+        target = df[~df["model"].isin(src_models)]
+        if (split == "test").any():
+            target = target[split.loc[target.index] == "test"]
+        complete = {k for k, p in lost.items() if not p}
+        target = target[[k in complete for k in zip(target["model"], target["param_id"], target["design"])]]
+        if not keep or target.empty:
+            rows.append(dict(row, n_curves=0, n_into=0, n_out=0, p_value=1.0))
+            continue
+        imposed = target.copy()
+        exps = imposed.groupby(["model", "param_id", "design"], sort=True, observed=True).ngroup().to_numpy()
+        draw = rng.integers(0, len(keep), exps.max() + 1)
+        status = imposed["status"].astype(str).to_numpy().copy()
+        lev = imposed["level"].to_numpy(int)
+        sweeps = imposed["sweep"].astype(str).to_numpy()
+        for i in range(len(imposed)):
+            for lv, st in keep[draw[exps[i]]].get(sweeps[i], ()):
+                if lv == lev[i]:
+                    status[i] = st
+        imposed["status"] = status
+        imposed.loc[status != "ok", ["u_amp", "f_res"]] = np.nan
+        cfg = {**dict(cfg_features or {}), "noise": [0.0], "n_levels": [n_lev], "replicates": 1}
+        keys = list(fx.CURVE_KEYS)
+        pred = {}
+        for name, d in (("before", target), ("after", imposed)):
+            p = bundle.predict(fx.build_features(d, cfg))
+            pred[name] = (
+                p.set_index(keys)[["true", "pred"]] if len(p) else pd.DataFrame(columns=["true", "pred"])
+            )
+        both = pred["before"].add_suffix("_before").join(pred["after"].add_suffix("_after"), how="inner")
+        src = set(src_models)
+        b_in = both["pred_before"].isin(src).to_numpy()
+        a_in = both["pred_after"].isin(src).to_numpy()
+        n_into, n_out = int((a_in & ~b_in).sum()), int((b_in & ~a_in).sum())
+        p_val = (
+            binomtest(n_into, n_into + n_out, 0.5, alternative="greater").pvalue if n_into + n_out else 1.0
+        )
+        rows.append(
+            dict(
+                row,
+                n_curves=len(both),
+                share_before=float(b_in.mean()) if len(both) else np.nan,
+                share_after=float(a_in.mean()) if len(both) else np.nan,
+                n_into=n_into,
+                n_out=n_out,
+                accuracy_before=float((both["pred_before"] == both["true_before"]).mean()),
+                accuracy_after=float((both["pred_after"] == both["true_after"]).mean()),
+                p_value=float(p_val),
+            )
+        )
+    out = pd.DataFrame(rows, columns=[c for c in MISSING_COLUMNS if c not in ("alpha", "passed")])
+    out["alpha"] = ALPHA
+    out["passed"] = out["p_value"].astype(float) >= ALPHA
+    return out[list(MISSING_COLUMNS)]

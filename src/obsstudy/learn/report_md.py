@@ -125,8 +125,55 @@ def _detection_section(detection) -> list[str]:
     return lines
 
 
+def _missing_lines(missing) -> list[str]:
+    """The missing-level check (``learn.leakage.missing_levels_table``): a paragraph and a table."""
+    if missing is None or len(missing) == 0:
+        return []
+    ok = bool(missing["passed"].astype(bool).all())
+    lines = [
+        f"Missing levels: {'passed' if ok else '**failed**'}. The levels the labels below lose "
+        "(a status other than ok), imposed on the complete test curves of every other label, "
+        f"{'do not move' if ok else 'move'} them into those labels more often than out of them "
+        "(one-sided exact McNemar test; `results/missing_levels.csv`, docs/analysis.md). The "
+        "accuracy shows what the lost levels take away from the plot.",
+        "",
+    ]
+    rows = []
+    for r in missing.itertuples(index=False):
+        src = r.sources.replace(";", ", ") if isinstance(r.sources, str) and r.sources else "none"
+        rows.append(
+            [
+                r.method,
+                src,
+                str(int(r.n_patterns)),
+                str(int(r.n_curves)),
+                f"{_pct(r.share_before)} -> {_pct(r.share_after)}" if r.n_curves else "",
+                f"{int(r.n_into)} / {int(r.n_out)}",
+                f"{_pct(r.accuracy_before)} -> {_pct(r.accuracy_after)}" if r.n_curves else "",
+                f"{r.p_value:.3g}",
+                "yes" if r.passed else "**no**",
+            ]
+        )
+    header = [
+        "method",
+        "labels that lose levels",
+        "patterns",
+        "curves",
+        "predicted as those labels",
+        "into / out of them",
+        "accuracy",
+        "p",
+        "passed",
+    ]
+    return lines + [_md_table(header, rows), ""]
+
+
 def _leakage_section(leakage) -> list[str]:
-    """The leakage check of the force design (``learn.leakage.leakage_table``)."""
+    """The leakage check of the force design (``learn.leakage.leakage_table``), or of the
+    design and of the missing levels (a pair, with ``learn.leakage.missing_levels_table``)."""
+    missing = None
+    if isinstance(leakage, tuple):
+        leakage, missing = leakage
     if leakage is None or len(leakage) == 0:
         return []
     from .leakage import passed
@@ -158,7 +205,7 @@ def _leakage_section(leakage) -> list[str]:
             ]
         )
     lines += [_md_table(["test", "variable", "statistic", "reference", "p", "gated", "passed"], rows), ""]
-    return lines
+    return lines + _missing_lines(missing)
 
 
 def _interval(r, suffix: str = "") -> str:
@@ -307,7 +354,8 @@ def to_markdown(
     """Markdown of an observability table, the paper's verdict beside the measured one.
 
     ``detection``: ``(power, calibration)`` of ``detection.detection_table`` (a section);
-    ``leakage``: ``learn.leakage.leakage_table`` (a section); ``validation``:
+    ``leakage``: ``learn.leakage.leakage_table``, or the pair (it,
+    ``learn.leakage.missing_levels_table``) (a section); ``validation``:
     ``(validation_table, ranked_first)`` of ``learn.validation`` (a section);
     ``paper_rows``: ``observability.paper_rows`` (a section).
     """

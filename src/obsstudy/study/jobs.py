@@ -505,6 +505,8 @@ def run_observability(
     duplicates_csv=None,
     equivalence_csv=None,
     leakage_csv=None,
+    missing_csv=None,
+    model_dir=None,
     validation_csv=None,
     paper_rows_csv=None,
     singles_path=None,
@@ -526,7 +528,11 @@ def run_observability(
     verdicts of the singles-only classifier.
 
     With ``linearity_paths`` and ``leakage_csv``: the leakage check of the force
-    design (``learn.leakage``, ``seed``), a file and a section of the markdown.
+    design (``learn.leakage``, ``seed``), a file and a section of the markdown;
+    with ``missing_csv``, ``model_dir`` (the trained classifiers,
+    ``results/model``) and ``features_path`` (its features configuration) also
+    the missing-level check of the classifiers (``leakage.missing_levels_table``)
+    in that section.
 
     With ``linearity_paths``: ``duplicates_csv`` / ``equivalence_csv``
     (``results/duplicates.csv``, ``results/equivalence.csv``: duplicate
@@ -549,7 +555,18 @@ def run_observability(
             out_csv,
             out_md,
             *trend_csv.values(),
-            *(p for p in (duplicates_csv, equivalence_csv, leakage_csv, validation_csv, paper_rows_csv) if p),
+            *(
+                p
+                for p in (
+                    duplicates_csv,
+                    equivalence_csv,
+                    leakage_csv,
+                    missing_csv,
+                    validation_csv,
+                    paper_rows_csv,
+                )
+                if p
+            ),
         )
         from ..learn.classify import evaluation_rows
 
@@ -570,6 +587,15 @@ def run_observability(
                 with atomic_path(leakage_csv) as tmp:
                     leak.to_csv(tmp, index=False)
                 log.info("leakage check of the force design: passed = %s", leakage.passed(leak))
+            if missing_csv is not None and model_dir is not None and features_path is not None:
+                from ..learn.classify import load_model
+
+                fcfg = json.loads(read_metadata(features_path)["features_config"])
+                miss = leakage.missing_levels_table(lin, load_model(model_dir), fcfg, seed)
+                with atomic_path(missing_csv) as tmp:
+                    miss.to_csv(tmp, index=False)
+                log.info("missing-level check of the classifiers: passed = %s", bool(miss["passed"].all()))
+                leak = (leak, miss)
 
             exp = duplicates.analyse(lin)
             equiv = duplicates.equivalence_table(exp, float(observability._cfg(cfg)["equivalence_share"]))
