@@ -357,3 +357,41 @@ def test_markdown_summary_states_each_models_worst_figures():
     assert "| `linear` | 0.1 %, 0.001 % |  | 0.74 %, 0.13 % |  | yes |" in md
     assert "| `clearance` | 1.2 %, 0.085 % | 1.8 %, 9.6 % |  | 2 %, 5 % | **no** |" in md
     assert md.rstrip().endswith("| not checked |")
+
+
+def test_a_fold_on_the_skirt_is_multi_valued():
+    """The quick study's clearance (b 0.4 m, k2 6000 N/m, c 0.8 N s/m, m 1.5 kg) at
+    2387 N: the response folds where it first grazes the stops (A of the order of
+    the gap), far below the resonant region that ``tracking`` looks at; at 3x the
+    study's sweep time its down sweep fell off there (u_amp 13 m against 42 m)."""
+    m = models.get_model("clearance", {"b": 0.4, "k2": 6000.0, "c": 0.8, "m": 1.5})
+    s = sweep.SweepSettings()
+    p = 2386.882583
+    d = sweep.design(m, np.array([p]), s)
+    band = (float(d.f_lo[0]), float(d.f_hi[0]))
+    assert not d.fold[0]  # the resonant region is single-valued
+    assert sweep.multi_valued(m, p, float(d.A_top[0]), band, s.hb_bias)
+    # saddle-nodes (det <= 0) on the high side, all below the resonant region: the
+    # grazing one at amplitudes of the order of the gap
+    A = float(d.A_top[0]) * np.geomspace(1e-3, 1.0, 97)[:-1]
+    fr = sweep.hb.forced_response(m, p, A, with_bias=s.hb_bias)
+    f_hi = fr["W_hi"] / (2 * np.pi)
+    saddle = (fr["det_hi"] <= 0) & (f_hi >= band[0]) & (f_hi <= band[1])
+    assert saddle.any() and A[saddle].max() < float(d.A_top[0]) / np.sqrt(2)
+    assert A[saddle].min() < 2.0
+    # the scan is confined to the band: one that ends below every saddle sees none
+    assert not sweep.multi_valued(
+        m, p, float(d.A_top[0]), (band[0], 0.99 * float(f_hi[saddle].min())), s.hb_bias
+    )
+
+
+@pytest.mark.parametrize(
+    "model_id, p",
+    [("linear", 1.0), ("quadratic_damping", 5.0), ("cubic_hardening", 0.05)],
+)
+def test_single_valued_responses_are_not_multi_valued(model_id, p):
+    m = models.get_model(model_id)
+    s = sweep.SweepSettings()
+    d = sweep.design(m, np.array([p]), s)
+    assert not d.fold[0]
+    assert not sweep.multi_valued(m, p, float(d.A_top[0]), (float(d.f_lo[0]), float(d.f_hi[0])), s.hb_bias)

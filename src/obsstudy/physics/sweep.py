@@ -338,6 +338,38 @@ def tracking(
     return float(min(max(q_ref / q_min, 1.0), settings.slowdown_max)), False
 
 
+#: amplitudes scanned by :func:`multi_valued`: A_top x 10^-3 .. A_top, geometric
+_SCAN_POINTS = 97
+_SCAN_DECADES = 3.0
+
+
+def multi_valued(model: Model, p: float, a_top: float, band: tuple[float, float], with_bias: bool) -> bool:
+    """True where the HB frequency response at force p [N] is multi-valued
+    anywhere in the swept band [Hz], not only in its resonant region.
+
+    ``tracking``'s fold looks at A_top / sqrt(2) .. A_top. A saddle-node can
+    also sit on a skirt: a clearance's grazing fold, where the response
+    first touches the stops, lies at an amplitude of the order of its gap
+    (quick study, clearance b = 0.4 m at 2387 N: A_top 47 m, fold near 0.7 m),
+    and a sweep that passes it may jump there, by an amount that depends on
+    its rate by nature. Scans ``hb.forced_response`` over A_top x 10^-3 ..
+    A_top (``_SCAN_POINTS``, geometric) on both sides of the peak; True if,
+    among the points whose frequency lies in the band, the slow-flow
+    determinant is <= 0 or the frequency turns (d f / d A changes sign)."""
+    if not (np.isfinite(a_top) and a_top > 0):
+        return False
+    A = a_top * np.geomspace(10.0**-_SCAN_DECADES, 1.0, _SCAN_POINTS)[:-1]
+    fr = hb.forced_response(model, p, A, with_bias=with_bias)
+    for side in ("lo", "hi"):
+        f = fr[f"W_{side}"] / (2 * math.pi)
+        inb = np.isfinite(f) & (f >= band[0]) & (f <= band[1])
+        if np.any(fr[f"det_{side}"][inb] <= 0):
+            return True
+        if inb.sum() >= 3 and np.any(np.diff(np.sign(np.gradient(f[inb], A[inb]))) != 0):
+            return True
+    return False
+
+
 def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDesign:
     """Sweep design for each force level p_amp [N] of one model (see module doc)."""
     p_amp = np.asarray(p_amp, dtype=float)

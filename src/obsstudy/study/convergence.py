@@ -33,18 +33,20 @@ Each sampled point and refinement is one ``simulate_batch`` call.
 
 Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
 included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from folds. A fold level is
-one where the HB response at that force is multi-valued (``fold``,
-``physics.sweep.SweepDesign``: it folds in its resonant region, a
-saddle-node, even when its hysteresis is too narrow for the sweeps to
-disagree, or p(A) has several rising roots). There the peak of one sweep is
-a passage through the fold, delayed by the sweep by nature: the rate
-deviations are recorded (``gated`` False, ``converged`` empty) but not
-gated. Where the study's up and down sweeps disagree (its ``jump`` flag,
-``physics.linearity.flag_jumps``) but the HB response is single-valued, the
-disagreement is no jump of the system: it vanishes as the rate goes to zero
-(a lag of the sweeps), and the rate is gated like anywhere else. HB's fold
-test looks at the resonant region only (``sweep.tracking``): a multi-valued
-response it misses is gated too, and fails rather than passes.
+one where the HB response at that force is multi-valued anywhere in the
+swept band: it folds in its resonant region (``fold``,
+``physics.sweep.SweepDesign``: a saddle-node, even when its hysteresis is
+too narrow for the sweeps to disagree, or p(A) has several rising roots), or
+on a skirt (``physics.sweep.multi_valued``: a clearance's grazing fold, at
+an amplitude of the order of its gap). There a sweep passes a saddle-node
+and may jump, where and whether by an amount that depends on the rate by
+nature: the rate deviations are recorded (``gated`` False, ``converged``
+empty) but not gated. Where the study's up and down sweeps disagree (its
+``jump`` flag, ``physics.linearity.flag_jumps``) but the HB response is
+single-valued in the band, the disagreement is no jump of the system: it
+vanishes as the rate goes to zero (a lag of the sweeps), and the rate is
+gated like anywhere else. A multi-valued response the HB scan misses (it
+samples A_top x 10^-3 .. A_top) is gated too, and fails rather than passes.
 
 ``results/convergence.csv`` (one row per model, point, design, level, sweep
 and refinement):
@@ -75,7 +77,7 @@ duration_ratio     -     refined / base sweep duration (step: 1, rate: 3)
 du                 -     u_amp_refined / u_amp - 1
 df                 -     f_res_refined / f_res - 1
 jump                     the study's jump flag of this point and level (up and down disagree)
-fold                     the HB response at this force is multi-valued (``sweep.design``)
+fold                     the HB response at this force is multi-valued in the band (``sweep.multi_valued``)
 gated                    the row counts for ``converged`` (False: rate at a fold)
 tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
 converged                gated row within tolerance and with the study's status
@@ -391,7 +393,7 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
     """
     from ..physics.models import get_model
     from ..physics.simulate import simulate_batch
-    from ..physics.sweep import design
+    from ..physics.sweep import design, multi_valued
     from . import grid
 
     model_id = table["model"]
@@ -405,14 +407,20 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
         q = q[q["sweep"] == q["sweep"].iloc[0]].sort_values("p_amp", kind="stable")
         return q[["param_id", "design", "level"]].to_numpy(), q["p_amp"].to_numpy()
 
-    # the HB response is multi-valued at a force: the rate is not gated there (a delayed jump)
+    # the HB response is multi-valued at a force, in its resonant region or on a skirt
+    # in the band: the rate is not gated there (a jump, delayed by the sweep by nature)
     t = _study_time_rows(rows)
     fold = {}
     for gp in sample_points(t, int(cfg["points"])):
         models[gp] = get_model(model_id, params[gp], sc)
         keys, p = forces_of(t[t["grid_point"] == gp])
         d = design(models[gp], p, base_settings)
-        fold.update({(k[0], k[1], int(k[2])): bool(f) for k, f in zip(keys, d.fold)})
+        for j, k in enumerate(keys):
+            band = (float(d.f_lo[j]), float(d.f_hi[j]))
+            mv = bool(d.fold[j]) or multi_valued(
+                models[gp], float(p[j]), float(d.A_top[j]), band, base_settings.hb_bias
+            )
+            fold[(k[0], k[1], int(k[2]))] = mv
     base = sample_rows(rows, cfg, fold)
     frames = []
     for ref in REFINEMENTS:
