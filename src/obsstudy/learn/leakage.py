@@ -256,8 +256,12 @@ def missing_levels_table(
             continue
         n_lev = int(df["level"].max()) + 1
         lost = _lost_levels(df)
-        keep = [p for p in lost if p and any(n_lev - len(v) >= fx.MIN_LEVELS for v in p.values())]
-        src_models = sorted({k[0] for k, p in lost.items() if p in keep})
+        # experiments that lost levels and still give a curve (>= MIN_LEVELS) on some sweep
+        sources = {
+            k: p for k, p in lost.items() if p and any(n_lev - len(v) >= fx.MIN_LEVELS for v in p.values())
+        }
+        keep = list(sources.values())
+        src_models = sorted({k[0] for k in sources})
         row = dict(method=method, sources=";".join(src_models), n_patterns=len(keep))
         split = df[fx.SPLIT_COLUMN].astype(str) if fx.SPLIT_COLUMN in df else pd.Series("", index=df.index)
         target = df[~df["model"].isin(src_models)]

@@ -295,6 +295,14 @@ def rising_branch(model: Model, a: np.ndarray, with_bias: bool) -> np.ndarray:
 _TRACK_POINTS = 49
 
 
+def _side_folds(a: np.ndarray, f: np.ndarray, det: np.ndarray) -> bool:
+    """True where one side of an HB frequency response folds: over its points a [m]
+    (ascending), f [Hz], d f / d A changes sign (needs >= 3 points) or the slow-flow
+    determinant det (``hb.forced_response``) is <= 0 (a saddle-node)."""
+    turns = a.size >= 3 and bool(np.any(np.diff(np.sign(np.gradient(f, a, edge_order=2))) != 0))
+    return turns or bool(np.any(det <= 0))
+
+
 def tracking(
     model: Model, p: float, a_top: float, q_ref: float, settings: SweepSettings
 ) -> tuple[float, bool]:
@@ -327,11 +335,10 @@ def tracking(
         if ok.sum() < 3:
             continue
         a, f, lam, det = A[ok], f[ok], fr[f"rate_{side}"][ok], fr[f"det_{side}"][ok]
-        dfda = np.gradient(f, a, edge_order=2)
-        turns = np.any(np.diff(np.sign(dfda)) != 0)
-        if turns or np.any(det <= 0) or np.any(lam <= 0):
+        if _side_folds(a, f, det) or np.any(lam <= 0):
             fold = True
             continue
+        dfda = np.gradient(f, a, edge_order=2)
         q_min = min(q_min, float(np.min(lam * a * np.abs(dfda))))
     if fold or not math.isfinite(q_min):
         return 1.0, fold
@@ -353,9 +360,9 @@ def multi_valued(model: Model, p: float, a_top: float, band: tuple[float, float]
     (quick study, clearance b = 0.4 m at 2387 N: A_top 47 m, fold near 0.7 m),
     and a sweep that passes it may jump there, by an amount that depends on
     its rate by nature. Scans ``hb.forced_response`` over A_top x 10^-3 ..
-    A_top (``_SCAN_POINTS``, geometric) on both sides of the peak; True if,
-    among the points whose frequency lies in the band, the slow-flow
-    determinant is <= 0 or the frequency turns (d f / d A changes sign)."""
+    A_top (``_SCAN_POINTS``, geometric) on both sides of the peak; True if a
+    side folds (``_side_folds``, the test ``tracking`` applies to the resonant
+    region) over its points whose frequency lies in the band."""
     if not (np.isfinite(a_top) and a_top > 0):
         return False
     A = a_top * np.geomspace(10.0**-_SCAN_DECADES, 1.0, _SCAN_POINTS)[:-1]
@@ -363,9 +370,7 @@ def multi_valued(model: Model, p: float, a_top: float, band: tuple[float, float]
     for side in ("lo", "hi"):
         f = fr[f"W_{side}"] / (2 * math.pi)
         inb = np.isfinite(f) & (f >= band[0]) & (f <= band[1])
-        if np.any(fr[f"det_{side}"][inb] <= 0):
-            return True
-        if inb.sum() >= 3 and np.any(np.diff(np.sign(np.gradient(f[inb], A[inb]))) != 0):
+        if _side_folds(A[inb], f[inb], fr[f"det_{side}"][inb]):
             return True
     return False
 
