@@ -3,7 +3,7 @@
 # Rules: workflow/rules/*.smk; what each rule does and writes: docs/workflow.md.
 #
 #   snakemake -j2                                    # the default study
-#   snakemake -j2 --configfile config/quick.yaml     # the quick study (< 3 min)
+#   snakemake -j2 --configfile config/quick.yaml     # the quick study (docs/workflow.md, Performance)
 #   snakemake --report results/report.html           # the report of a finished run
 
 from snakemake.utils import min_version

@@ -8,7 +8,8 @@ that a session pays for one reference run. Tests must not modify its
 directory (copy what they change).
 
 ``copy_workflow(dst)`` makes such a copy; ``run_snakemake(cwd, *args)`` runs
-the session's Snakemake in it.
+the session's Snakemake in it, with ``local_env()``: the environment of the
+suite's local (non-SLURM) runs.
 
 ``code_snapshot``: every study run of the session uses one copy of the
 package source and of the workflow files taken when the first run starts
@@ -35,6 +36,19 @@ SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 QUICK_ARGS = ("-j2", "--configfile", "config/quick.yaml")
 #: where copy_workflow takes the workflow from (the session's snapshot once taken)
 _WORKFLOW_SOURCE = {"root": ROOT}
+#: a stand-in ``scontrol`` that fails at once, first on PATH of the local Snakemake runs.
+#: snakemake-executor-plugin-slurm 2.8 runs ``scontrol show config`` whenever Snakemake
+#: starts (to word a help text). Where SLURM is installed but its controller is down (this
+#: suite's test cluster outside tests/test_slurm.py), that call waits out SLURM's
+#: MessageTimeout: 9 s per Snakemake start, measured. The cluster tests use the real one.
+LOCAL_BIN = ROOT / "tests" / "cluster" / "local-bin"
+
+
+def local_env() -> dict[str, str]:
+    """The environment of a local (non-SLURM) Snakemake run: ``LOCAL_BIN`` first on PATH."""
+    env = dict(os.environ)
+    env["PATH"] = os.pathsep.join([str(LOCAL_BIN), env.get("PATH", "")])
+    return env
 
 
 def copy_workflow(dst: Path, src: Path | None = None) -> Path:
@@ -51,7 +65,9 @@ def copy_workflow(dst: Path, src: Path | None = None) -> Path:
 
 def run_snakemake(cwd: Path, *args: str, timeout: float = 1800) -> subprocess.CompletedProcess:
     """``snakemake ARGS`` in ``cwd`` (output captured)."""
-    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=local_env()
+    )
 
 
 def failed_logs(d: Path) -> str:

@@ -11,8 +11,6 @@ from __future__ import annotations
 import copy
 import json
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,6 +19,7 @@ import pytest
 import yaml
 from snakemake.utils import update_config, validate
 
+from conftest import run_snakemake
 from obsstudy.errors import InputError
 from obsstudy.physics import models
 from obsstudy.study import config as study_config
@@ -28,7 +27,6 @@ from obsstudy.study import grid
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = Path(study_config.SCHEMA_PATH)
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 
 
 def load(*overrides: dict) -> dict:
@@ -462,13 +460,7 @@ def test_snakemake_rejects_bad_config_before_any_job(workflow_copy, text, expect
     bad = workflow_copy / "bad.yaml"
     bad.write_text(text)
     t0 = time.perf_counter()
-    r = subprocess.run(
-        [str(SNAKEMAKE), "-n", "--configfile", "bad.yaml", "--cores", "1"],
-        cwd=workflow_copy,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_snakemake(workflow_copy, "-n", "--configfile", "bad.yaml", "--cores", "1", timeout=120)
     out = r.stdout + r.stderr
     assert r.returncode != 0, out
     for s in expected:
@@ -479,13 +471,7 @@ def test_snakemake_rejects_bad_config_before_any_job(workflow_copy, text, expect
 
 
 def test_snakemake_dry_run_of_default_study(workflow_copy):
-    r = subprocess.run(
-        [str(SNAKEMAKE), "-n", "--quiet", "rules", "--cores", "2"],
-        cwd=workflow_copy,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_snakemake(workflow_copy, "-n", "--quiet", "rules", "--cores", "2", timeout=300)
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-3000:]
     counts = {}

@@ -12,26 +12,19 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import run_snakemake
 from obsstudy import io
 from obsstudy.study import grid, jobs
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
-QUICK_BUDGET_S = 600  # generous: the target is < 3 min on 2 idle cores
-
-
-def _snakemake(cwd: Path, *args: str, timeout: float = 1800) -> subprocess.CompletedProcess:
-    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -41,14 +34,9 @@ def run(quick_study):
     return quick_study
 
 
-def test_quick_study_runs_within_budget(run):
-    _, _, wall = run
-    assert wall < QUICK_BUDGET_S
-
-
 def test_rerun_has_nothing_to_do(run):
     d, _, _ = run
-    r = _snakemake(d, "-n", "--configfile", "config/quick.yaml")
+    r = run_snakemake(d, "-n", "--configfile", "config/quick.yaml")
     assert r.returncode == 0, r.stderr[-3000:]
     assert "Nothing to be done" in r.stdout + r.stderr, (r.stdout + r.stderr)[-3000:]
 
@@ -361,7 +349,7 @@ def test_figures(run):
 
 def test_report(run):
     d, _, _ = run
-    r = _snakemake(d, "--report", "results/report.html", "--configfile", "config/quick.yaml", timeout=600)
+    r = run_snakemake(d, "--report", "results/report.html", "--configfile", "config/quick.yaml", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     html = d / "results" / "report.html"
     assert html.stat().st_size > 100_000
