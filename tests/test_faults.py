@@ -7,16 +7,20 @@
   hidden temporary file, which readers of the dataset skip and the rerun of
   the job removes.
 * The quick study killed (SIGKILL to its process group) as soon as its first
-  simulation output exists, then rerun, gives the same values as an
-  uninterrupted run (results/linearity, features, predictions, observability
-  and confusion tables), and the same provenance: two runs from scratch in
-  separate copies, one of them interrupted, agree.
+  simulation output exists, then resumed up to the classifier
+  (``results/predictions.parquet``), gives the same values as an
+  uninterrupted run (results/linearity, features, predictions) and the same
+  provenance: two runs from scratch in separate copies, one of them
+  interrupted, agree. (The kill hits simulation jobs; what is downstream of
+  the classifier, the gate, the tables and the figures, is a function of
+  these outputs and is compared between two complete runs from scratch in
+  tests/test_slurm.py.)
 * A simulation that diverges is a flagged row, the feature row of its curve
   is excluded and the observability table counts it.
 
-Cost: the shared quick study of tests/conftest.py plus one quick-study run
-(the killed-and-rerun one; a third, uninterrupted run from scratch would
-repeat what these two runs from scratch already compare).
+Cost: the shared quick study of tests/conftest.py plus the killed run's
+simulations and classifier (about half a quick study: its gate, technique
+classifiers and figures are not rerun).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import QUICK_ARGS, ROOT, copy_workflow, failed_logs, run_snakemake
+from conftest import QUICK_ARGS, ROOT, SNAKEMAKE, copy_workflow, failed_logs, local_env, run_snakemake
 from obsstudy import io
 from obsstudy.learn import features as F
 from obsstudy.learn import observability
@@ -47,6 +51,9 @@ PAPER = ROOT / "workflow" / "resources" / "paper_table2.csv"
 
 #: sort keys of the linearity rows (a row: curve x level x hb root)
 LINEARITY_KEYS = ["model", "param_id", "design", "method", "sweep", "level", "branch"]
+#: what the killed run is resumed to: every simulation, the features and the classifier
+#: (a target goes before ``--configfile``, which takes every word after it as a file)
+RESUME_TARGET = "results/predictions.parquet"
 
 
 # --------------------------------------------------------------------------
@@ -281,7 +288,7 @@ def _quick_config() -> dict:
 
 
 def _read_outputs(results: Path) -> dict:
-    """The values of a run's Parquet and table outputs, in a canonical row order."""
+    """The values of a run's Parquet outputs up to the classifier, in a canonical row order."""
     files = sorted(p for p in (results / "linearity").rglob("*.parquet") if not p.name.startswith("."))
     lin = jobs.read_linearity(files)
     out = {
@@ -291,13 +298,6 @@ def _read_outputs(results: Path) -> dict:
     for name in ("features", "predictions"):
         df = pd.read_parquet(results / f"{name}.parquet")
         out[name] = df.sort_values(list(F.KEY_COLUMNS), kind="mergesort").reset_index(drop=True)
-    tables = [
-        results / n
-        for n in ("observability.csv", "observability_vs_noise.csv", "observability_vs_levels.csv")
-    ]
-    tables += sorted((results / "confusion").glob("*.csv"))
-    for path in tables:
-        out[str(path.relative_to(results))] = path.read_text()
     return out
 
 
@@ -340,12 +340,14 @@ def _locks(d: Path) -> list[str]:
 
 @pytest.fixture(scope="module")
 def killed_run(tmp_path_factory, code_snapshot):
-    """The quick study killed after its first simulation output, then resumed to completion.
+    """The quick study killed after its first simulation output, then resumed up to
+    ``RESUME_TARGET``.
 
     SIGKILL to the process group of ``snakemake -j2 --configfile
     config/quick.yaml`` as soon as a file appears in results/linearity/.
-    Then: the plain command again (expected to refuse), ``snakemake
-    --unlock`` if a lock was left, and ``snakemake ... --rerun-incomplete``.
+    Then the plain command again with ``RESUME_TARGET`` (expected to refuse),
+    ``snakemake --unlock`` if a lock was left, and ``snakemake ...
+    --rerun-incomplete`` with ``RESUME_TARGET``.
     Returns a dict with the directory, the files, Snakemake's 'incomplete'
     markers and locks found after the kill and the results of those commands.
     """
@@ -353,8 +355,9 @@ def killed_run(tmp_path_factory, code_snapshot):
     lin = d / "results" / "linearity"
     t0 = time.perf_counter()
     p = subprocess.Popen(
-        [str(Path(sys.executable).with_name("snakemake")), *QUICK_ARGS],
+        [str(SNAKEMAKE), *QUICK_ARGS],
         cwd=d,
+        env=local_env(),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
@@ -383,10 +386,10 @@ def killed_run(tmp_path_factory, code_snapshot):
         if q.is_file() and "logs" not in q.parts and q.name != ".snakemake_timestamp"
     }
     markers, locks = _incomplete_markers(d), _locks(d)
-    plain = run_snakemake(d, *QUICK_ARGS, timeout=600)
+    plain = run_snakemake(d, RESUME_TARGET, *QUICK_ARGS, timeout=600)
     unlock = run_snakemake(d, "--unlock", *QUICK_ARGS, timeout=600) if locks else None
     t1 = time.perf_counter()
-    r = run_snakemake(d, *QUICK_ARGS, "--rerun-incomplete")
+    r = run_snakemake(d, RESUME_TARGET, *QUICK_ARGS, "--rerun-incomplete")
     if r.returncode != 0:
         pytest.fail(f"rerun after the kill failed:\n{r.stderr[-5000:]}\n{failed_logs(d)}")
     print(
@@ -456,7 +459,7 @@ def test_rerun_after_kill_gives_identical_values(killed_run, quick_study):
     d = quick_study[0]
     ref = _read_outputs(d / "results")
     _assert_same_values(ref, _read_outputs(killed_run["dir"] / "results"))
-    r = run_snakemake(killed_run["dir"], "-n", *QUICK_ARGS, timeout=600)
+    r = run_snakemake(killed_run["dir"], "-n", RESUME_TARGET, *QUICK_ARGS, timeout=600)
     assert r.returncode == 0 and "Nothing to be done" in r.stdout + r.stderr
     assert not _incomplete_markers(killed_run["dir"])
     # the reruns of the killed jobs removed any temporary file

@@ -299,10 +299,16 @@ def test_slurm_artifacts_equal_local_ones(study_runs):
         pd.testing.assert_frame_equal(
             pd.read_parquet(local / rel), pd.read_parquet(slurm / rel), check_exact=True, obj=rel
         )
-    rel = "results/observability.csv"
-    pd.testing.assert_frame_equal(
-        pd.read_csv(local / rel), pd.read_csv(slurm / rel), check_exact=True, obj=rel
-    )
+    # the tables downstream of the classifiers and the gate (tests/test_faults.py compares a
+    # killed and resumed run only up to the classifier)
+    tables = ["results/observability.csv", "results/convergence.csv"]
+    tables += [f"results/observability_vs_{x}.csv" for x in ("noise", "levels")]
+    tables += sorted(str(p.relative_to(local)) for p in (local / "results" / "confusion").glob("*.csv"))
+    assert len(tables) > 4, tables
+    for rel in tables:
+        pd.testing.assert_frame_equal(
+            pd.read_csv(local / rel), pd.read_csv(slurm / rel), check_exact=True, obj=rel
+        )
     # figures: same set of files (bytes may differ)
     lf = {str(p.relative_to(local)) for p in (local / "results" / "figures").rglob("*.png")}
     sf = {str(p.relative_to(slurm)) for p in (slurm / "results" / "figures").rglob("*.png")}
