@@ -129,7 +129,8 @@ def _best_ns(fn, args, calls: int, repeat: int) -> float:
     return 1e9 * best / calls
 
 
-def main(argv=None) -> None:
+def main(argv=None) -> list[tuple[str, float]]:
+    """Time the pieces, print the table; returns (piece, ns per call) in table order."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=200_000, help="calls per timed run")
     ap.add_argument("--repeat", type=int, default=5, help="timed runs (best is reported)")
@@ -182,6 +183,7 @@ def main(argv=None) -> None:
     print("|---|---:|---:|")
     for name, ns in res:
         print(f"| {name} | {ns:.1f} | {ns / base:.1f} |")
+    return res
 
 
 if __name__ == "__main__":

@@ -18,14 +18,30 @@ from obsstudy.physics.models import get_model
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks" / "bench_engine.py"
+PROFILE = ROOT / "benchmarks" / "profile_kink_step.py"
+
+
+def _load(path: Path):
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_engine", BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return _load(BENCH)
+
+
+def test_kink_step_profile_runs(capsys):
+    """benchmarks/profile_kink_step.py still calls the engine's kink pieces as they are
+    (a smoke run of 10 calls: the figures themselves are for docs/physics.md, by hand)."""
+    res = _load(PROFILE).main(["--calls", "10", "--repeat", "1"])
+    names = [n for n, _ in res]
+    assert len(names) == 7 and "RK4 written out for this law (baseline)" in names
+    assert all(np.isfinite(ns) and ns > 0 for _, ns in res)
+    table = capsys.readouterr().out
+    assert "| RK4 written out for this law (baseline) |" in table and table.count("\n| ") == 8
 
 
 def test_plain_kernel_linear_steady_state(bench):
