@@ -8,8 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from obsstudy.physics import engine as E
 from obsstudy.physics import models, sweep
-from obsstudy.physics.simulate import simulate_batch
+from obsstudy.physics.simulate import simulate_batch, time_rows
 from obsstudy.study import convergence, grid, jobs
 
 TOL = {"step": {"u": 0.005, "f": 0.001}, "rate": {"u": 0.01, "f": 0.003}}
@@ -21,6 +22,7 @@ CFG = {
     "rate_factor": 3,
     "tol_step": TOL["step"],
     "tol_rate": TOL["rate"],
+    "phases": 8,
 }
 
 
@@ -334,6 +336,76 @@ def test_small_case_against_independent_rerun(small_gate):
     # the coarse study (12 steps per cycle, lag 0.5) is measurably off on this smooth model
     step = out[out["refinement"] == "step"]
     assert step["du"].abs().max() > 1e-4
+
+
+def test_small_case_phase_scan_only_where_a_step_row_failed(small_gate):
+    """The phase scan runs on exactly the failed step rows and judges them on its means; on
+    a smooth model at 12 steps per cycle the step error survives the averaging."""
+    rows, out = small_gate
+    step = out[out["refinement"] == "step"]
+    alone = (step["du"].abs() > TOL["step"]["u"]) | (step["df"].abs() > TOL["step"]["f"])
+    scanned = step["phases"] > 0
+    assert alone.any()  # the coarse study fails somewhere: the scan is exercised
+    assert (scanned == (alone & (step["status"] == "ok") & (step["status_refined"] == "ok"))).all()
+    assert (out.loc[out["refinement"] == "rate", "phases"] == 0).all()
+    assert out.loc[out["phases"] == 0, ["du_phase", "spread_u"]].isna().all().all()
+    # one scanned row against an independent rerun of its scan
+    r = step[scanned].iloc[0]
+    b = rows[(rows["grid_point"] == r["grid_point"]) & (rows["design"] == r["design"])]
+    b = b[(b["level"] == r["level"]) & (b["sweep"] == r["sweep"])].iloc[0]
+    sc = convergence.phase_scales(b["f_start"], b["f_end"], b["f_res"], b["duration"], 8)
+    m = models.get_model(
+        "cubic_hardening", grid.grid_points(STUDY, "cubic_hardening")[r["grid_point"]].params
+    )
+    s0 = sweep.SweepSettings(**STUDY["sweep"])
+    u = {}
+    for which, s in (("base", s0), ("refined", s0.with_(points_per_cycle=48))):
+        got = time_rows([m] * 8, np.full((8, 1), r["p_amp"]), (r["sweep"],), s, duration_scale=sc)
+        u[which] = np.array([g["u_amp"] for g in got])
+    assert u["base"][0] == b["u_amp"]  # k = 0 is the study's own sweep
+    assert r["du_phase"] == pytest.approx(u["refined"].mean() / u["base"].mean() - 1, rel=1e-9)
+    assert r["spread_u"] == pytest.approx(u["base"].max() / u["base"].min() - 1, rel=1e-9)
+    # a smooth model forgets the phase; its step error stays: still failed
+    assert r["spread_u"] < 0.1 * abs(r["du"])
+    assert abs(r["du_phase"]) > TOL["step"]["u"] or abs(r["df_phase"]) > TOL["step"]["f"]
+    assert not r["converged"]
+
+
+@pytest.mark.parametrize("sweep_dir", ["up", "down"])
+def test_phase_scales_move_the_phase_at_f_res_by_equal_steps_of_a_cycle(sweep_dir):
+    f0, f1 = (2.0, 9.0) if sweep_dir == "up" else (9.0, 2.0)
+    f_res, T = 5.5, 4000.0
+    sc = convergence.phase_scales(f0, f1, f_res, T, 8)
+
+    def cycles_at_f_res(t_total):  # excitation cycles from the start until f = f_res
+        t = t_total * (f_res - f0) / (f1 - f0)
+        return f0 * t + (f1 - f0) * t**2 / (2 * t_total)
+
+    n = np.array([cycles_at_f_res(T * x) for x in sc]) - cycles_at_f_res(T)
+    np.testing.assert_allclose(n, np.arange(8) / 8, atol=1e-9)
+    assert sc[0] == 1.0 and (sc - 1).max() < 2e-4  # the rate the same to 2e-4
+    assert convergence.phase_scales(f0, f1, f0, T, 8).size == 0  # f_res at the start: no scan
+
+
+def test_the_state_after_a_jump_depends_on_the_phase_not_on_the_step():
+    """saturation+coulomb_friction (the study's extreme grid point; docs/physics.md): the up
+    sweep's amplitude after its jump onto the upper branch moves by > 2 % with the excitation
+    phase at the jump (the sweep 3e-6 of its duration longer), converged in the step at every
+    phase (40 against 160 steps per cycle: < 2e-4); the phase mean agrees to 1e-5."""
+    m = models.get_model(
+        "saturation+coulomb_friction", {"Fc": 0.85, "b": 0.04, "c": 1.2, "k1": 5000.0, "m": 1.5}
+    )
+    f0, f1, T, p = 6.0, 9.0, 30.0, 37.84
+    u = {}
+    for ppc in (40, 160):
+        r0 = E.run_sweeps(m.kinds, m.pars, m.m, p, f0, f1, T, 1.0 / (ppc * 13.5), 1.0, threads=1)
+        sc = convergence.phase_scales(f0, f1, r0.f_res[0], T, 8)
+        r = E.run_sweeps(m.kinds, m.pars, m.m, p, f0, f1, T * sc, 1.0 / (ppc * 13.5), 1.0, threads=1)
+        assert (r.status == 0).all()
+        u[ppc] = r.u_amp
+    assert u[160].max() / u[160].min() - 1 > 0.02
+    np.testing.assert_allclose(u[40], u[160], rtol=2e-4)
+    assert u[40].mean() == pytest.approx(u[160].mean(), rel=1e-5)
 
 
 def test_markdown_summary_states_each_models_worst_figures():

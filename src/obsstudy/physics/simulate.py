@@ -144,11 +144,19 @@ def time_rows(
     sweeps: Sequence[str],
     settings: SweepSettings,
     progress: bool = False,
+    duration_scale: Sequence[float] | None = None,
 ) -> list[dict]:
-    """Swept-sine rows for models sharing one element structure, all in batches."""
+    """Swept-sine rows for models sharing one element structure, all in batches.
+
+    forces [N]: float64[n_models, n_levels]; sweeps: subset of ('up', 'down').
+    duration_scale [-]: per model, the designed sweep duration times this (default 1;
+    the convergence gate's phase scan: a scale of 1 + O(1e-5) moves the excitation
+    phase at a given frequency by a fraction of a cycle, the rate by O(1e-5)).
+    """
     plans = []  # (model index, level, sweep, design, f_start, f_end, u0, v0)
     systems = {k: [] for k in ("pars", "m", "p", "f0", "f1", "T", "dt", "ts", "u0", "v0", "z0", "ul")}
     designs = []
+    scale = np.ones(len(models)) if duration_scale is None else np.asarray(duration_scale, dtype=float)
     for mi, model in enumerate(models):
         d = design(model, forces[mi], settings)
         designs.append(d)
@@ -162,7 +170,7 @@ def time_rows(
                 systems["p"].append(forces[mi, level])
                 systems["f0"].append(f0)
                 systems["f1"].append(f1)
-                systems["T"].append(d.duration[level])
+                systems["T"].append(d.duration[level] * scale[mi])
                 systems["dt"].append(d.dt[level])
                 systems["ts"].append(d.t_settle[level])
                 systems["u0"].append(u0)
@@ -218,7 +226,7 @@ def time_rows(
             models[mi].u_ref,
             sw,
             d.t_settle[level],
-            d.duration[level],
+            arr["T"][k],
         )
         f0, f1 = arr["f0"][k], arr["f1"][k]
         rows.append(

@@ -267,6 +267,14 @@ properties:
       top_levels: {description: largest force levels per design, type: integer, minimum: 1, default: 3}
       step_factor: {description: points_per_cycle multiplier, type: number, exclusiveMinimum: 1, default: 4}
       rate_factor: {description: sweep duration multiplier, type: number, exclusiveMinimum: 1, default: 3}
+      phases:
+        description: >
+          sweeps of the phase scan of a step row that fails its tolerance (the duration
+          scaled so that the excitation phase at its f_res moves through one cycle; the
+          row is judged on the phase means); 0: off
+        type: integer
+        minimum: 0
+        default: 8
       tol_step:
         description: step refinement, at every level (jumps included)
         type: object

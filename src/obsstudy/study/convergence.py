@@ -48,6 +48,22 @@ vanishes as the rate goes to zero (a lag of the sweeps), and the rate is
 gated like anywhere else. A multi-valued response the HB scan misses (it
 samples A_top x 10^-3 .. A_top) is gated too, and fails rather than passes.
 
+Phase scan (``phases``, default 8; 0: off). Where a sweep passes a
+saddle-node, the state it settles into after the jump can depend on the
+excitation phase at which it leaves the fold: a sweep whose duration is
+longer by a fraction of 1e-5 (the rate the same to that) reaches the jump at
+another phase and can settle with another offset and amplitude (measured:
+``saturation+coulomb_friction``, docs/physics.md). A 4x finer step then moves
+the result within that phase dependence, and a single comparison measures
+the experiment's sensitivity, not the step's error. So every gated step row
+that fails its tolerance (both rows ``ok``) is rerun ``phases`` times, base
+and refined, with the duration scaled by 1 + (k / phases) dT / T, k = 0 ..
+phases - 1, where dT = 2 (f_end - f_start) / (f_res^2 - f_start^2) moves the
+phase at f_res by one cycle (k = 0 is the study's own sweep); the row is
+judged on the deviation of the phase means (``du_phase``, ``df_phase``), and
+the base sweeps' spread is recorded (``spread_u``, ``spread_f``). One rule
+for every model and row; a step error survives the averaging and fails.
+
 ``results/convergence.csv`` (one row per model, point, design, level, sweep
 and refinement):
 
@@ -80,8 +96,13 @@ jump                     the study's jump flag of this point and level (up and d
 fold                     the HB response at this force is multi-valued in the band (``sweep.multi_valued``)
 gated                    the row counts for ``converged`` (False: rate at a fold)
 tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
+phases                   sweeps of the phase scan per refinement (0: none, see below)
+du_phase, df_phase -     phase-averaged deviations (mean over the scan, refined / base - 1)
+spread_u, spread_f -     the base sweeps' spread over the scan (max / min - 1): how much
+                         the study's value depends on the excitation phase at the jump
 converged                gated row within tolerance and with the study's status
-                         (empty where not gated); both rows ``no_motion`` or both
+                         (phase-scanned rows: du_phase, df_phase within it); empty
+                         where not gated; both rows ``no_motion`` or both
                          ``band_edge`` (left out of the plots): True
 =================  ====  ==========================================================
 
@@ -94,7 +115,9 @@ from folds, over the rows a plot uses: base or rerun ``ok``), ``step_du_jump``,
 ``step_df_jump`` (at folds: the system's jumps), ``rate_du``, ``rate_df``,
 ``rate_du_jump``, ``rate_df_jump`` (the same for the rate; the jump figures
 are the delayed-jump dependence, not gated);
-``converged_step``, ``converged_rate`` (empty: no gated row) and
+``step_n_phase``, ``phase_spread_u``, ``phase_spread_f`` (step rows judged
+on a phase scan, and the largest spread of the study's value over it; NaN:
+none); ``converged_step``, ``converged_rate`` (empty: no gated row) and
 ``converged`` (False if a refinement failed, empty if one was not checked,
 else True).
 ``observability.csv`` gets these per-model figures (prefix ``conv_``) and
@@ -146,6 +169,11 @@ ROW_COLUMNS = (
     "gated",
     "tol_u",
     "tol_f",
+    "phases",
+    "du_phase",
+    "df_phase",
+    "spread_u",
+    "spread_f",
     "converged",
 )
 
@@ -288,7 +316,77 @@ def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Map
     ok = (within & (m["status"] == m["status_refined"])) | dropped
     m["converged"] = pd.array(np.where(m["gated"], ok, False), dtype="boolean")
     m.loc[~m["gated"], "converged"] = pd.NA
+    m["phases"] = 0
+    for c in ("du_phase", "df_phase", "spread_u", "spread_f"):
+        m[c] = np.nan
     return m[list(ROW_COLUMNS)]
+
+
+def phase_scales(f_start: float, f_end: float, f_res: float, duration: float, phases: int) -> np.ndarray:
+    """Duration scales [-] of a phase scan, float64[phases] (module doc): the k-th moves
+    the excitation phase at f_res [Hz] by k / phases of a cycle on a sweep from f_start
+    to f_end [Hz] over duration [s] (phase 2 pi T (f^2 - f_start^2) / (2 (f_end - f_start))).
+    Empty where f_res is not strictly inside the sweep."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d_t = np.float64(2.0 * (f_end - f_start)) / np.float64(f_res**2 - f_start**2)
+    if not (np.isfinite(d_t) and d_t > 0 and np.isfinite(duration) and duration > 0):
+        return np.empty(0)
+    return 1.0 + np.arange(phases) / phases * d_t / duration
+
+
+def phase_scan(
+    rows: pd.DataFrame,
+    base: pd.DataFrame,
+    models: Mapping,
+    settings: Mapping[str, SweepSettings],
+    phases: int,
+    tol: Mapping,
+) -> pd.DataFrame:
+    """The step rows (``compare``) with every failed gated row judged on a phase scan.
+
+    base: the study's rows (``sample_rows``: f_start, f_end, duration); models:
+    grid_point -> Model; settings: {'base': ..., 'refined': ...}; phases: sweeps per
+    scan; tol: {'u': ..., 'f': ...}. A row is scanned where both its sweeps are ``ok``
+    and it failed; it converges iff its phase means agree within tol and every sweep
+    of the scan is ``ok`` (module doc).
+    """
+    from ..physics.simulate import time_rows
+
+    keys = ["param_id", "design", "level", "sweep"]
+    failed = rows["gated"] & (rows["converged"] == False)  # noqa: E712 (nullable)
+    cand = failed & (rows["status"] == "ok") & (rows["status_refined"] == "ok")
+    if phases < 1 or not cand.any():
+        return rows
+    rows = rows.copy()
+    src = base.set_index(keys)
+    for sweep, part in rows[cand].groupby("sweep"):
+        plan = []  # (row index, scales)
+        for i, r in part.iterrows():
+            b = src.loc[tuple(r[k] for k in keys)]
+            sc = phase_scales(b["f_start"], b["f_end"], r["f_res"], b["duration"], phases)
+            if sc.size:
+                plan.append((i, int(b["grid_point"]), sc))
+        if not plan:
+            continue
+        mods = [models[gp] for _, gp, sc in plan for _ in sc]
+        p = np.array([[rows.at[i, "p_amp"]] for i, _, sc in plan for _ in sc])
+        scales = np.concatenate([sc for _, _, sc in plan])
+        out = {
+            which: pd.DataFrame(time_rows(mods, p, (sweep,), s, duration_scale=scales))
+            for which, s in settings.items()
+        }
+        for j, (i, *_) in enumerate(plan):
+            sl = slice(j * phases, (j + 1) * phases)
+            b, f = out["base"].iloc[sl], out["refined"].iloc[sl]
+            ok = bool((b["status"] == "ok").all() and (f["status"] == "ok").all())
+            du = f["u_amp"].mean() / b["u_amp"].mean() - 1.0
+            df = f["f_res"].mean() / b["f_res"].mean() - 1.0
+            rows.loc[i, "phases"] = phases
+            rows.loc[i, "du_phase"], rows.loc[i, "df_phase"] = du, df
+            rows.loc[i, "spread_u"] = b["u_amp"].max() / b["u_amp"].min() - 1.0
+            rows.loc[i, "spread_f"] = b["f_res"].max() / b["f_res"].min() - 1.0
+            rows.loc[i, "converged"] = ok and abs(du) <= float(tol["u"]) and abs(df) <= float(tol["f"])
+    return rows
 
 
 def summarize(rows: pd.DataFrame) -> pd.DataFrame:
@@ -307,6 +405,10 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
                     v = part[q].abs()
                     rec[f"{ref}_{q}{tag}"] = float(v.max()) if v.notna().any() else np.nan
             rec[f"converged_{ref}"] = bool(c.all()) if len(c) else pd.NA
+        scanned = g[(g["refinement"] == "step") & (g["phases"] > 0)] if "phases" in g else g.iloc[:0]
+        rec["step_n_phase"] = len(scanned)
+        for q in ("u", "f"):
+            rec[f"phase_spread_{q}"] = float(scanned[f"spread_{q}"].max()) if len(scanned) else np.nan
         verdicts = [rec[f"converged_{ref}"] for ref in REFINEMENTS]
         if any(v is False for v in verdicts):
             rec["converged"] = False
@@ -353,6 +455,20 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
         ]
         v = "not checked" if pd.isna(r.converged) else ("yes" if r.converged else "**no**")
         lines.append(f"| `{r.model}` | " + " | ".join(cells) + f" | {v} |")
+    scanned = summ[summ["step_n_phase"] > 0] if "step_n_phase" in summ else summ.iloc[:0]
+    if len(scanned):
+        lines += [
+            "",
+            "Judged on a phase scan (step rows that failed alone; the duration moved so that the "
+            "excitation phase at the jump runs through one cycle, the deviation of the phase means "
+            "gated): "
+            + "; ".join(
+                f"`{r.model}` {r.step_n_phase} rows, the study's value varies with the phase by up to "
+                f"{_pct(r.phase_spread_u)} in u_amp, {_pct(r.phase_spread_f)} in f_res"
+                for r in scanned.itertuples(index=False)
+            )
+            + ".",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -439,7 +555,22 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
         df = pd.concat(parts, ignore_index=True)
         log.info("%s convergence %s: %d sweeps in %.1f s", model_id, ref, len(df), time.perf_counter() - t0)
         tol = cfg["tol_step"] if ref == "step" else cfg["tol_rate"]
-        frames.append(compare(base, df, ref, tol))
+        rows_ref = compare(base, df, ref, tol)
+        if ref == "step":
+            t0 = time.perf_counter()
+            rows_ref = phase_scan(
+                rows_ref, base, models, {"base": base_settings, "refined": s}, int(cfg["phases"]), tol
+            )
+            n = int((rows_ref["phases"] > 0).sum())
+            if n:
+                log.info(
+                    "%s phase scan: %d rows x %d phases in %.1f s",
+                    model_id,
+                    n,
+                    cfg["phases"],
+                    time.perf_counter() - t0,
+                )
+        frames.append(rows_ref)
     out = pd.concat(frames, ignore_index=True)
     out["model"] = model_id
     return out
