@@ -19,6 +19,7 @@ from obsstudy.physics.models import get_model
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks" / "bench_engine.py"
 PROFILE = ROOT / "benchmarks" / "profile_kink_step.py"
+JUMP_PHASE = ROOT / "benchmarks" / "jump_phase.py"
 
 
 def _load(path: Path):
@@ -42,6 +43,16 @@ def test_kink_step_profile_runs(capsys):
     assert all(np.isfinite(ns) and ns > 0 for _, ns in res)
     table = capsys.readouterr().out
     assert "| RK4 written out for this law (baseline) |" in table and table.count("\n| ") == 8
+
+
+def test_jump_phase_script_runs(capsys):
+    """benchmarks/jump_phase.py (docs/physics.md's phase table) on its short case: the
+    value after the jump moves by > 2 % with the phase, the step changes it by < 2e-4."""
+    res = _load(JUMP_PHASE).main(["--short", "--threads", "1"])
+    assert sorted(res) == [40, 160] and all(u.shape == (8,) for u in res.values())
+    assert res[160].max() / res[160].min() - 1 > 0.02
+    np.testing.assert_allclose(res[40], res[160], rtol=2e-4)
+    assert len(capsys.readouterr().out.strip().splitlines()) == 4  # header, rule, 2 rows
 
 
 def test_plain_kernel_linear_steady_state(bench):
