@@ -9,7 +9,9 @@ phase scan (``study.convergence.phase_scales``: the excitation phase at the
 jump moves by k / phases of a cycle, the rate by about 1e-5) at several
 steps per cycle; the table gives u_amp per phase, its spread (max / min - 1)
 and its phase mean. ``--short`` runs the 30 s sweep 6 -> 9 Hz of
-tests/test_convergence.py instead (seconds, not minutes).
+tests/test_convergence.py instead (seconds, not minutes); ``--step REL``
+scales the k-th duration by 1 + k REL instead (docs/physics.md's table:
+``--step 2e-6``, about 1/7 of a cycle at the jump per k).
 
 Run from the project root: ``python benchmarks/jump_phase.py`` (the 37.84 N
 level at 40 and 160 steps per cycle, two threads: a few minutes).
@@ -33,7 +35,7 @@ PARAMS = {"Fc": 0.85, "b": 0.04, "c": 1.2000000000000002, "k1": 5000.0, "k2": 0.
 STUDY_SWEEP = {"lag": 0.15, "lag_rel": 0.001, "max_cycles": 100000}
 
 
-def scan(p: float, ppc: int, phases: int, short: bool, threads: int) -> np.ndarray:
+def scan(p: float, ppc: int, phases: int, short: bool, threads: int, step: float | None = None) -> np.ndarray:
     """u_amp [m], float64[phases], of the up sweep at force p [N] over the phase scan."""
     m = get_model("saturation+coulomb_friction", PARAMS)
     if short:
@@ -44,7 +46,11 @@ def scan(p: float, ppc: int, phases: int, short: bool, threads: int) -> np.ndarr
         u0, v0 = d.init["up"][0][0], d.init["up"][1][0]
         init = dict(u_init=u0, v_init=v0, z_init=float(_z_init(m, np.array([u0]))[0]), u_limit=d.u_limit[0])
     r0 = E.run_sweeps(m.kinds, m.pars, m.m, p, f0, f1, T, dt, ts, threads=1, **init)
-    sc = phase_scales(f0, f1, float(r0.f_res[0]), T, phases)
+    sc = (
+        phase_scales(f0, f1, float(r0.f_res[0]), T, phases)
+        if step is None
+        else 1.0 + np.arange(phases) * step
+    )
     r = E.run_sweeps(m.kinds, m.pars, m.m, p, f0, f1, T * sc, dt, ts, threads=threads, **init)
     if (r.status != 0).any():
         raise RuntimeError(f"a sweep of the scan did not finish: status {r.status.tolist()}")
@@ -58,8 +64,12 @@ def main(argv=None) -> dict[int, np.ndarray]:
     ap.add_argument("--phases", type=int, default=8)
     ap.add_argument("--short", action="store_true", help="the 30 s sweep 6 -> 9 Hz")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--step", type=float, default=None, help="the k-th duration x (1 + k STEP) instead of the phase scan"
+    )
     a = ap.parse_args(argv)
-    out = {n: scan(a.force, n, a.phases, a.short, a.threads) for n in (int(x) for x in a.ppc.split(","))}
+    ppcs = (int(x) for x in a.ppc.split(","))
+    out = {n: scan(a.force, n, a.phases, a.short, a.threads, a.step) for n in ppcs}
     print(f"| steps per cycle | u_amp over k = 0..{a.phases - 1} [m] | spread | mean [m] |")
     print("|---|---|---|---|")
     for n, u in out.items():
