@@ -429,6 +429,12 @@ def test_markdown_summary_states_each_models_worst_figures():
     assert "| `linear` | 0.1 %, 0.001 % |  | 0.74 %, 0.13 % |  | yes |" in md
     assert "| `clearance` | 1.2 %, 0.085 % | 1.8 %, 9.6 % |  | 2 %, 5 % | **no** |" in md
     assert md.rstrip().endswith("| not checked |")
+    # a model judged on a phase scan is named with its spread
+    summ["step_n_phase"] = [0, 3, 0]
+    summ["phase_spread_u"], summ["phase_spread_f"] = [np.nan, 0.015, np.nan], [np.nan, 8e-7, np.nan]
+    md = convergence.to_markdown(summ, {"u": 0.005, "f": 0.001}, {"u": 0.01, "f": 0.003})
+    assert "`clearance` 3 rows, the study's value varies with the phase by up to 1.5 % in u_amp" in md
+    assert "`linear` 0 rows" not in md
 
 
 def test_a_fold_on_the_skirt_is_multi_valued():

@@ -96,7 +96,7 @@ jump                     the study's jump flag of this point and level (up and d
 fold                     the HB response at this force is multi-valued in the band (``sweep.multi_valued``)
 gated                    the row counts for ``converged`` (False: rate at a fold)
 tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
-phases                   sweeps of the phase scan per refinement (0: none, see below)
+phases                   sweeps of the phase scan at each of the two settings (0: none, see below)
 du_phase, df_phase -     phase-averaged deviations (mean over the scan, refined / base - 1)
 spread_u, spread_f -     the base sweeps' spread over the scan (max / min - 1): how much
                          the study's value depends on the excitation phase at the jump
@@ -360,7 +360,7 @@ def phase_scan(
     rows = rows.copy()
     src = base.set_index(keys)
     for sweep, part in rows[cand].groupby("sweep"):
-        plan = []  # (row index, scales)
+        plan = []  # (row index, grid point, duration scales)
         for i, r in part.iterrows():
             b = src.loc[tuple(r[k] for k in keys)]
             sc = phase_scales(b["f_start"], b["f_end"], r["f_res"], b["duration"], phases)
