@@ -137,7 +137,15 @@ def slurm_cluster():
     assert up.returncode == 0, f"slurm-up.sh failed (exit {up.returncode}):\n{up.stdout}\n{up.stderr}"
     if not shutil.which("sbatch"):
         _skip_or_fail("no sbatch on PATH after slurm-up.sh")
-    info = {"setup_s": round(setup_s, 1)}
+    # test_jobs_really_went_through_slurm asks squeue for every job of a run that may take
+    # up to RUN_TIMEOUT: slurmctld must keep the first one's record that long
+    conf = subprocess.run(["scontrol", "show", "config"], capture_output=True, text=True, timeout=60)
+    age = re.search(r"^MinJobAge\s*=\s*(\d+)", conf.stdout, re.M)
+    assert age and int(age.group(1)) >= RUN_TIMEOUT, (
+        f"MinJobAge {age.group(1) if age else '?'} s < RUN_TIMEOUT {RUN_TIMEOUT} s: squeue would "
+        "forget a run's first jobs before the run ends (tests/cluster/slurm-up.sh, SLURM_MIN_JOB_AGE)"
+    )
+    info = {"setup_s": round(setup_s, 1), "min_job_age_s": int(age.group(1))}
     yield info
     if os.environ.get("OBSSTUDY_SLURM_KEEP") != "1":
         down = subprocess.run(

@@ -24,7 +24,9 @@
 #   OBSSTUDY_SLURM_DIR      work dir for state/spool/logs/pids   (default /var/tmp/obsstudy-slurm)
 #   SLURM_UP_ACCOUNTING=1   same as --accounting
 #   SLURM_UP_TIMEOUT        seconds to wait for the node to become idle (default 60)
-#   SLURM_MIN_JOB_AGE       MinJobAge in seconds (default 900; must be >= 600)
+#   SLURM_MIN_JOB_AGE       MinJobAge in seconds (default 3600, longer than tests/test_slurm.py's
+#                           45-minute run timeout, so squeue still lists a run's first job at
+#                           its end; must be >= 600)
 #   SLURM_MEM_MARGIN_MB     memory kept back from RealMemory (default: max(512, 10% of MemTotal))
 #   SLURM_UP_FORCE_CONF=1   overwrite an /etc/slurm/slurm.conf this script did not write
 #   SLURM_UP_NO_INSTALL=1   never call apt-get (fail if the packages are missing)
@@ -38,7 +40,7 @@ PROG=slurm-up
 MARKER="# written by obsstudy tests/cluster/slurm-up.sh"
 WORK=${OBSSTUDY_SLURM_DIR:-/var/tmp/obsstudy-slurm}
 TIMEOUT=${SLURM_UP_TIMEOUT:-60}
-MIN_JOB_AGE=${SLURM_MIN_JOB_AGE:-900}
+MIN_JOB_AGE=${SLURM_MIN_JOB_AGE:-3600}
 ACCOUNTING=${SLURM_UP_ACCOUNTING:-0}
 CONF_DIR=/etc/slurm
 CONF=$CONF_DIR/slurm.conf
