@@ -52,7 +52,8 @@ def local_env() -> dict[str, str]:
 
 
 def copy_workflow(dst: Path, src: Path | None = None) -> Path:
-    """Copy what a study run needs (Snakefile, config files, workflow/) into ``dst``
+    """Copy what a study run needs (Snakefile, config files, workflow/, the default
+    Snakemake profile) into ``dst``
     (from ``src``; default: the session's snapshot, else the repository)."""
     src = Path(src) if src is not None else _WORKFLOW_SOURCE["root"]
     dst.mkdir(parents=True, exist_ok=True)
@@ -60,6 +61,7 @@ def copy_workflow(dst: Path, src: Path | None = None) -> Path:
     shutil.copy(src / "config.yaml", dst)
     shutil.copytree(src / "config", dst / "config")
     shutil.copytree(src / "workflow", dst / "workflow")
+    shutil.copytree(src / "profiles" / "default", dst / "profiles" / "default")
     return dst
 
 

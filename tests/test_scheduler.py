@@ -6,17 +6,22 @@ pool, yet they were given back when it finished, so the pool grew with every suc
 pyproject.toml). In the default study of 2026-12-22 three jobs ran under ``-j2`` for 77 % of
 the wall time (docs/workflow.md, Performance). The toy workflow below makes that happen
 deterministically; the quick study's own log is checked too.
+
+The scheduler must also stay idle while it waits: Snakemake's job rate limiter starts a timer
+on every pass of its loop, each timer's wake-up starts another, and every finished job adds
+such a chain (profiles/default/config.yaml says why and what the project sets against it).
 """
 
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
 
-from conftest import QUICK_ARGS, SNAKEMAKE, local_env
+from conftest import QUICK_ARGS, ROOT, SNAKEMAKE, local_env
 
 _START = re.compile(r"^(?:local)?rule \S+:$")
 _JOBID = re.compile(r"^\s+jobid: (\d+)$")
@@ -41,6 +46,21 @@ rule tail:
     input: "c4.txt"
     output: "tail{i}.txt"
     shell: "sleep 1; touch {output}"
+"""
+
+
+#: twenty short jobs first (priority), then three long ones: while two long ones run the third
+#: waits ready, and the scheduler has nothing to do until one ends
+WAITING = """
+rule all:
+    input: expand("short{i}.txt", i=range(20)), expand("long{i}.txt", i=range(3))
+rule short:
+    output: "short{i}.txt"
+    priority: 10
+    shell: "sleep 0.2; touch {output}"
+rule long:
+    output: "long{i}.txt"
+    shell: "sleep 4; touch {output}"
 """
 
 
@@ -100,3 +120,32 @@ def test_quick_study_kept_to_its_cores(quick_study):
     d = quick_study[0]
     cores = int(QUICK_ARGS[0].removeprefix("-j"))
     assert 1 <= peak_cores(_log(d)) <= cores
+
+
+def scheduler_passes(workdir: Path, *args: str) -> tuple[int, int]:
+    """(passes of Snakemake's scheduler loop that looked at ready jobs, jobs finished) of a
+    ``snakemake -j2 --verbose ARGS`` run of ``WAITING`` in ``workdir`` (each such pass logs
+    ``Ready jobs: N`` at debug level)."""
+    (workdir / "Snakefile").write_text(WAITING)
+    r = subprocess.run(
+        [str(SNAKEMAKE), "-j2", "--verbose", *args],
+        cwd=workdir,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=local_env(),
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = r.stdout + r.stderr
+    return len(re.findall(r"^Ready jobs: \d+$", out, re.M)), out.count("Finished jobid")
+
+
+def test_scheduler_sleeps_while_jobs_run(tmp_path):
+    """With the project's default profile the loop runs about once per job event (23 passes
+    for 24 jobs measured with Snakemake 9.27.2); under Snakemake's default 100/1s limiter each
+    finished short job wakes it once per second during the 8 s of long jobs (117 passes)."""
+    shutil.copytree(ROOT / "profiles" / "default", tmp_path / "profiles" / "default")
+    passes, finished = scheduler_passes(tmp_path)
+    assert finished == 24
+    # a lower bound too: if Snakemake stopped logging its passes, the count would be 0
+    assert 3 <= passes <= 2 * finished, f"{passes} scheduler passes for {finished} jobs"
