@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import re
 import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from conftest import QUICK_ARGS, ROOT, SNAKEMAKE, local_env
+from conftest import QUICK_ARGS, ROOT, run_snakemake
 
 _START = re.compile(r"^(?:local)?rule \S+:$")
 _JOBID = re.compile(r"^\s+jobid: (\d+)$")
@@ -106,9 +105,7 @@ def test_peak_cores_reads_a_log():
 
 def test_j2_never_runs_more_than_two_jobs(tmp_path):
     (tmp_path / "Snakefile").write_text(TOY)
-    r = subprocess.run(
-        [str(SNAKEMAKE), "-j2"], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=local_env()
-    )
+    r = run_snakemake(tmp_path, "-j2", timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     log = _log(tmp_path)
     assert log.count("Finished jobid") == 13
@@ -122,19 +119,12 @@ def test_quick_study_kept_to_its_cores(quick_study):
     assert 1 <= peak_cores(_log(d)) <= cores
 
 
-def scheduler_passes(workdir: Path, *args: str) -> tuple[int, int]:
+def scheduler_passes(workdir: Path) -> tuple[int, int]:
     """(passes of Snakemake's scheduler loop that looked at ready jobs, jobs finished) of a
-    ``snakemake -j2 --verbose ARGS`` run of ``WAITING`` in ``workdir`` (each such pass logs
+    ``snakemake -j2 --verbose`` run of ``WAITING`` in ``workdir`` (each such pass logs
     ``Ready jobs: N`` at debug level)."""
     (workdir / "Snakefile").write_text(WAITING)
-    r = subprocess.run(
-        [str(SNAKEMAKE), "-j2", "--verbose", *args],
-        cwd=workdir,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=local_env(),
-    )
+    r = run_snakemake(workdir, "-j2", "--verbose", timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     out = r.stdout + r.stderr
     return len(re.findall(r"^Ready jobs: \d+$", out, re.M)), out.count("Finished jobid")
