@@ -2,8 +2,8 @@
 
 The engine advances lanes of 32 systems in lock step; a lane whose step
 crosses a stop's kink redoes the step in scalar, kink-aware sub-steps
-(``engine._kink_step``: the step on frozen branches, the crossing on the
-step's Hermite interpolant, its location on the RK4 sub-step length, the
+(``engine._kink_step``: the step on frozen branches, the crossing at the
+root of the step's Hermite interpolant, the sub-step redone up to it, the
 rest of the step on the other branch). This script times those pieces, in
 one process on one core, on the saturation case of ``bench_engine.py``
 (k1 = 5e3 N/m, k2 = 0, b = 0.04 m, c = 0.8 N s/m, m = 1.5 kg; a step of
@@ -12,9 +12,10 @@ state at 7 Hz and 0.14 m amplitude, just before the kink at u = b):
 
 * ``_kink_step`` on a step that crosses the kink half-way, and on one that
   does not (a lane near the kink whose stage points stay on one side);
-* its parts on the crossing step: ``_kink_cross`` (16-point scan and
-  bisection on the Hermite interpolant) and ``_kink_locate`` (Newton, then
-  secant iterations, each a full RK4 sub-step);
+* its parts: ``_kink_cross`` (the first root of the Hermite cubic) and one
+  RK4 step of the fused frozen-branch law (``_rk4_frozen``);
+* ``_kink_locate``, which the Coulomb automaton still uses to put u on the
+  kink exactly (Newton, then secant iterations, each a full RK4 sub-step);
 * one scalar RK4 step of the generic element loop (``engine._rk4``), and
   the same step written out for this one law (spring + two frozen stops +
   viscous damper) as the baseline: the cost of the element dispatch;
@@ -66,7 +67,7 @@ def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb,
     for i in range(n):
         r = E._kink_locate(
             kinds, P, sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-16, v, 0.0, h, hx, a,
-            p_amp, f0, hb, ta, pa, rm
+            p_amp, f0, hb, ta, pa, rm, E._frozen_law(kinds, P, sidx, ridx, rm)
         )  # fmt: skip
         s += r[0]
     return s
@@ -79,6 +80,18 @@ def _loop_rk4(kinds, P, sidx, ridx, minv, h, u, v, rm, n):
         un, _, _, _, _ = E._rk4(
             kinds, P, sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0,
             2.0, 3.0, rm
+        )  # fmt: skip
+        s += un
+    return s
+
+
+@njit(error_model="numpy")
+def _loop_rk4_frozen(kinds, P, sidx, ridx, minv, h, u, v, rm, n):
+    law = E._frozen_law(kinds, P, sidx, ridx, rm)
+    s = 0.0
+    for i in range(n):
+        un, _, _, _, _ = E._rk4_frozen(
+            law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0, 2.0, 3.0
         )  # fmt: skip
         s += un
     return s
@@ -158,12 +171,17 @@ def main(argv=None) -> list[tuple[str, float]]:
         ("_kink_step, crossing the kink", _loop_kink_step, (*step, u_cross, v)),
         ("_kink_step, not crossing", _loop_kink_step, (*step, u_near, v)),
         (
-            "  _kink_cross (Hermite scan + bisection)",
+            "  _kink_cross (root of the Hermite cubic)",
             _loop_kink_cross,
             (kinds, P, sidx, rm, h, u_cross, v, un, vn, umin, umax),
         ),
         (
-            "  _kink_locate (RK4 sub-steps)",
+            "  _rk4_frozen (fused frozen-branch law)",
+            _loop_rk4_frozen,
+            (kinds, P, sidx, ridx, minv, h, 0.02, v, 0),
+        ),
+        (
+            "_kink_locate (Coulomb path; RK4 sub-steps)",
             _loop_kink_locate,
             (kinds, P, sidx, ridx, minv, u_cross, v, h, sx * h, b, p_amp, f0, hb, ta, pa, rm),
         ),

@@ -39,10 +39,10 @@ def test_kink_step_profile_runs(capsys):
     (a smoke run of 10 calls: the figures themselves are for docs/physics.md, by hand)."""
     res = _load(PROFILE).main(["--calls", "10", "--repeat", "1"])
     names = [n for n, _ in res]
-    assert len(names) == 7 and "RK4 written out for this law (baseline)" in names
+    assert len(names) == 8 and "RK4 written out for this law (baseline)" in names
     assert all(np.isfinite(ns) and ns > 0 for _, ns in res)
     table = capsys.readouterr().out
-    assert "| RK4 written out for this law (baseline) |" in table and table.count("\n| ") == 8
+    assert "| RK4 written out for this law (baseline) |" in table and table.count("\n| ") == 9
 
 
 def test_jump_phase_script_runs(capsys):

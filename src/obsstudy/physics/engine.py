@@ -72,15 +72,20 @@ Integration
     the kink; at u exactly on a kink the branch v moves to), a smooth law;
   - a stop whose flag (``elements.stop_engaged``) differs at an RK4 stage
     point or at the end from its frozen branch was crossed. The crossing is
-    the first point where the cubic Hermite interpolant of the sub-step
-    leaves the branch (16-point scan, bisection to ``_KINK_S_TOL`` of the
-    sub-step: only a start, the interpolant is O(h^4) off the RK4 sub-step),
-    refined on the length of an RK4 sub-step from the sub-step start (one
-    Newton iteration with d u / d h = v, then secant iterations; to 1e-13 of
-    the step). The sub-step ends there with
-    u = a, and the rest of the step restarts on the other branch (at most
-    ``_MAX_SUB`` crossings per step). A crossing seen only at stage points
-    and not by the interpolant (a graze) is accepted as it is;
+    the first root of H(s) = a for the cubic Hermite interpolant H of the
+    sub-step (split at its turning points into monotone pieces, Newton in
+    the first piece that leaves the branch, to ``_KINK_S_TOL``). The
+    sub-step is redone by RK4 up to that root and the rest of the step
+    restarts there with that stop's branch flipped (at most ``_MAX_SUB``
+    crossings per step). The root misses the RK4 sub-step's own crossing by
+    the interpolant's O(h^4), but the force is continuous at a kink: a
+    branch switched a time dt early or late changes v by dk |v| dt^2 / m,
+    O(h^8) per crossing, so the crossing is not refined further. A
+    crossing seen only at stage points and not by the interpolant (a graze)
+    is accepted as it is. The scalar sub-steps use the frozen law fused
+    into one (``_frozen_law``: springs and engaged stops in ks u - fo) and
+    inline their helpers: a scalar call that passes arrays costs more than
+    the RK4 step itself;
   - the state element is committed per sub-step (split at a turning point
     as above); the tracker registers every sub-step;
   - in the Coulomb automaton each slip sub-step is also ended at a kink
@@ -272,9 +277,9 @@ _TWO_PI = 2.0 * math.pi
 _INF = math.inf
 _NAN = math.nan
 _MAX_SUB = 16  # sub-steps per step in the Coulomb automaton (crossings + breakaways)
-# fraction of a sub-step to which the Hermite estimate of a kink crossing is bisected: the
-# start of _kink_locate, which converges to 1e-13 from it (the estimate itself is O(h^4) off)
-_KINK_S_TOL = 1e-7
+# fraction of a sub-step to which the root of the Hermite interpolant at a kink crossing is
+# solved (the interpolant itself is O(h^4) off the sub-step's RK4 solution)
+_KINK_S_TOL = 1e-12
 
 _L = 32  # lanes: systems integrated in lock step (SIMD over systems)
 _SPRING = el.SPRING
@@ -551,7 +556,7 @@ def _elastic_rate(kinds, P, sidx, ridx, u, v, rm=-1):
     return f
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _branches(kinds, P, sidx, u, v):
     """Bit mask (bit j for sidx[j]) of the stops engaged at (u, v): the law's
     flag, or at u exactly on a kink the side v moves to (a step restarts
@@ -581,7 +586,7 @@ def _hermite_u(h, u0, v0, u1, v1, s):
     return u0 + s * (d0 + s * (b3 + s * c3))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
     """First kink crossing of a sub-step integrated on the branches rm.
 
@@ -610,31 +615,81 @@ def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
     return s_best, j_best
 
 
-@njit(cache=True, error_model="numpy")
-def _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_max):
-    """First fraction s in (0, 1] of a sub-step at which its cubic Hermite
-    interpolant leaves the branch on = stop_engaged(kd, a, u) (a 16-point
-    scan, then bisection to ``_KINK_S_TOL``); 2.0 if it does not leave it
-    (a graze) or only after s_max."""
-    lo = 0.0
-    hi = -1.0
-    for q in range(1, 17):
-        sq = q / 16.0
-        if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, sq)) != on:
-            hi = sq
-            break
-        lo = sq
-    if hi < 0.0 or lo >= s_max:
-        return 2.0
-    for _ in range(40):
-        if hi - lo <= _KINK_S_TOL:
-            break
-        mid = 0.5 * (lo + hi)
-        if stop_engaged(kd, a, _hermite_u(h, u0, v0, u1, v1, mid)) != on:
-            hi = mid
+@njit(cache=True, inline="always", error_model="numpy")
+def _cubic_root_in(u0, d0, b3, c3, a, lo, hi, glo):
+    """Root of H(s) - a in [lo, hi] for the cubic H(s) = u0 + s (d0 + s (b3 +
+    s c3)), monotone there with g(lo) = glo and g(hi) of the other sign:
+    Newton from the secant point, kept inside the shrinking bracket (a
+    bisection where it would leave it), to ``_KINK_S_TOL``."""
+    ghi = u0 + hi * (d0 + hi * (b3 + hi * c3)) - a
+    up = ghi > glo
+    s = lo - glo * (hi - lo) / (ghi - glo) if ghi != glo else 0.5 * (lo + hi)
+    for _ in range(60):
+        g = u0 + s * (d0 + s * (b3 + s * c3)) - a
+        if (g > 0.0) == up:
+            hi = s
         else:
-            lo = mid
-    return hi
+            lo = s
+        dg = d0 + s * (2.0 * b3 + 3.0 * s * c3)
+        sn = s - g / dg if dg != 0.0 else 0.5 * (lo + hi)
+        if not (lo <= sn <= hi):
+            sn = 0.5 * (lo + hi)
+        if abs(sn - s) <= _KINK_S_TOL or hi - lo <= _KINK_S_TOL:
+            return sn
+        s = sn
+    return s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_max):
+    """First fraction s in [0, 1] of a sub-step at which its cubic Hermite
+    interpolant H(s) leaves the branch on = stop_engaged(kd, a, u); 2.0 if
+    it does not leave it or only after s_max.
+
+    H is split at its turning points (the roots of the quadratic H') into at
+    most three monotone pieces; the first piece that starts on the branch
+    and ends off it holds the exit, solved by ``_cubic_root_in``. A piece
+    that starts off the branch and ends off it (a sub-step started a
+    root's error short of the kink it was restarted on, moving back) gives
+    s = 0: the branch is left at once."""
+    d0 = h * v0
+    dd = u1 - u0
+    b3 = 3.0 * dd - 2.0 * d0 - h * v1
+    c3 = d0 + h * v1 - 2.0 * dd
+    r1 = 2.0
+    r2 = 2.0
+    if c3 != 0.0:
+        disc = b3 * b3 - 3.0 * c3 * d0
+        if disc > 0.0:
+            q = -(b3 + math.copysign(math.sqrt(disc), b3))
+            r1 = q / (3.0 * c3)
+            r2 = d0 / q if q != 0.0 else 2.0
+    elif b3 != 0.0:
+        r1 = -0.5 * d0 / b3
+    if r2 < r1:
+        r1, r2 = r2, r1
+    lo = 0.0
+    glo = u0 - a
+    off_lo = stop_engaged(kd, a, u0) != on
+    for piece in range(3):
+        hi = r1 if piece == 0 else (r2 if piece == 1 else 1.0)
+        if hi <= lo or hi > 1.0:
+            continue
+        uh = u0 + hi * (d0 + hi * (b3 + hi * c3))
+        ghi = uh - a
+        off_hi = stop_engaged(kd, a, uh) != on
+        if off_hi:
+            if lo >= s_max:
+                return 2.0
+            if off_lo:
+                if lo == 0.0:
+                    return 0.0
+            else:
+                return _cubic_root_in(u0, d0, b3, c3, a, lo, hi, glo)
+        lo = hi
+        glo = ghi
+        off_lo = off_hi
+    return 2.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -679,6 +734,95 @@ def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, 
     return un, vn, zn, umin, umax
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _frozen_law(kinds, P, sidx, ridx, rm):
+    """The static and rate forces on the frozen stop branches rm as one law,
+    ks u - fo + kc u^3 + ka atan(ba u) + cv v + cq v |v| [N] (u [m], v [m/s]):
+    springs and the engaged stops' branches dk (u - a) fused into ks, fo;
+    cubic, viscous and quadratic parameters summed. Returns (ks, fo, kc, ka,
+    ba, cv, cq, fused); fused is False with more than one ARCTAN element
+    (``_rk4``'s element loop is then used)."""
+    ks = 0.0
+    fo = 0.0
+    kc = 0.0
+    ka = 0.0
+    ba = 0.0
+    narc = 0
+    for j in range(sidx.shape[0]):
+        e = sidx[j]
+        kd = kinds[e]
+        if kd == _SPRING:
+            ks += P[e, 0]
+        elif kd == _STOP_UP or kd == _STOP_DOWN:
+            if (rm >> j) & 1 != 0:
+                ks += P[e, 0]
+                fo += P[e, 0] * P[e, 1]
+        elif kd == _CUBIC:
+            kc += P[e, 0]
+        elif kd == el.ARCTAN:
+            ka = P[e, 0]
+            ba = P[e, 1]
+            narc += 1
+    cv = 0.0
+    cq = 0.0
+    for j in range(ridx.shape[0]):
+        e = ridx[j]
+        if kinds[e] == _VISCOUS:
+            cv += P[e, 0]
+        elif kinds[e] == _QUADRATIC:
+            cq += P[e, 0]
+    return ks, fo, kc, ka, ba, cv, cq, narc <= 1
+
+
+@njit(inline="always", error_model="numpy")
+def _frozen_accel(law, minv, p, u, v, zs, ffric):
+    """Acceleration [m/s^2] under the fused law of ``_frozen_law``: (p - law(u,
+    v) - zs - ffric) / m."""
+    ks, fo, kc, ka, ba, cv, cq, _ = law
+    f = static_force(_SPRING, ks, 0.0, u) - fo + static_force(_CUBIC, kc, 0.0, u)
+    if ka != 0.0:
+        f += static_force(el.ARCTAN, ka, ba, u)
+    f += rate_force(_VISCOUS, cv, v) + rate_force(_QUADRATIC, cq, v)
+    return (p - f - zs - ffric) * minv
+
+
+@njit(inline="always", error_model="numpy")
+def _rk4_branches(kinds, P, sidx, ridx, law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm):
+    """``_rk4`` on the frozen branches rm: with the fused law of ``_frozen_law``
+    where it fuses (the same step up to round-off, without the per-element
+    dispatch and without passing arrays, whose reference counting dominates
+    a scalar call), else the element loop."""
+    if law[7]:
+        return _rk4_frozen(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc)
+    return _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rk4_frozen(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
+    """One RK4 step like ``_rk4`` under the fused law ``law`` of ``_frozen_law``."""
+    hh = 0.5 * h
+    a1 = _frozen_accel(law, minv, pa, u, v, z, ffric)
+    u2 = u + hh * v
+    v2 = v + hh * a1
+    zs = _state_update(zk, z0, z1, z2, z3, z, u, u2 - u)
+    a2 = _frozen_accel(law, minv, pb, u2, v2, zs, ffric)
+    u3 = u + hh * v2
+    v3 = v + hh * a2
+    zs = _state_update(zk, z0, z1, z2, z3, z, u, u3 - u)
+    a3 = _frozen_accel(law, minv, pb, u3, v3, zs, ffric)
+    u4 = u + h * v3
+    v4 = v + h * a3
+    zs = _state_update(zk, z0, z1, z2, z3, z, u, u4 - u)
+    a4 = _frozen_accel(law, minv, pc, u4, v4, zs, ffric)
+    h6 = h / 6.0
+    un = u + h6 * (v + 2.0 * (v2 + v3) + v4)
+    vn = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+    zn = _state_update(zk, z0, z1, z2, z3, z, u, un - u)
+    umin = min(min(u2, u3), min(u4, un))
+    umax = max(max(u2, u3), max(u4, un))
+    return un, vn, zn, umin, umax
+
+
 @njit(cache=True, error_model="numpy")
 def _kink_locate(
     kinds,
@@ -704,13 +848,14 @@ def _kink_locate(
     ta,
     pa,
     rm,
+    law,
 ):
     """Sub-step length hx in (0, hs] at which the sub-step on the branches rm
     reaches the kink u = a: root of g(hx) = u_RK4(hx) - a for an RK4
     sub-step started at ta, from the Hermite estimate hx, to 1e-13 of hs. The
     first iteration is Newton's with d u / d hx = v; the later ones are secant
     steps through the last two iterates (dg/dhx differs from v by O(h^4), so
-    Newton's with v would converge only linearly). Returns (hx, u, v, z) there
+    Newton's with v would converge only linearly); law: ``_frozen_law`` of rm. Returns (hx, u, v, z) there
     (u = a exactly)."""
     ux = a
     vx = v
@@ -720,8 +865,8 @@ def _kink_locate(
     for _ in range(8):
         pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
         pcx = _excite(p_amp, f0, half_beta, ta + hx)
-        ux, vx, zx, _, _ = _rk4(
-            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx, rm
+        ux, vx, zx, _, _ = _rk4_branches(
+            kinds, P, sidx, ridx, law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx, rm
         )
         g = ux - a
         slope = (g - gp) / (hx - hp) if hp >= 0.0 and hx != hp else vx
@@ -740,7 +885,7 @@ def _kink_locate(
     return hx, a, vx, zx
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
     """State element force after a (sub-)step of length h from (u0, v0, z) to
     (u1, v1): the increment u1 - u0, split at the turning point (Hermite
@@ -769,7 +914,7 @@ def _slip_onsets(k1, fs, z, u):
     return u - (fs + z) / k1, u + (fs - z) / k1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _jenkins_branch(zk, k1, fs, s, z, v):
     """The state law of a sub-step starting at (z, v): ``_ZK_STUCK`` where an
     exact Jenkins element (s = 0) is stuck (``_jenkins_stuck``), else zk. Its
@@ -781,31 +926,43 @@ def _jenkins_branch(zk, k1, fs, s, z, v):
     return zk
 
 
+# the tracker as the scalar kink path inlines it (no array call per sub-step)
+_tracker_step_inline = _inlined(
+    tracker_step, tracker_sample=_inlined(tracker_sample), tracker_peak=_inlined(tracker_peak)
+)
+
+
 @njit(cache=True, error_model="numpy")
 def _kink_step(
     kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j
 ):
     """Step n (t = n h to (n+1) h) without crossing a kink: sub-steps on
     frozen stop branches (and a stuck exact Jenkins element on its stuck
-    branch), each ended at the first kink crossing or slip onset (located by
-    ``_kink_cross`` / ``_branch_exit`` and ``_kink_locate``) and restarted
-    there on the other branch; at most _MAX_SUB crossings per step. Registers every sub-step in
-    tracker row j and commits the state element per sub-step. Returns
-    (u, v, z)."""
+    branch), each ended at the first kink crossing or slip onset and
+    restarted there on the other branch; at most _MAX_SUB crossings per step.
+
+    The crossing is the root s of the sub-step's Hermite interpolant
+    (``_kink_cross`` / ``_branch_exit``); the sub-step is redone by RK4 to
+    s hs, and the next one starts there with that stop's branch flipped (not
+    re-read from u, which the root misses by the interpolant's O(h^4): the
+    force is continuous at a kink, so switching the branch a time dt early
+    or late costs O(dk v dt^2 / m) = O(h^8) per crossing). Registers every
+    sub-step in tracker row j and commits the state element per sub-step.
+    Returns (u, v, z)."""
     ta = n * h
     tc = (n + 1.0) * h
     pa = _excite(p_amp, f0, half_beta, ta)
     pb = _excite(p_amp, f0, half_beta, (n + 0.5) * h)
     pc = _excite(p_amp, f0, half_beta, tc)
+    rm = _branches(kinds, P, sidx, u, v)
+    law = _frozen_law(kinds, P, sidx, ridx, rm)
     for nsub in range(_MAX_SUB + 1):
         hs = tc - ta
-        rm = _branches(kinds, P, sidx, u, v)
         zks = _jenkins_branch(zk, z0, z1, z2, z, v)
-        un, vn, zn, umin, umax = _rk4(
-            kinds, P, sidx, ridx, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
+        un, vn, zn, umin, umax = _rk4_branches(
+            kinds, P, sidx, ridx, law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
         )
         sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
-        ax = P[sidx[jx], 1] if jx >= 0 else 0.0
         onset = False
         z_on = 0.0
         if zks == _ZK_STUCK:  # the slip onsets u = u_n + (+-Fs - z_n) / k1, as kinks
@@ -813,51 +970,42 @@ def _kink_step(
             if umax > a_hi:
                 sj = _branch_exit(_STOP_UP, a_hi, False, hs, u, v, un, vn, sx)
                 if sj < sx:
-                    sx, ax, onset, z_on = sj, a_hi, True, z1
+                    sx, onset, z_on = sj, True, z1
             if umin < a_lo:
                 sj = _branch_exit(_STOP_DOWN, a_lo, False, hs, u, v, un, vn, sx)
                 if sj < sx:
-                    sx, ax, onset, z_on = sj, a_lo, True, -z1
+                    sx, onset, z_on = sj, True, -z1
         if sx > 1.0 or nsub == _MAX_SUB:
             zn = _z_commit(zk, z0, z1, z2, z3, z, hs, u, v, un, vn)
-            tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
+            _tracker_step_inline(tr, j, t_settle, ta, u, v, tc, un, vn)
             return un, vn, zn
-        hx, ux, vx, _ = _kink_locate(
-            kinds,
-            P,
-            sidx,
-            ridx,
-            zks,
-            z0,
-            z1,
-            z2,
-            z3,
-            minv,
-            0.0,
-            u,
-            v,
-            z,
-            hs,
-            sx * hs,
-            ax,
-            p_amp,
-            f0,
-            half_beta,
-            ta,
-            pa,
-            rm,
+        if sx == 0.0:  # the branch is left at the start: switch it, no sub-step
+            if onset:
+                z = z_on
+            else:
+                rm ^= 1 << jx
+                law = _frozen_law(kinds, P, sidx, ridx, rm)
+            continue
+        hx = sx * hs
+        tx = ta + hx
+        px = _excite(p_amp, f0, half_beta, tx)
+        pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
+        ux, vx, _, _, _ = _rk4_branches(
+            kinds, P, sidx, ridx, law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hx, pa, pbx, px, rm
         )
         # at a slip onset the element force is the slip force exactly (the next
         # sub-step starts slipping); at a stop's kink the stuck branch has not
         # reached it (the onset would have come first): the return map's force
         zx = z_on if onset else _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
-        tx = ta + hx
-        tracker_step(tr, j, t_settle, ta, u, v, tx, ux, vx)
+        if not onset:
+            rm ^= 1 << jx
+            law = _frozen_law(kinds, P, sidx, ridx, rm)
+        _tracker_step_inline(tr, j, t_settle, ta, u, v, tx, ux, vx)
         u = ux
         v = vx
         z = zx
         ta = tx
-        pa = _excite(p_amp, f0, half_beta, ta)
+        pa = px
         pb = _excite(p_amp, f0, half_beta, ta + 0.5 * (tc - ta))
     return u, v, z
 
@@ -2166,12 +2314,12 @@ def _coulomb_step(
             rest = _elastic_rate(kinds, P, sidx, ridx, u, 0.0) + z
             force = pc - rest
             if abs(force) <= fc or nsub >= _MAX_SUB:
-                tracker_step(tr, j, t_settle, ta, u, 0.0, tc, u, 0.0)
+                _tracker_step_inline(tr, j, t_settle, ta, u, 0.0, tc, u, 0.0)
                 break
             sb = 1.0 if force > 0.0 else -1.0
             tb = _breakaway(p_amp, f0, half_beta, rest + sb * fc, sb, ta, tc)
             if tb > ta:
-                tracker_step(tr, j, t_settle, ta, u, 0.0, tb, u, 0.0)
+                _tracker_step_inline(tr, j, t_settle, ta, u, 0.0, tb, u, 0.0)
             stuck = False
             cs = sb
             v = 0.0
@@ -2187,15 +2335,16 @@ def _coulomb_step(
             pb = _excite(p_amp, f0, half_beta, ta + 0.5 * hs)
         ffric = cs * fc
         rm = _branches(kinds, P, sidx, u, v if v != 0.0 else cs)
-        un, vn, zn, umin, umax = _rk4(
-            kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc, rm
+        law = _frozen_law(kinds, P, sidx, ridx, rm)
+        un, vn, zn, umin, umax = _rk4_branches(
+            kinds, P, sidx, ridx, law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc, rm
         )
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
         if nsub < _MAX_SUB:
             sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
-            if jx >= 0:
+            if jx >= 0 and sx > 0.0:  # (u starts on the kink here: sx = 0 only at v = 0)
                 # a kink inside the sub-step: end it there (unless the
                 # velocity reaches zero first, on this branch)
                 hk, uk, vk, zq = _kink_locate(
@@ -2222,10 +2371,11 @@ def _coulomb_step(
                     ta,
                     p_ta,
                     rm,
+                    law,
                 )
                 if cs * vk > 0.0:
                     tx = ta + hk
-                    tracker_step(tr, j, t_settle, ta, u, v, tx, uk, vk)
+                    _tracker_step_inline(tr, j, t_settle, ta, u, v, tx, uk, vk)
                     u = uk
                     v = vk
                     z = zq
@@ -2238,7 +2388,7 @@ def _coulomb_step(
                 vn = vk
                 zn = zq
         if cs * vn > 0.0 or nsub >= _MAX_SUB:
-            tracker_step(tr, j, t_settle, ta, u, v, tc, un, vn)
+            _tracker_step_inline(tr, j, t_settle, ta, u, v, tc, un, vn)
             u = un
             v = vn
             z = zn
@@ -2252,10 +2402,32 @@ def _coulomb_step(
             for _ in range(8):
                 pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
                 pcx = _excite(p_amp, f0, half_beta, ta + hx)
-                ux, vx, zx, _, _ = _rk4(
-                    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx, rm
+                ux, vx, zx, _, _ = _rk4_branches(
+                    kinds,
+                    P,
+                    sidx,
+                    ridx,
+                    law,
+                    zk,
+                    z0,
+                    z1,
+                    z2,
+                    z3,
+                    minv,
+                    ffric,
+                    u,
+                    v,
+                    z,
+                    hx,
+                    p_ta,
+                    pbx,
+                    pcx,
+                    rm,
                 )
-                ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx, rm) - zx - ffric) * minv
+                if law[7]:
+                    ax = _frozen_accel(law, minv, pcx, ux, vx, zx, ffric)
+                else:
+                    ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx, rm) - zx - ffric) * minv
                 if vx == 0.0 or ax == 0.0:
                     break
                 dh = -vx / ax
@@ -2270,7 +2442,7 @@ def _coulomb_step(
         tx = ta + hx
         if tx > tc:
             tx = tc
-        tracker_step(tr, j, t_settle, ta, u, v, tx, ux, 0.0)
+        _tracker_step_inline(tr, j, t_settle, ta, u, v, tx, ux, 0.0)
         u = ux
         z = zx
         v = 0.0
