@@ -13,12 +13,14 @@ state at 7 Hz and 0.14 m amplitude, just before the kink at u = b):
 * ``_kink_step`` on a step that crosses the kink half-way, and on one that
   does not (a lane near the kink whose stage points stay on one side);
 * its parts: ``_kink_cross`` (the first root of the Hermite cubic) and one
-  RK4 step of the fused frozen-branch law (``_rk4_frozen``);
+  RK4 step of the fused frozen-branch law (``engine._rk4`` with
+  ``engine._frozen_law``);
 * ``_kink_locate``, which the Coulomb automaton still uses to put u on the
   kink exactly (Newton, then secant iterations, each a full RK4 sub-step);
-* one scalar RK4 step of the generic element loop (``engine._rk4``), and
-  the same step written out for this one law (spring + two frozen stops +
-  viscous damper) as the baseline: the cost of the element dispatch;
+* the same step written out for this one law (spring + two frozen stops +
+  viscous damper) as the baseline, and the force of the generic element
+  loop (``engine._elastic_rate``; an RK4 step through it, as before the
+  fused law, calls it four times): the cost of the element dispatch;
 * the closed-form excitation (``engine._excite``).
 
 All figures are ns per call, best of ``--repeat`` runs of ``--calls``
@@ -63,11 +65,12 @@ def _loop_kink_cross(kinds, P, sidx, rm, h, u, v, un, vn, umin, umax, n):
 
 @njit(error_model="numpy")
 def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb, ta, pa, rm, n):
+    law = E._frozen_law(kinds, P, sidx, ridx, rm)
     s = 0.0
     for i in range(n):
         r = E._kink_locate(
-            kinds, P, sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-16, v, 0.0, h, hx, a,
-            p_amp, f0, hb, ta, pa, rm, E._frozen_law(kinds, P, sidx, ridx, rm)
+            law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-16, v, 0.0, h, hx, a, p_amp, f0, hb,
+            ta, pa
         )  # fmt: skip
         s += r[0]
     return s
@@ -75,25 +78,21 @@ def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb,
 
 @njit(error_model="numpy")
 def _loop_rk4(kinds, P, sidx, ridx, minv, h, u, v, rm, n):
+    law = E._frozen_law(kinds, P, sidx, ridx, rm)
     s = 0.0
     for i in range(n):
         un, _, _, _, _ = E._rk4(
-            kinds, P, sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0,
-            2.0, 3.0, rm
+            law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0, 2.0, 3.0
         )  # fmt: skip
         s += un
     return s
 
 
 @njit(error_model="numpy")
-def _loop_rk4_frozen(kinds, P, sidx, ridx, minv, h, u, v, rm, n):
-    law = E._frozen_law(kinds, P, sidx, ridx, rm)
+def _loop_elastic_rate(kinds, P, sidx, ridx, u, v, n):
     s = 0.0
     for i in range(n):
-        un, _, _, _, _ = E._rk4_frozen(
-            law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0, 2.0, 3.0
-        )  # fmt: skip
-        s += un
+        s += E._elastic_rate(kinds, P, sidx, ridx, u + i * 1e-12, v)
     return s
 
 
@@ -161,9 +160,8 @@ def main(argv=None) -> list[tuple[str, float]]:
     ta = 1000 * h
     pa, pb, pc = (E._excite(p_amp, f0, hb, t) for t in (ta, ta + 0.5 * h, ta + h))
     rm = E._branches(kinds, P, sidx, u_cross, v)
-    un, vn, _, umin, umax = E._rk4(
-        kinds, P, sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u_cross, v, 0.0, h, pa, pb, pc, rm
-    )
+    law = E._frozen_law(kinds, P, sidx, ridx, rm)
+    un, vn, _, umin, umax = E._rk4(law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u_cross, v, 0.0, h, pa, pb, pc)
     sx, _ = E._kink_cross(kinds, P, sidx, rm, h, u_cross, v, un, vn, umin, umax)
     k1 = float(P[0, 0])
     step = (kinds, P, sidx, ridx, minv, p_amp, f0, hb, h)
@@ -175,17 +173,17 @@ def main(argv=None) -> list[tuple[str, float]]:
             _loop_kink_cross,
             (kinds, P, sidx, rm, h, u_cross, v, un, vn, umin, umax),
         ),
-        (
-            "  _rk4_frozen (fused frozen-branch law)",
-            _loop_rk4_frozen,
-            (kinds, P, sidx, ridx, minv, h, 0.02, v, 0),
-        ),
+        ("  _rk4 (fused frozen-branch law)", _loop_rk4, (kinds, P, sidx, ridx, minv, h, 0.02, v, 0)),
         (
             "_kink_locate (Coulomb path; RK4 sub-steps)",
             _loop_kink_locate,
             (kinds, P, sidx, ridx, minv, u_cross, v, h, sx * h, b, p_amp, f0, hb, ta, pa, rm),
         ),
-        ("_rk4, generic element loop", _loop_rk4, (kinds, P, sidx, ridx, minv, h, 0.02, v, 0)),
+        (
+            "_elastic_rate (generic element loop, one force)",
+            _loop_elastic_rate,
+            (kinds, P, sidx, ridx, 0.02, v),
+        ),
         (
             "RK4 written out for this law (baseline)",
             _loop_rk4_written_out,

@@ -599,6 +599,9 @@ def test_validation_messages():
     two_coulomb = np.array([el.SPRING, el.COULOMB, el.COULOMB])
     with pytest.raises(ValueError, match="at most one COULOMB"):
         E.run_sweeps(**{**good, "kinds": two_coulomb})
+    two_arctan = np.array([el.SPRING, el.ARCTAN, el.ARCTAN])  # the scalar path fuses one
+    with pytest.raises(ValueError, match="at most one ARCTAN element per model, got 2"):
+        E.run_sweeps(**{**good, "kinds": two_arctan})
     J = get_model("elasto_slip")
     with pytest.raises(ValueError, match="z_init must satisfy"):
         E.run_sweeps(J.kinds, J.pars[None], J.m, 1.0, 1.0, 3.0, 1.0, 1e-3, 0.0, z_init=20.0)

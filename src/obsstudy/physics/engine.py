@@ -68,7 +68,8 @@ Integration
   u_amp 0.134 m instead of 0.142 m). No step crosses a kink:
 
   - each (sub-)step is integrated with every stop frozen on the branch of
-    its start (``elements.stop_branch_force``, the branch continued beyond
+    its start (``elements.stop_branch_force``, fused with the other laws by
+    ``_frozen_law``; the branch continued beyond
     the kink; at u exactly on a kink the branch v moves to), a smooth law;
   - a stop whose flag (``elements.stop_engaged``) differs at an RK4 stage
     point or at the end from its frozen branch was crossed. The crossing is
@@ -536,20 +537,13 @@ def _excite(p_amp, f0, half_beta, t):
 
 
 @njit(cache=True, error_model="numpy")
-def _elastic_rate(kinds, P, sidx, ridx, u, v, rm=-1):
-    """Static element forces at u plus rate forces (without Coulomb) at v.
-
-    rm: -1 = the element laws; else a bit mask over sidx (bit j for sidx[j])
-    of the engaged stops: each stop is evaluated on that branch of its law,
-    continued beyond its kink (the frozen branches of a kink-free sub-step)."""
+def _elastic_rate(kinds, P, sidx, ridx, u, v):
+    """Static element forces at u plus rate forces (without Coulomb) at v [N]
+    (the element laws; the kink-free sub-steps use ``_frozen_law``)."""
     f = 0.0
     for j in range(sidx.shape[0]):
         e = sidx[j]
-        kd = kinds[e]
-        if rm >= 0 and (kd == _STOP_UP or kd == _STOP_DOWN):
-            f += stop_branch_force(P[e, 0], P[e, 1], u, (rm >> j) & 1 != 0)
-        else:
-            f += static_force(kd, P[e, 0], P[e, 1], u)
+        f += static_force(kinds[e], P[e, 0], P[e, 1], u)
     for j in range(ridx.shape[0]):
         e = ridx[j]
         f += rate_force(kinds[e], P[e, 0], v)
@@ -705,49 +699,19 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm=-1):
-    """One classical RK4 step of length h; pa, pb, pc = p(t), p(t+h/2), p(t+h);
-    ffric = frozen Coulomb force; rm: stop branches (see ``_elastic_rate``).
-    Returns (u, v, z) at t+h and the range (umin, umax) of u over the stage
-    points after the first and the end."""
-    hh = 0.5 * h
-    a1 = (pa - _elastic_rate(kinds, P, sidx, ridx, u, v, rm) - z - ffric) * minv
-    u2 = u + hh * v
-    v2 = v + hh * a1
-    zs = _state_update(zk, z0, z1, z2, z3, z, u, u2 - u)
-    a2 = (pb - _elastic_rate(kinds, P, sidx, ridx, u2, v2, rm) - zs - ffric) * minv
-    u3 = u + hh * v2
-    v3 = v + hh * a2
-    zs = _state_update(zk, z0, z1, z2, z3, z, u, u3 - u)
-    a3 = (pb - _elastic_rate(kinds, P, sidx, ridx, u3, v3, rm) - zs - ffric) * minv
-    u4 = u + h * v3
-    v4 = v + h * a3
-    zs = _state_update(zk, z0, z1, z2, z3, z, u, u4 - u)
-    a4 = (pc - _elastic_rate(kinds, P, sidx, ridx, u4, v4, rm) - zs - ffric) * minv
-    h6 = h / 6.0
-    un = u + h6 * (v + 2.0 * (v2 + v3) + v4)
-    vn = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-    zn = _state_update(zk, z0, z1, z2, z3, z, u, un - u)
-    umin = min(min(u2, u3), min(u4, un))
-    umax = max(max(u2, u3), max(u4, un))
-    return un, vn, zn, umin, umax
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _frozen_law(kinds, P, sidx, ridx, rm):
     """The static and rate forces on the frozen stop branches rm as one law,
     ks u - fo + kc u^3 + ka atan(ba u) + cv v + cq v |v| [N] (u [m], v [m/s]):
-    springs and the engaged stops' branches dk (u - a) fused into ks, fo;
-    cubic, viscous and quadratic parameters summed. Returns (ks, fo, kc, ka,
-    ba, cv, cq, fused); fused is False with more than one ARCTAN element
-    (``_rk4``'s element loop is then used)."""
+    springs and the engaged stops' branches (``elements.stop_branch_force``,
+    dk (u - a), linear in u) fused into ks, fo;
+    cubic, viscous and quadratic parameters summed; the ARCTAN element, at
+    most one (``_structure``), as it is. Returns (ks, fo, kc, ka, ba, cv, cq)."""
     ks = 0.0
     fo = 0.0
     kc = 0.0
     ka = 0.0
     ba = 0.0
-    narc = 0
     for j in range(sidx.shape[0]):
         e = sidx[j]
         kd = kinds[e]
@@ -762,7 +726,6 @@ def _frozen_law(kinds, P, sidx, ridx, rm):
         elif kd == el.ARCTAN:
             ka = P[e, 0]
             ba = P[e, 1]
-            narc += 1
     cv = 0.0
     cq = 0.0
     for j in range(ridx.shape[0]):
@@ -771,14 +734,14 @@ def _frozen_law(kinds, P, sidx, ridx, rm):
             cv += P[e, 0]
         elif kinds[e] == _QUADRATIC:
             cq += P[e, 0]
-    return ks, fo, kc, ka, ba, cv, cq, narc <= 1
+    return ks, fo, kc, ka, ba, cv, cq
 
 
 @njit(inline="always", error_model="numpy")
 def _frozen_accel(law, minv, p, u, v, zs, ffric):
     """Acceleration [m/s^2] under the fused law of ``_frozen_law``: (p - law(u,
     v) - zs - ffric) / m."""
-    ks, fo, kc, ka, ba, cv, cq, _ = law
+    ks, fo, kc, ka, ba, cv, cq = law
     f = static_force(_SPRING, ks, 0.0, u) - fo + static_force(_CUBIC, kc, 0.0, u)
     if ka != 0.0:
         f += static_force(el.ARCTAN, ka, ba, u)
@@ -786,20 +749,15 @@ def _frozen_accel(law, minv, p, u, v, zs, ffric):
     return (p - f - zs - ffric) * minv
 
 
-@njit(inline="always", error_model="numpy")
-def _rk4_branches(kinds, P, sidx, ridx, law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm):
-    """``_rk4`` on the frozen branches rm: with the fused law of ``_frozen_law``
-    where it fuses (the same step up to round-off, without the per-element
-    dispatch and without passing arrays, whose reference counting dominates
-    a scalar call), else the element loop."""
-    if law[7]:
-        return _rk4_frozen(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc)
-    return _rk4(kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc, rm)
-
-
 @njit(cache=True, inline="always", error_model="numpy")
-def _rk4_frozen(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
-    """One RK4 step like ``_rk4`` under the fused law ``law`` of ``_frozen_law``."""
+def _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
+    """One classical RK4 step of length h under the fused law ``law`` of
+    ``_frozen_law`` (the stops frozen on their branches); pa, pb, pc = p(t),
+    p(t+h/2), p(t+h); ffric = frozen Coulomb force; zk, z0..z3: the state
+    element (``_state_update``). Returns (u, v, z) at t+h and the range
+    (umin, umax) of u over the stage points after the first and the end.
+    Scalars only: a scalar call that passes arrays costs more than the step
+    (their reference counts)."""
     hh = 0.5 * h
     a1 = _frozen_accel(law, minv, pa, u, v, z, ffric)
     u2 = u + hh * v
@@ -825,10 +783,7 @@ def _rk4_frozen(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
 
 @njit(cache=True, error_model="numpy")
 def _kink_locate(
-    kinds,
-    P,
-    sidx,
-    ridx,
+    law,
     zk,
     z0,
     z1,
@@ -847,15 +802,14 @@ def _kink_locate(
     half_beta,
     ta,
     pa,
-    rm,
-    law,
 ):
-    """Sub-step length hx in (0, hs] at which the sub-step on the branches rm
-    reaches the kink u = a: root of g(hx) = u_RK4(hx) - a for an RK4
-    sub-step started at ta, from the Hermite estimate hx, to 1e-13 of hs. The
-    first iteration is Newton's with d u / d hx = v; the later ones are secant
-    steps through the last two iterates (dg/dhx differs from v by O(h^4), so
-    Newton's with v would converge only linearly); law: ``_frozen_law`` of rm. Returns (hx, u, v, z) there
+    """Sub-step length hx in (0, hs] at which the sub-step under the fused law
+    ``law`` (``_frozen_law`` of its stop branches) reaches the kink u = a:
+    root of g(hx) = u_RK4(hx) - a for an RK4 sub-step started at ta, from
+    the Hermite estimate hx, to 1e-13 of hs. The first iteration is Newton's
+    with d u / d hx = v; the later ones are secant steps through the last
+    two iterates (dg/dhx differs from v by O(h^4), so Newton's with v would
+    converge only linearly). Returns (hx, u, v, z) there
     (u = a exactly)."""
     ux = a
     vx = v
@@ -865,9 +819,7 @@ def _kink_locate(
     for _ in range(8):
         pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
         pcx = _excite(p_amp, f0, half_beta, ta + hx)
-        ux, vx, zx, _, _ = _rk4_branches(
-            kinds, P, sidx, ridx, law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx, rm
-        )
+        ux, vx, zx, _, _ = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx)
         g = ux - a
         slope = (g - gp) / (hx - hp) if hp >= 0.0 and hx != hp else vx
         if slope == 0.0:
@@ -959,9 +911,7 @@ def _kink_step(
     for nsub in range(_MAX_SUB + 1):
         hs = tc - ta
         zks = _jenkins_branch(zk, z0, z1, z2, z, v)
-        un, vn, zn, umin, umax = _rk4_branches(
-            kinds, P, sidx, ridx, law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc, rm
-        )
+        un, vn, zn, umin, umax = _rk4(law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc)
         sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
         onset = False
         z_on = 0.0
@@ -990,9 +940,7 @@ def _kink_step(
         tx = ta + hx
         px = _excite(p_amp, f0, half_beta, tx)
         pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
-        ux, vx, _, _, _ = _rk4_branches(
-            kinds, P, sidx, ridx, law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hx, pa, pbx, px, rm
-        )
+        ux, vx, _, _, _ = _rk4(law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hx, pa, pbx, px)
         # at a slip onset the element force is the slip force exactly (the next
         # sub-step starts slipping); at a stop's kink the stuck branch has not
         # reached it (the onset would have come first): the return map's force
@@ -2336,9 +2284,7 @@ def _coulomb_step(
         ffric = cs * fc
         rm = _branches(kinds, P, sidx, u, v if v != 0.0 else cs)
         law = _frozen_law(kinds, P, sidx, ridx, rm)
-        un, vn, zn, umin, umax = _rk4_branches(
-            kinds, P, sidx, ridx, law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc, rm
-        )
+        un, vn, zn, umin, umax = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc)
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
@@ -2348,10 +2294,7 @@ def _coulomb_step(
                 # a kink inside the sub-step: end it there (unless the
                 # velocity reaches zero first, on this branch)
                 hk, uk, vk, zq = _kink_locate(
-                    kinds,
-                    P,
-                    sidx,
-                    ridx,
+                    law,
                     zk,
                     z0,
                     z1,
@@ -2370,8 +2313,6 @@ def _coulomb_step(
                     half_beta,
                     ta,
                     p_ta,
-                    rm,
-                    law,
                 )
                 if cs * vk > 0.0:
                     tx = ta + hk
@@ -2402,32 +2343,8 @@ def _coulomb_step(
             for _ in range(8):
                 pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
                 pcx = _excite(p_amp, f0, half_beta, ta + hx)
-                ux, vx, zx, _, _ = _rk4_branches(
-                    kinds,
-                    P,
-                    sidx,
-                    ridx,
-                    law,
-                    zk,
-                    z0,
-                    z1,
-                    z2,
-                    z3,
-                    minv,
-                    ffric,
-                    u,
-                    v,
-                    z,
-                    hx,
-                    p_ta,
-                    pbx,
-                    pcx,
-                    rm,
-                )
-                if law[7]:
-                    ax = _frozen_accel(law, minv, pcx, ux, vx, zx, ffric)
-                else:
-                    ax = (pcx - _elastic_rate(kinds, P, sidx, ridx, ux, vx, rm) - zx - ffric) * minv
+                ux, vx, zx, _, _ = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx)
+                ax = _frozen_accel(law, minv, pcx, ux, vx, zx, ffric)
                 if vx == 0.0 or ax == 0.0:
                     break
                 dh = -vx / ax
@@ -2917,6 +2834,9 @@ def _structure(kinds):
         raise ValueError(f"at most one COULOMB element per model, got {len(cidx)}")
     if len(zidx) > 1:
         raise ValueError(f"at most one state element (JENKINS or VALANIS) per model, got {len(zidx)}")
+    narc = sum(1 for kd in k if kd == el.ARCTAN)
+    if narc > 1:  # the scalar sub-steps fuse the static laws into one (_frozen_law)
+        raise ValueError(f"at most one ARCTAN element per model, got {narc}")
     return k, sidx, ridx, (zidx[0] if zidx else -1), (cidx[0] if cidx else -1)
 
 
