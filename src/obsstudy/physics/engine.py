@@ -344,6 +344,37 @@ def _side_peak(tr, j, o, y, t):
     tr[j, o + 9] = t
 
 
+@njit(inline="always", error_model="numpy")
+def _hermite_cubic(h, u0, v0, u1, v1):
+    """Coefficients (d0, b3, c3) of the cubic Hermite interpolant on [0, h]
+    through (u0, v0), (u1, v1): u(s) = u0 + d0 s + b3 s^2 + c3 s^3, s in [0, 1]."""
+    d0 = h * v0
+    dd = u1 - u0
+    return d0, 3.0 * dd - 2.0 * d0 - h * v1, d0 + h * v1 - 2.0 * dd
+
+
+@njit(inline="always", error_model="numpy")
+def _hermite_stationary(d0, b3, c3, tangent):
+    """Stationary points (lo, hi) of u0 + d0 s + b3 s^2 + c3 s^3, the roots of
+    d0 + 2 b3 s + 3 c3 s^2, sorted; 2.0 for a missing one. A negative or zero
+    discriminant gives no root, or with ``tangent`` (the caller knows there
+    is one: the velocity changes sign) the double root."""
+    qa = 3.0 * c3
+    qb = 2.0 * b3
+    if qa == 0.0:
+        return (-d0 / qb if qb != 0.0 else 2.0), 2.0
+    disc = qb * qb - 4.0 * qa * d0
+    if disc <= 0.0:
+        if not tangent:
+            return 2.0, 2.0
+        disc = 0.0
+    sq = math.sqrt(disc)
+    qq = -0.5 * (qb + (sq if qb >= 0.0 else -sq))
+    r1 = qq / qa
+    r2 = d0 / qq if qq != 0.0 else 2.0
+    return (r1, r2) if r1 < r2 else (r2, r1)
+
+
 @njit(cache=True, error_model="numpy")
 def hermite_extremum(h, u0, v0, u1, v1):
     """Extremum of the cubic Hermite interpolant on [0, h] through (u0, v0), (u1, v1).
@@ -351,39 +382,21 @@ def hermite_extremum(h, u0, v0, u1, v1):
     Requires v0 and v1 of opposite sign (or v1 == 0). Returns (s, u_peak) with
     s in [0, 1] the fraction of h at the first stationary point.
     """
-    d0 = h * v0
-    d1 = h * v1
-    dd = u1 - u0
-    b3 = 3.0 * dd - 2.0 * d0 - d1  # u(s) = u0 + d0 s + b3 s^2 + c3 s^3
-    c3 = d0 + d1 - 2.0 * dd
-    qa = 3.0 * c3  # u'(s) = qa s^2 + qb s + d0, u'(0)=d0, u'(1)=d1
-    qb = 2.0 * b3
+    d0, b3, c3 = _hermite_cubic(h, u0, v0, u1, v1)
+    lo, hi = _hermite_stationary(d0, b3, c3, True)
     s = -1.0
-    if qa == 0.0:
-        if qb != 0.0:
-            s = -d0 / qb
-    else:
-        disc = qb * qb - 4.0 * qa * d0
-        if disc < 0.0:
-            disc = 0.0
-        sq = math.sqrt(disc)
-        qq = -0.5 * (qb + (sq if qb >= 0.0 else -sq))
-        r1 = qq / qa
-        r2 = d0 / qq if qq != 0.0 else 2.0
-        lo = r1 if r1 < r2 else r2
-        hi = r2 if r1 < r2 else r1
-        tol = 1e-12
-        if lo >= -tol and lo <= 1.0 + tol:
-            s = lo
-        elif hi >= -tol and hi <= 1.0 + tol:
-            s = hi
+    tol = 1e-12
+    if lo >= -tol and lo <= 1.0 + tol:
+        s = lo
+    elif hi >= -tol and hi <= 1.0 + tol:
+        s = hi
     if not (s >= 0.0 and s <= 1.0):
         if s > 1.0 and s <= 1.0 + 1e-12:
             s = 1.0
         elif s < 0.0 and s >= -1e-12:
             s = 0.0
         else:  # fall back to linear interpolation of v
-            den = d0 - d1
+            den = d0 - h * v1
             s = d0 / den if den != 0.0 else 1.0
             s = min(max(s, 0.0), 1.0)
     return s, u0 + s * (d0 + s * (b3 + s * c3))
@@ -570,16 +583,6 @@ def _branches(kinds, P, sidx, u, v):
     return rm
 
 
-@njit(cache=True, error_model="numpy")
-def _hermite_u(h, u0, v0, u1, v1, s):
-    """Cubic Hermite interpolant on [0, h] through (u0, v0), (u1, v1) at fraction s."""
-    d0 = h * v0
-    dd = u1 - u0
-    b3 = 3.0 * dd - 2.0 * d0 - h * v1
-    c3 = d0 + h * v1 - 2.0 * dd
-    return u0 + s * (d0 + s * (b3 + s * c3))
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
     """First kink crossing of a sub-step integrated on the branches rm.
@@ -610,12 +613,12 @@ def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cubic_root_in(u0, d0, b3, c3, a, lo, hi, glo):
-    """Root of H(s) - a in [lo, hi] for the cubic H(s) = u0 + s (d0 + s (b3 +
-    s c3)), monotone there with g(lo) = glo and g(hi) of the other sign:
+def _cubic_root_in(u0, d0, b3, c3, a, lo, hi, glo, ghi):
+    """Root of g(s) = H(s) - a in [lo, hi] for the cubic H(s) = u0 + s (d0 +
+    s (b3 + s c3)), monotone there with g(lo) = glo and g(hi) = ghi of the
+    other sign:
     Newton from the secant point, kept inside the shrinking bracket (a
     bisection where it would leave it), to ``_KINK_S_TOL``."""
-    ghi = u0 + hi * (d0 + hi * (b3 + hi * c3)) - a
     up = ghi > glo
     s = lo - glo * (hi - lo) / (ghi - glo) if ghi != glo else 0.5 * (lo + hi)
     for _ in range(60):
@@ -646,22 +649,8 @@ def _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_max):
     that starts off the branch and ends off it (a sub-step started a
     root's error short of the kink it was restarted on, moving back) gives
     s = 0: the branch is left at once."""
-    d0 = h * v0
-    dd = u1 - u0
-    b3 = 3.0 * dd - 2.0 * d0 - h * v1
-    c3 = d0 + h * v1 - 2.0 * dd
-    r1 = 2.0
-    r2 = 2.0
-    if c3 != 0.0:
-        disc = b3 * b3 - 3.0 * c3 * d0
-        if disc > 0.0:
-            q = -(b3 + math.copysign(math.sqrt(disc), b3))
-            r1 = q / (3.0 * c3)
-            r2 = d0 / q if q != 0.0 else 2.0
-    elif b3 != 0.0:
-        r1 = -0.5 * d0 / b3
-    if r2 < r1:
-        r1, r2 = r2, r1
+    d0, b3, c3 = _hermite_cubic(h, u0, v0, u1, v1)
+    r1, r2 = _hermite_stationary(d0, b3, c3, False)
     lo = 0.0
     glo = u0 - a
     off_lo = stop_engaged(kd, a, u0) != on
@@ -679,7 +668,7 @@ def _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_max):
                 if lo == 0.0:
                     return 0.0
             else:
-                return _cubic_root_in(u0, d0, b3, c3, a, lo, hi, glo)
+                return _cubic_root_in(u0, d0, b3, c3, a, lo, hi, glo, ghi)
         lo = hi
         glo = ghi
         off_lo = off_hi
