@@ -520,6 +520,8 @@ def test_batch_invariance_and_threads(mid):
     for f in fields + ("harmonics", "fs_u", "fs_v", "fs_r"):
         np.testing.assert_array_equal(getattr(r1, f), getattr(r2, f))
     assert np.all(r1.n_steps == np.ceil(T / dt - 1e-9))
+    # alone, a system's group shares one sweep (its excitation is evaluated once per
+    # step for the group); in the batch, sweeps differ per lane: same numbers
     for j in (0, 5, 36):
         alone = E.run_sweeps(
             **{

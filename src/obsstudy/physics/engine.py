@@ -867,9 +867,11 @@ def _jenkins_branch(zk, k1, fs, s, z, v):
     return zk
 
 
-# the tracker as the scalar kink path inlines it (no array call per sub-step)
+# the tracker as the lane kernel and the scalar kink path inline it (no call with
+# array arguments per peak or sub-step)
+_tracker_peak_inline = _inlined(tracker_peak, hermite_extremum=_inlined(hermite_extremum))
 _tracker_step_inline = _inlined(
-    tracker_step, tracker_sample=_inlined(tracker_sample), tracker_peak=_inlined(tracker_peak)
+    tracker_step, tracker_sample=_inlined(tracker_sample), tracker_peak=_tracker_peak_inline
 )
 
 
@@ -1400,9 +1402,33 @@ def _lanes_fuse(W, Q, kinds, sidx, ridx, nl):
 
 
 @njit(inline="always", error_model="numpy")
-def _lanes_excite(W, k, cpa, cpc, cz, nl):
+def _one_sweep(W, nl):
+    """True if every lane has lane 0's f_start, rate and step (padding lanes
+    copy the first system's)."""
+    same = True
+    for l in range(nl):
+        same &= (W[_F0, l] == W[_F0, 0]) & (W[_HB, l] == W[_HB, 0]) & (W[_H, l] == W[_H, 0])
+    return same
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_excite(W, k, cpa, cpc, cz, one_sweep, nl):
     """Excitation at t + h/2 (W[_PB]) and t + h (W[cpc]) of step k (closed-form
-    phase); stage 1 starts with W[_A1] = p(t) - z - frozen Coulomb force."""
+    phase); stage 1 starts with W[_A1] = p(t) - z - frozen Coulomb force.
+    one_sweep: the lanes share f_start, rate and step (``_one_sweep``), so
+    they share the phase, and its sine is evaluated once for the group (the
+    same operations on the same numbers: bit for bit the per-lane result)."""
+    if one_sweep:
+        hl = W[_H, 0]
+        tb = (k + 0.5) * hl
+        tc = (k + 1.0) * hl
+        sb = sin2pi(tb * (W[_F0, 0] + W[_HB, 0] * tb))
+        sc = sin2pi(tc * (W[_F0, 0] + W[_HB, 0] * tc))
+        for l in range(nl):
+            W[_PB, l] = W[_AMP, l] * sb
+            W[cpc, l] = W[_AMP, l] * sc
+            W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
+        return
     for l in range(nl):
         hl = W[_H, l]
         tb = (k + 0.5) * hl
@@ -1897,10 +1923,11 @@ def _run_lanes(
         if kinds[sidx[j]] == _STOP_UP or kinds[sidx[j]] == _STOP_DOWN:
             kinky = True
     nfix = 0
+    one_sweep = _one_sweep(W, nl)
     # rows of the current / previous state and of p(t) / p(t + h) (rotated)
     cu, cv, ou, ov, cpa, cpc, cz, nz = _U, _V, _UO, _VO, _PA, _PC, _Z, _ZN
     for k in range(n):
-        _lanes_excite(W, k, cpa, cpc, cz, nl)
+        _lanes_excite(W, k, cpa, cpc, cz, one_sweep, nl)
         if kinky:
             _lanes_range(W, cu, True, nl)
         for s in range(4):
@@ -2088,18 +2115,18 @@ def _run_lanes(
             for l in range(nl):
                 if W[_EV, l] != 0.0 and W[_ALIVE, l] != 0.0:
                     hl = W[_H, l]
-                    tracker_peak(
+                    _tracker_peak_inline(
                         tr, l, W[_TS, l], k * hl, W[ou, l], W[ov, l], (k + 1.0) * hl, W[cu, l], W[cv, l]
                     )
         # the step end into the ring; lanes that entered a new excitation
         # cycle close the last one (scalar, once per cycle)
-        R0 = RB[(k + 1) & mask]
+        kr = (k + 1) & mask  # (indexed, not a view: a view per step costs its reference count)
         for l in range(nl):
-            R0[0, l] = W[cu, l]
-            R0[1, l] = W[cv, l]
+            RB[kr, 0, l] = W[cu, l]
+            RB[kr, 1, l] = W[cv, l]
         if iz >= 0:
             for l in range(nl):
-                R0[2, l] = W[cz, l]
+                RB[kr, 2, l] = W[cz, l]
         ncyc = 0
         for l in range(nl):
             tc = (k + 1.0) * W[_H, l]
