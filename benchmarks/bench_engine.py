@@ -865,7 +865,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     numba.set_num_threads(1)
     cases = [c for c in make_cases(args.quick) if args.cases is None or c["name"] in args.cases]
-    repeat = 2 if args.quick else 3
+    repeat = 2 if args.quick else 7  # the machine is shared: best of several interleaved runs
     t0 = time.perf_counter()
     out_cases = []
     for case in cases:
