@@ -41,13 +41,22 @@ from obsstudy.physics.models import get_model
 
 
 @njit(error_model="numpy")
+def _law(kinds, P, sidx, ridx, rm):
+    """The fused law of the stop branches rm, as the engine's scalar paths build it."""
+    cv, cq = E._rate_law(kinds, P, ridx)
+    return E._frozen_law(E._static_law(kinds, P, sidx), sidx.shape[0], cv, cq, rm)
+
+
+@njit(error_model="numpy")
 def _loop_kink_step(kinds, P, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
     tr = np.empty((1, E._NT))
     E.tracker_init(tr, 0)
+    T = E._static_law(kinds, P, sidx)
+    cv, cq = E._rate_law(kinds, P, ridx)
     s = 0.0
     for i in range(n):
         un, _, _ = E._kink_step(
-            kinds, P, sidx, ridx, -1, 0.0, 0.0, 0.0, 0.0, minv, p_amp, f0, hb, 1000, h, 0.0,
+            T, sidx.shape[0], cv, cq, -1, 0.0, 0.0, 0.0, 0.0, minv, p_amp, f0, hb, 1000, h, 0.0,
             u + i * 1e-16, v, 0.0, tr, 0
         )  # fmt: skip
         s += un
@@ -56,16 +65,17 @@ def _loop_kink_step(kinds, P, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
 
 @njit(error_model="numpy")
 def _loop_kink_cross(kinds, P, sidx, rm, h, u, v, un, vn, umin, umax, n):
+    T = E._static_law(kinds, P, sidx)
     s = 0.0
     for i in range(n):
-        sx, _ = E._kink_cross(kinds, P, sidx, rm, h, u + i * 1e-16, v, un, vn, umin, umax)
+        sx, _ = E._kink_cross(T, sidx.shape[0], rm, h, u + i * 1e-16, v, un, vn, umin, umax)
         s += sx
     return s
 
 
 @njit(error_model="numpy")
 def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb, ta, pa, rm, n):
-    law = E._frozen_law(kinds, P, sidx, ridx, rm)
+    law = _law(kinds, P, sidx, ridx, rm)
     s = 0.0
     for i in range(n):
         r = E._kink_locate(
@@ -78,7 +88,7 @@ def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb,
 
 @njit(error_model="numpy")
 def _loop_rk4(kinds, P, sidx, ridx, minv, h, u, v, rm, n):
-    law = E._frozen_law(kinds, P, sidx, ridx, rm)
+    law = _law(kinds, P, sidx, ridx, rm)
     s = 0.0
     for i in range(n):
         un, _, _, _, _ = E._rk4(
@@ -159,10 +169,11 @@ def main(argv=None) -> list[tuple[str, float]]:
     u_cross, u_near = b - 0.5 * h * v, b - 3.0 * h * v
     ta = 1000 * h
     pa, pb, pc = (E._excite(p_amp, f0, hb, t) for t in (ta, ta + 0.5 * h, ta + h))
-    rm = E._branches(kinds, P, sidx, u_cross, v)
-    law = E._frozen_law(kinds, P, sidx, ridx, rm)
+    T = E._static_law(kinds, P, sidx)
+    rm = E._branches(T, sidx.shape[0], u_cross, v)
+    law = _law(kinds, P, sidx, ridx, rm)
     un, vn, _, umin, umax = E._rk4(law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u_cross, v, 0.0, h, pa, pb, pc)
-    sx, _ = E._kink_cross(kinds, P, sidx, rm, h, u_cross, v, un, vn, umin, umax)
+    sx, _ = E._kink_cross(T, sidx.shape[0], rm, h, u_cross, v, un, vn, umin, umax)
     k1 = float(P[0, 0])
     step = (kinds, P, sidx, ridx, minv, p_amp, f0, hb, h)
     rows = [

@@ -604,6 +604,11 @@ def test_validation_messages():
     two_arctan = np.array([el.SPRING, el.ARCTAN, el.ARCTAN])  # the scalar path fuses one
     with pytest.raises(ValueError, match="at most one ARCTAN element per model, got 2"):
         E.run_sweeps(**{**good, "kinds": two_arctan})
+    nine_springs = np.array([el.SPRING] * 9)  # the scalar paths carry 8 as one tuple
+    with pytest.raises(
+        ValueError, match=r"at most 8 static elements \(spring, stops, cubic, arctan\) per model, got 9"
+    ):
+        E.run_sweeps(**{**good, "kinds": nine_springs, "pars": np.ones((1, 9, 4))})
     J = get_model("elasto_slip")
     with pytest.raises(ValueError, match="z_init must satisfy"):
         E.run_sweeps(J.kinds, J.pars[None], J.m, 1.0, 1.0, 3.0, 1.0, 1e-3, 0.0, z_init=20.0)

@@ -86,7 +86,9 @@ Integration
     is accepted as it is. The scalar sub-steps use the frozen law fused
     into one (``_frozen_law``: springs and engaged stops in ks u - fo) and
     inline their helpers: a scalar call that passes arrays costs more than
-    the RK4 step itself;
+    the RK4 step itself, so the kink step gets the model's static elements
+    as one tuple of floats (``_static_law``, at most ``_NS_MAX``) and no
+    array but the tracker;
   - the state element is committed per sub-step (split at a turning point
     as above); the tracker registers every sub-step;
   - in the Coulomb automaton each slip sub-step is also ended at a kink
@@ -220,6 +222,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numba import njit, prange
+from numba.cpython.unsafe.tuple import tuple_setitem
 
 from . import elements as el
 
@@ -283,6 +286,10 @@ _MAX_SUB = 16  # sub-steps per step in the Coulomb automaton (crossings + breaka
 _KINK_S_TOL = 1e-12
 
 _L = 32  # lanes: systems integrated in lock step (SIMD over systems)
+# static elements per model (springs, stops, cubic, arctan): the scalar sub-step paths carry
+# them as one tuple of floats (``_static_law``), so that their calls pass no array
+_NS_MAX = 8
+_STATIC_ZERO = (0.0,) * (3 * _NS_MAX)
 _SPRING = el.SPRING
 _STOP_UP = el.STOP_UP
 _STOP_DOWN = el.STOP_DOWN
@@ -564,16 +571,16 @@ def _elastic_rate(kinds, P, sidx, ridx, u, v):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _branches(kinds, P, sidx, u, v):
-    """Bit mask (bit j for sidx[j]) of the stops engaged at (u, v): the law's
-    flag, or at u exactly on a kink the side v moves to (a step restarts
-    there after a crossing)."""
+def _branches(T, ns, u, v):
+    """Bit mask (bit j for static element j of the tuple T of ``_static_law``,
+    ns elements) of the stops engaged at (u, v): the law's flag, or at u
+    exactly on a kink the side v moves to (a step restarts there after a
+    crossing)."""
     rm = 0
-    for j in range(sidx.shape[0]):
-        e = sidx[j]
-        kd = kinds[e]
+    for j in range(ns):
+        kd = T[3 * j]
         if kd == _STOP_UP or kd == _STOP_DOWN:
-            a = P[e, 1]
+            a = T[3 * j + 2]
             if u == a:
                 on = stop_engaged(kd, 0.0, v)  # the direction of motion
             else:
@@ -584,8 +591,9 @@ def _branches(kinds, P, sidx, u, v):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
-    """First kink crossing of a sub-step integrated on the branches rm.
+def _kink_cross(T, ns, rm, h, u0, v0, u1, v1, umin, umax):
+    """First kink crossing of a sub-step integrated on the branches rm (T, ns:
+    the static elements, ``_static_law``).
 
     umin, umax: range of u over the RK4 stage points and the end. A stop
     whose flag differs at some stage point from its branch was crossed; its
@@ -596,12 +604,11 @@ def _kink_cross(kinds, P, sidx, rm, h, u0, v0, u1, v1, umin, umax):
     stage point left the branch but the interpolant does not: a graze)."""
     s_best = 2.0
     j_best = -1
-    for j in range(sidx.shape[0]):
-        e = sidx[j]
-        kd = kinds[e]
-        if not (kd == _STOP_UP or kd == _STOP_DOWN) or P[e, 0] == 0.0:
+    for j in range(ns):
+        kd = T[3 * j]
+        if not (kd == _STOP_UP or kd == _STOP_DOWN) or T[3 * j + 1] == 0.0:
             continue
-        a = P[e, 1]
+        a = T[3 * j + 2]
         on = (rm >> j) & 1 != 0
         if on == stop_engaged(kd, a, umin) and on == stop_engaged(kd, a, umax):
             continue
@@ -689,32 +696,24 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _frozen_law(kinds, P, sidx, ridx, rm):
-    """The static and rate forces on the frozen stop branches rm as one law,
-    ks u - fo + kc u^3 + ka atan(ba u) + cv v + cq v |v| [N] (u [m], v [m/s]):
-    springs and the engaged stops' branches (``elements.stop_branch_force``,
-    dk (u - a), linear in u) fused into ks, fo;
-    cubic, viscous and quadratic parameters summed; the ARCTAN element, at
-    most one (``_structure``), as it is. Returns (ks, fo, kc, ka, ba, cv, cq)."""
-    ks = 0.0
-    fo = 0.0
-    kc = 0.0
-    ka = 0.0
-    ba = 0.0
+def _static_law(kinds, P, sidx):
+    """The static elements sidx (at most ``_NS_MAX``, ``_structure``) of a
+    system as one float64 tuple of 3 _NS_MAX entries: (kind, P[e, 0], P[e, 1])
+    per element in sidx order, zeros after. The scalar sub-step paths read the
+    stops and the fused law from it: a call that passes an array costs its
+    reference count, here a fifth of a step at a kink."""
+    T = _STATIC_ZERO
     for j in range(sidx.shape[0]):
         e = sidx[j]
-        kd = kinds[e]
-        if kd == _SPRING:
-            ks += P[e, 0]
-        elif kd == _STOP_UP or kd == _STOP_DOWN:
-            if (rm >> j) & 1 != 0:
-                ks += P[e, 0]
-                fo += P[e, 0] * P[e, 1]
-        elif kd == _CUBIC:
-            kc += P[e, 0]
-        elif kd == el.ARCTAN:
-            ka = P[e, 0]
-            ba = P[e, 1]
+        T = tuple_setitem(T, 3 * j, float(kinds[e]))
+        T = tuple_setitem(T, 3 * j + 1, P[e, 0])
+        T = tuple_setitem(T, 3 * j + 2, P[e, 1])
+    return T
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rate_law(kinds, P, ridx):
+    """Viscous and quadratic damping parameters summed: (cv [N s/m], cq [N s^2/m^2])."""
     cv = 0.0
     cq = 0.0
     for j in range(ridx.shape[0]):
@@ -723,6 +722,36 @@ def _frozen_law(kinds, P, sidx, ridx, rm):
             cv += P[e, 0]
         elif kinds[e] == _QUADRATIC:
             cq += P[e, 0]
+    return cv, cq
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _frozen_law(T, ns, cv, cq, rm):
+    """The static and rate forces on the frozen stop branches rm as one law,
+    ks u - fo + kc u^3 + ka atan(ba u) + cv v + cq v |v| [N] (u [m], v [m/s]):
+    springs and the engaged stops' branches (``elements.stop_branch_force``,
+    dk (u - a), linear in u) fused into ks, fo; cubic parameters summed; the
+    ARCTAN element, at most one (``_structure``), as it is (T, ns: the static
+    elements, ``_static_law``; cv, cq: ``_rate_law``). Returns (ks, fo, kc,
+    ka, ba, cv, cq)."""
+    ks = 0.0
+    fo = 0.0
+    kc = 0.0
+    ka = 0.0
+    ba = 0.0
+    for j in range(ns):
+        kd = T[3 * j]
+        if kd == _SPRING:
+            ks += T[3 * j + 1]
+        elif kd == _STOP_UP or kd == _STOP_DOWN:
+            if (rm >> j) & 1 != 0:
+                ks += T[3 * j + 1]
+                fo += T[3 * j + 1] * T[3 * j + 2]
+        elif kd == _CUBIC:
+            kc += T[3 * j + 1]
+        elif kd == el.ARCTAN:
+            ka = T[3 * j + 1]
+            ba = T[3 * j + 2]
     return ks, fo, kc, ka, ba, cv, cq
 
 
@@ -876,9 +905,7 @@ _tracker_step_inline = _inlined(
 
 
 @njit(cache=True, error_model="numpy")
-def _kink_step(
-    kinds, P, sidx, ridx, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j
-):
+def _kink_step(T, ns, cv, cq, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j):
     """Step n (t = n h to (n+1) h) without crossing a kink: sub-steps on
     frozen stop branches (and a stuck exact Jenkins element on its stuck
     branch), each ended at the first kink crossing or slip onset and
@@ -891,19 +918,21 @@ def _kink_step(
     force is continuous at a kink, so switching the branch a time dt early
     or late costs O(dk v dt^2 / m) = O(h^8) per crossing). Registers every
     sub-step in tracker row j and commits the state element per sub-step.
+    T, ns: the static elements (``_static_law``); cv, cq: ``_rate_law``; no
+    other array than tr, so that a call costs no more reference counts.
     Returns (u, v, z)."""
     ta = n * h
     tc = (n + 1.0) * h
     pa = _excite(p_amp, f0, half_beta, ta)
     pb = _excite(p_amp, f0, half_beta, (n + 0.5) * h)
     pc = _excite(p_amp, f0, half_beta, tc)
-    rm = _branches(kinds, P, sidx, u, v)
-    law = _frozen_law(kinds, P, sidx, ridx, rm)
+    rm = _branches(T, ns, u, v)
+    law = _frozen_law(T, ns, cv, cq, rm)
     for nsub in range(_MAX_SUB + 1):
         hs = tc - ta
         zks = _jenkins_branch(zk, z0, z1, z2, z, v)
         un, vn, zn, umin, umax = _rk4(law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc)
-        sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
+        sx, jx = _kink_cross(T, ns, rm, hs, u, v, un, vn, umin, umax)
         onset = False
         z_on = 0.0
         if zks == _ZK_STUCK:  # the slip onsets u = u_n + (+-Fs - z_n) / k1, as kinks
@@ -925,7 +954,7 @@ def _kink_step(
                 z = z_on
             else:
                 rm ^= 1 << jx
-                law = _frozen_law(kinds, P, sidx, ridx, rm)
+                law = _frozen_law(T, ns, cv, cq, rm)
             continue
         hx = sx * hs
         tx = ta + hx
@@ -938,7 +967,7 @@ def _kink_step(
         zx = z_on if onset else _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
         if not onset:
             rm ^= 1 << jx
-            law = _frozen_law(kinds, P, sidx, ridx, rm)
+            law = _frozen_law(T, ns, cv, cq, rm)
         _tracker_step_inline(tr, j, t_settle, ta, u, v, tx, ux, vx)
         u = ux
         v = vx
@@ -1616,11 +1645,13 @@ def _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, o
         if not fix:
             continue
         _lane_to_tracker(W, tr, l)
+        P = pars[idx[l]]
+        cvl, cql = _rate_law(kinds, P, ridx)
         un, vn, zn = _kink_step(
-            kinds,
-            pars[idx[l]],
-            sidx,
-            ridx,
+            _static_law(kinds, P, sidx),
+            sidx.shape[0],
+            cvl,
+            cql,
             zk,
             Q[jz, 0, l],
             Q[jz, 1, l],
@@ -2272,6 +2303,9 @@ def _coulomb_step(
     tc = (n + 1.0) * h
     p_ta = _excite(p_amp, f0, half_beta, ta)
     pc = _excite(p_amp, f0, half_beta, tc)
+    T = _static_law(kinds, P, sidx)
+    ns = sidx.shape[0]
+    cvs, cqs = _rate_law(kinds, P, ridx)
     nsub = 0
     while True:
         if stuck:
@@ -2298,14 +2332,14 @@ def _coulomb_step(
         else:
             pb = _excite(p_amp, f0, half_beta, ta + 0.5 * hs)
         ffric = cs * fc
-        rm = _branches(kinds, P, sidx, u, v if v != 0.0 else cs)
-        law = _frozen_law(kinds, P, sidx, ridx, rm)
+        rm = _branches(T, ns, u, v if v != 0.0 else cs)
+        law = _frozen_law(T, ns, cvs, cqs, rm)
         un, vn, zn, umin, umax = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc)
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
         if nsub < _MAX_SUB:
-            sx, jx = _kink_cross(kinds, P, sidx, rm, hs, u, v, un, vn, umin, umax)
+            sx, jx = _kink_cross(T, ns, rm, hs, u, v, un, vn, umin, umax)
             if jx >= 0 and sx > 0.0:  # (u starts on the kink here: sx = 0 only at v = 0)
                 # a kink inside the sub-step: end it there (unless the
                 # velocity reaches zero first, on this branch)
@@ -2323,7 +2357,7 @@ def _coulomb_step(
                     z,
                     hs,
                     sx * hs,
-                    P[sidx[jx], 1],
+                    T[3 * jx + 2],
                     p_amp,
                     f0,
                     half_beta,
@@ -2850,6 +2884,10 @@ def _structure(kinds):
         raise ValueError(f"at most one COULOMB element per model, got {len(cidx)}")
     if len(zidx) > 1:
         raise ValueError(f"at most one state element (JENKINS or VALANIS) per model, got {len(zidx)}")
+    if len(sidx) > _NS_MAX:  # the scalar sub-steps carry them as one tuple (_static_law)
+        raise ValueError(
+            f"at most {_NS_MAX} static elements (spring, stops, cubic, arctan) per model, got {len(sidx)}"
+        )
     narc = sum(1 for kd in k if kd == el.ARCTAN)
     if narc > 1:  # the scalar sub-steps fuse the static laws into one (_frozen_law)
         raise ValueError(f"at most one ARCTAN element per model, got {narc}")
