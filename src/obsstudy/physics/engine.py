@@ -1441,6 +1441,16 @@ def _one_sweep(W, nl):
 
 
 @njit(inline="always", error_model="numpy")
+def _step_sines(W, k, l):
+    """sin(phi) at t + h/2 and t + h of step k of lane l's sweep (closed-form
+    phase, as ``_excite``)."""
+    hl = W[_H, l]
+    tb = (k + 0.5) * hl
+    tc = (k + 1.0) * hl
+    return sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb)), sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
+
+
+@njit(inline="always", error_model="numpy")
 def _lanes_excite(W, k, cpa, cpc, cz, one_sweep, nl):
     """Excitation at t + h/2 (W[_PB]) and t + h (W[cpc]) of step k (closed-form
     phase); stage 1 starts with W[_A1] = p(t) - z - frozen Coulomb force.
@@ -1448,22 +1458,16 @@ def _lanes_excite(W, k, cpa, cpc, cz, one_sweep, nl):
     they share the phase, and its sine is evaluated once for the group (the
     same operations on the same numbers: bit for bit the per-lane result)."""
     if one_sweep:
-        hl = W[_H, 0]
-        tb = (k + 0.5) * hl
-        tc = (k + 1.0) * hl
-        sb = sin2pi(tb * (W[_F0, 0] + W[_HB, 0] * tb))
-        sc = sin2pi(tc * (W[_F0, 0] + W[_HB, 0] * tc))
+        sb, sc = _step_sines(W, k, 0)
         for l in range(nl):
             W[_PB, l] = W[_AMP, l] * sb
             W[cpc, l] = W[_AMP, l] * sc
             W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
         return
     for l in range(nl):
-        hl = W[_H, l]
-        tb = (k + 0.5) * hl
-        tc = (k + 1.0) * hl
-        W[_PB, l] = W[_AMP, l] * sin2pi(tb * (W[_F0, l] + W[_HB, l] * tb))
-        W[cpc, l] = W[_AMP, l] * sin2pi(tc * (W[_F0, l] + W[_HB, l] * tc))
+        sb, sc = _step_sines(W, k, l)
+        W[_PB, l] = W[_AMP, l] * sb
+        W[cpc, l] = W[_AMP, l] * sc
         W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
 
 
