@@ -44,14 +44,14 @@ from obsstudy.physics.models import get_model
 def _law(kinds, P, sidx, ridx, rm):
     """The fused law of the stop branches rm, as the engine's scalar paths build it."""
     cv, cq = E._rate_law(kinds, P, ridx)
-    return E._frozen_law(E._static_law(kinds, P, sidx), sidx.shape[0], cv, cq, rm)
+    return E._frozen_law(E._static_elements(kinds, P, sidx), sidx.shape[0], cv, cq, rm)
 
 
 @njit(error_model="numpy")
 def _loop_kink_step(kinds, P, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
     tr = np.empty((1, E._NT))
     E.tracker_init(tr, 0)
-    T = E._static_law(kinds, P, sidx)
+    T = E._static_elements(kinds, P, sidx)
     cv, cq = E._rate_law(kinds, P, ridx)
     s = 0.0
     for i in range(n):
@@ -65,7 +65,7 @@ def _loop_kink_step(kinds, P, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
 
 @njit(error_model="numpy")
 def _loop_kink_cross(kinds, P, sidx, rm, h, u, v, un, vn, umin, umax, n):
-    T = E._static_law(kinds, P, sidx)
+    T = E._static_elements(kinds, P, sidx)
     s = 0.0
     for i in range(n):
         sx, _ = E._kink_cross(T, sidx.shape[0], rm, h, u + i * 1e-16, v, un, vn, umin, umax)
@@ -169,7 +169,7 @@ def main(argv=None) -> list[tuple[str, float]]:
     u_cross, u_near = b - 0.5 * h * v, b - 3.0 * h * v
     ta = 1000 * h
     pa, pb, pc = (E._excite(p_amp, f0, hb, t) for t in (ta, ta + 0.5 * h, ta + h))
-    T = E._static_law(kinds, P, sidx)
+    T = E._static_elements(kinds, P, sidx)
     rm = E._branches(T, sidx.shape[0], u_cross, v)
     law = _law(kinds, P, sidx, ridx, rm)
     un, vn, _, umin, umax = E._rk4(law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u_cross, v, 0.0, h, pa, pb, pc)

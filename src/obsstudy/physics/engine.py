@@ -87,7 +87,7 @@ Integration
     into one (``_frozen_law``: springs and engaged stops in ks u - fo) and
     inline their helpers: a scalar call that passes arrays costs more than
     the RK4 step itself, so the kink step gets the model's static elements
-    as one tuple of floats (``_static_law``, at most ``_NS_MAX``) and no
+    as one tuple of floats (``_static_elements``, at most ``_NS_MAX``) and no
     array but the tracker;
   - the state element is committed per sub-step (split at a turning point
     as above); the tracker registers every sub-step;
@@ -287,7 +287,7 @@ _KINK_S_TOL = 1e-12
 
 _L = 32  # lanes: systems integrated in lock step (SIMD over systems)
 # static elements per model (springs, stops, cubic, arctan): the scalar sub-step paths carry
-# them as one tuple of floats (``_static_law``), so that their calls pass no array
+# them as one tuple of floats (``_static_elements``), so that their calls pass no array
 _NS_MAX = 8
 _STATIC_ZERO = (0.0,) * (3 * _NS_MAX)
 _SPRING = el.SPRING
@@ -572,7 +572,7 @@ def _elastic_rate(kinds, P, sidx, ridx, u, v):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _branches(T, ns, u, v):
-    """Bit mask (bit j for static element j of the tuple T of ``_static_law``,
+    """Bit mask (bit j for static element j of the tuple T of ``_static_elements``,
     ns elements) of the stops engaged at (u, v): the law's flag, or at u
     exactly on a kink the side v moves to (a step restarts there after a
     crossing)."""
@@ -593,7 +593,7 @@ def _branches(T, ns, u, v):
 @njit(cache=True, inline="always", error_model="numpy")
 def _kink_cross(T, ns, rm, h, u0, v0, u1, v1, umin, umax):
     """First kink crossing of a sub-step integrated on the branches rm (T, ns:
-    the static elements, ``_static_law``).
+    the static elements, ``_static_elements``).
 
     umin, umax: range of u over the RK4 stage points and the end. A stop
     whose flag differs at some stage point from its branch was crossed; its
@@ -696,12 +696,13 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _static_law(kinds, P, sidx):
+def _static_elements(kinds, P, sidx):
     """The static elements sidx (at most ``_NS_MAX``, ``_structure``) of a
     system as one float64 tuple of 3 _NS_MAX entries: (kind, P[e, 0], P[e, 1])
     per element in sidx order, zeros after. The scalar sub-step paths read the
     stops and the fused law from it: a call that passes an array costs its
-    reference count, here a fifth of a step at a kink."""
+    reference counts (a fifth of the saturation benchmark's time, with the
+    arrays)."""
     T = _STATIC_ZERO
     for j in range(sidx.shape[0]):
         e = sidx[j]
@@ -732,7 +733,7 @@ def _frozen_law(T, ns, cv, cq, rm):
     springs and the engaged stops' branches (``elements.stop_branch_force``,
     dk (u - a), linear in u) fused into ks, fo; cubic parameters summed; the
     ARCTAN element, at most one (``_structure``), as it is (T, ns: the static
-    elements, ``_static_law``; cv, cq: ``_rate_law``). Returns (ks, fo, kc,
+    elements, ``_static_elements``; cv, cq: ``_rate_law``). Returns (ks, fo, kc,
     ka, ba, cv, cq)."""
     ks = 0.0
     fo = 0.0
@@ -918,7 +919,7 @@ def _kink_step(T, ns, cv, cq, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n,
     force is continuous at a kink, so switching the branch a time dt early
     or late costs O(dk v dt^2 / m) = O(h^8) per crossing). Registers every
     sub-step in tracker row j and commits the state element per sub-step.
-    T, ns: the static elements (``_static_law``); cv, cq: ``_rate_law``; no
+    T, ns: the static elements (``_static_elements``); cv, cq: ``_rate_law``; no
     other array than tr, so that a call costs no more reference counts.
     Returns (u, v, z)."""
     ta = n * h
@@ -1652,7 +1653,7 @@ def _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, o
         P = pars[idx[l]]
         cvl, cql = _rate_law(kinds, P, ridx)
         un, vn, zn = _kink_step(
-            _static_law(kinds, P, sidx),
+            _static_elements(kinds, P, sidx),
             sidx.shape[0],
             cvl,
             cql,
@@ -2307,7 +2308,7 @@ def _coulomb_step(
     tc = (n + 1.0) * h
     p_ta = _excite(p_amp, f0, half_beta, ta)
     pc = _excite(p_amp, f0, half_beta, tc)
-    T = _static_law(kinds, P, sidx)
+    T = _static_elements(kinds, P, sidx)
     ns = sidx.shape[0]
     cvs, cqs = _rate_law(kinds, P, ridx)
     nsub = 0
@@ -2888,7 +2889,7 @@ def _structure(kinds):
         raise ValueError(f"at most one COULOMB element per model, got {len(cidx)}")
     if len(zidx) > 1:
         raise ValueError(f"at most one state element (JENKINS or VALANIS) per model, got {len(zidx)}")
-    if len(sidx) > _NS_MAX:  # the scalar sub-steps carry them as one tuple (_static_law)
+    if len(sidx) > _NS_MAX:  # the scalar sub-steps carry them as one tuple (_static_elements)
         raise ValueError(
             f"at most {_NS_MAX} static elements (spring, stops, cubic, arctan) per model, got {len(sidx)}"
         )
