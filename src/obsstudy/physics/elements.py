@@ -211,6 +211,21 @@ def valanis_update(E0, Et, sigma0, kappa, u, fv, du):
 
 
 @njit(cache=True)
+def valanis_map_terms(E0, Et, sigma0, kappa, u, fv, du):
+    """The terms of ``valanis_map`` for an increment du != 0 [m] from (u, F_V):
+    (s, Q [1/m], B [1/m], w0 [N], v0 [N/m], c = C v0 [1/m], g = Q^2 |du| [1/m])."""
+    s = 1.0 if du > 0.0 else -1.0
+    lam = valanis_lambda(E0, Et, sigma0, kappa)
+    P = E0 - Et
+    Q = lam * (E0 - kappa * Et) / E0
+    B = lam * (1.0 - kappa)
+    C = kappa * lam / E0
+    w0 = s * (Et * u - fv)
+    v0 = P + Q * w0
+    return s, Q, B, w0, v0, C * v0, Q * Q * abs(du)
+
+
+@njit(cache=True)
 def valanis_map(E0, Et, sigma0, kappa, u, fv, du, rk4_max=0.0):
     """F_V [N] after an increment du [m] from (u, F_V): exact solution of eq. 30.
 
@@ -235,18 +250,9 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du, rk4_max=0.0):
     """
     if du == 0.0:
         return fv
-    s = 1.0 if du > 0.0 else -1.0
-    lam = valanis_lambda(E0, Et, sigma0, kappa)
-    P = E0 - Et
-    Q = lam * (E0 - kappa * Et) / E0
-    B = lam * (1.0 - kappa)
-    C = kappa * lam / E0
-    w0 = s * (Et * u - fv)
-    v0 = P + Q * w0
+    s, Q, B, w0, v0, c, g = valanis_map_terms(E0, Et, sigma0, kappa, u, fv, du)
     if v0 == 0.0:
         return Et * (u + du) - s * w0
-    c = C * v0
-    g = Q * Q * abs(du)
     if B + c <= 0.0 or g <= rk4_max * (B + c):
         return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
     if c == 0.0:
@@ -298,6 +304,18 @@ def valanis_step(E0, Et, sigma0, kappa, u, fv, du):
     stable where a time step moves u by many relaxation lengths.
     """
     return valanis_map(E0, Et, sigma0, kappa, u, fv, du, VALANIS_RK4_MAX)
+
+
+@njit(cache=True)
+def valanis_step_exact(E0, Et, sigma0, kappa, u, fv, du):
+    """True where ``valanis_step`` takes the exact map (or its closed form on
+    the slip line) for the increment du [m] from (u, F_V), False where it takes
+    one RK4 step (``valanis_update``) or returns F_V (du = 0). Lets a batch
+    take the RK4 step in every system at once and redo only these."""
+    if du == 0.0:
+        return False
+    _, _, B, _, v0, c, g = valanis_map_terms(E0, Et, sigma0, kappa, u, fv, du)
+    return v0 == 0.0 or not (B + c <= 0.0 or g <= VALANIS_RK4_MAX * (B + c))
 
 
 @njit(cache=True)

@@ -253,10 +253,14 @@ _valanis_lambda = _inlined(el.valanis_lambda)
 _valanis_rk4 = _inlined(
     el.valanis_update, valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_valanis_lambda)
 )
+_valanis_terms = _inlined(el.valanis_map_terms, valanis_lambda=_valanis_lambda)
 valanis_update = _inlined(
     el.valanis_step,
-    valanis_map=_inlined(el.valanis_map, valanis_lambda=_valanis_lambda, valanis_update=_valanis_rk4),
+    valanis_map=_inlined(el.valanis_map, valanis_map_terms=_valanis_terms, valanis_update=_valanis_rk4),
 )
+# the lanes take the RK4 step everywhere (branch-free: it vectorises) and redo the
+# lanes where the step takes the exact map
+_valanis_exact = _inlined(el.valanis_step_exact, valanis_map_terms=_valanis_terms)
 
 __all__ = [
     "SweepResult",
@@ -1311,8 +1315,9 @@ def _ring_length(idx, f_start, f_end, h):
     _ZK,
     _CN,
     _CYC,
+    _VX,
     _NW,
-) = range(47)
+) = range(48)
 
 
 # state-element modes of the lane kernel (constants inside the lane loops)
@@ -1320,6 +1325,7 @@ _ZM_NONE = 0  # no state element: the stage force is p - frozen Coulomb force
 _ZM_JENKINS_EXACT = 1  # Jenkins with s = 0 in every lane: the exact return map
 _ZM_JENKINS = 2
 _ZM_VALANIS = 3
+_ZM_VALANIS_RK4 = 4  # the Valanis element's RK4 step only (lanes redo those that need the map)
 
 
 @njit(inline="always", error_model="numpy")
@@ -1330,6 +1336,8 @@ def _lane_zforce(zmode, q0, q1, q2, q3, z, u, du):
         return jenkins_update(q0, q1, 0.0, z, du, 0.0)
     if zmode == _ZM_JENKINS:
         return jenkins_update(q0, q1, q2, z, du, 0.0)
+    if zmode == _ZM_VALANIS_RK4:
+        return _valanis_rk4(q0, q1, q2, q3, u, z, du)
     return valanis_update(q0, q1, q2, q3, u, z, du)
 
 
@@ -1486,6 +1494,24 @@ def _stage_accel(k1, q0, q1, ks, cv, cq, minv, f, u, v):
         - rate_force(_VISCOUS, cv, v)
         - rate_force(_QUADRATIC, cq, v)
     ) * minv
+
+
+@njit(inline="always", error_model="numpy")
+def _lanes_valanis_exact(W, Q, jz, ru, rz, rs, rp, rd, nl):
+    """After the Valanis element's RK4 step in every lane: redo with the
+    engine's update (``valanis_update``) the lanes whose increment W[rs] - W[ru]
+    from (W[ru], W[rz]) takes the exact map, W[rd] = W[rp] - z (rp < 0:
+    W[rd] = z). The flags go through row _VX, so that the first loop vectorises."""
+    for l in range(nl):
+        W[_VX, l] = _valanis_exact(
+            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[ru, l], W[rz, l], W[rs, l] - W[ru, l]
+        )
+    for l in range(nl):
+        if W[_VX, l] != 0.0:
+            z = valanis_update(
+                Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[ru, l], W[rz, l], W[rs, l] - W[ru, l]
+            )
+            W[rd, l] = W[rp, l] - z if rp >= 0 else z
 
 
 @njit(inline="always", error_model="numpy")
@@ -1724,10 +1750,20 @@ def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, kinky, nl):
     so that each part is monotone, as the return map and the Valanis update
     require; lanes redone by the kink step (kinky models) take its force.
     Call it with zmode a constant."""
+    zfirst = _ZM_VALANIS_RK4 if zmode == _ZM_VALANIS else zmode
     for l in range(nl):
         W[nz, l] = _lane_zforce(
-            zmode, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[cz, l], W[ou, l], W[cu, l] - W[ou, l]
+            zfirst,
+            Q[jz, 0, l],
+            Q[jz, 1, l],
+            Q[jz, 2, l],
+            Q[jz, 3, l],
+            W[cz, l],
+            W[ou, l],
+            W[cu, l] - W[ou, l],
         )
+    if zmode == _ZM_VALANIS:
+        _lanes_valanis_exact(W, Q, jz, ou, cz, cu, -1, nz, nl)
     zgen = _ZM_VALANIS if zmode == _ZM_VALANIS else _ZM_JENKINS
     for l in range(nl):
         if W[ov, l] * W[cv, l] < 0.0:
@@ -2090,7 +2126,7 @@ def _run_lanes(
             elif zmode == _ZM_VALANIS:
                 for l in range(nl):
                     W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
-                        _ZM_VALANIS,
+                        _ZM_VALANIS_RK4,
                         Q[jz, 0, l],
                         Q[jz, 1, l],
                         Q[jz, 2, l],
@@ -2104,6 +2140,7 @@ def _run_lanes(
                         W[rv, l],
                         W[ra, l],
                     )
+                _lanes_valanis_exact(W, Q, jz, cu, cz, _US, rp, ra + 1, nl)
             else:
                 for l in range(nl):
                     W[_US, l], W[rn, l], W[ra + 1, l] = _stage_next(
