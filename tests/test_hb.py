@@ -303,14 +303,16 @@ def test_valanis_exact_map_against_dop853_and_rk4(u0, f0, du):
 
 
 def test_valanis_step_exact_names_the_map_increments():
-    """The engine's lanes take one RK4 step (valanis_update) in every system and
-    redo those valanis_step_exact names with valanis_step: that must be
-    valanis_step itself, bit for bit, over increments from far below to far
-    above the switch (VALANIS_RK4_MAX relaxation), both directions, states on
-    and off the slip line, du = 0 included; and both kinds must occur."""
+    """The engine's lanes hold the coefficients of valanis_coefficients, take one
+    RK4 step (valanis_update_ab) in every system and redo those
+    valanis_step_exact names with valanis_step_ab: that must be valanis_step
+    itself, bit for bit, over increments from far below to far above the switch
+    (VALANIS_RK4_MAX relaxation), both directions, states on and off the slip
+    line, du = 0 included; and both kinds must occur."""
     m = M.get_model("valanis")
     E0, Et, s0, kappa = _valanis_params(m)
     lam = el.valanis_lambda(E0, Et, s0, kappa)
+    a, b, Q, B = el.valanis_coefficients(E0, Et, s0, kappa)
     rng = np.random.default_rng(3)
     line = s0 * (1 - Et / E0)  # F_V - Et u on the slip line
     kinds = set()
@@ -319,13 +321,12 @@ def test_valanis_step_exact_names_the_map_increments():
         y = rng.choice([rng.uniform(-1.0, 1.0) * line, line, -line])
         du = rng.choice([0.0, 1.0]) * rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-4.0, 1.0) / lam
         fv = Et * u + y
-        exact = el.valanis_step_exact(E0, Et, s0, kappa, u, fv, du)
+        exact = el.valanis_step_exact(E0, Et, b, Q, B, u, fv, du)
         kinds.add(bool(exact))
-        split = (
-            el.valanis_step(E0, Et, s0, kappa, u, fv, du)
-            if exact
-            else el.valanis_update(E0, Et, s0, kappa, u, fv, du)
-        )
+        if exact:
+            split = el.valanis_step_ab(E0, Et, a, b, Q, B, u, fv, du)
+        else:
+            split = el.valanis_update_ab(E0, Et, a, b, u, fv, du)
         assert split == el.valanis_step(E0, Et, s0, kappa, u, fv, du)
     assert kinds == {True, False}
 

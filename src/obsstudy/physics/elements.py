@@ -185,44 +185,65 @@ def valanis_lambda(E0, Et, sigma0, kappa):
 
 
 @njit(cache=True)
+def valanis_coefficients(E0, Et, sigma0, kappa):
+    """The constants of eq. 30 that the Valanis laws below use, from the
+    element's parameters (E0, Et [N/m], sigma0 [N], kappa [-]):
+    (a = lambda / E0 [1/N], b = kappa lambda / E0 [1/N], Q = lambda (E0 -
+    kappa Et) / E0 [1/m], B = lambda (1 - kappa) [1/m]). The slope is
+    E0 (1 + a d) / (1 + b d); Q and B (and C = b) are those of the exact map.
+    Constant per element: a batch computes them once per system."""
+    lam = valanis_lambda(E0, Et, sigma0, kappa)
+    return lam / E0, kappa * lam / E0, lam * (E0 - kappa * Et) / E0, lam * (1.0 - kappa)
+
+
+@njit(cache=True)
 def valanis_slope(E0, Et, sigma0, kappa, u, fv, direction):
     """dF_V/du [N/m] of the Valanis element (eq. 30), rate-independent form.
 
     ``direction`` is sgn(u') with the caller keeping the last direction of
     motion when u' = 0 (so sgn(0) never occurs here).
     """
-    lam = valanis_lambda(E0, Et, sigma0, kappa)
+    a, b, _, _ = valanis_coefficients(E0, Et, sigma0, kappa)
+    return valanis_slope_ab(E0, Et, a, b, u, fv, direction)
+
+
+@njit(cache=True)
+def valanis_slope_ab(E0, Et, a, b, u, fv, direction):
+    """``valanis_slope`` from the coefficients a, b of ``valanis_coefficients``."""
     d = direction * (Et * u - fv)
-    return E0 * (1.0 + lam / E0 * d) / (1.0 + kappa * lam / E0 * d)
+    return E0 * (1.0 + a * d) / (1.0 + b * d)
 
 
 @njit(cache=True)
 def valanis_update(E0, Et, sigma0, kappa, u, fv, du):
     """F_V [N] after an increment du [m] from (u, F_V): one RK4 step in u."""
+    a, b, _, _ = valanis_coefficients(E0, Et, sigma0, kappa)
+    return valanis_update_ab(E0, Et, a, b, u, fv, du)
+
+
+@njit(cache=True)
+def valanis_update_ab(E0, Et, a, b, u, fv, du):
+    """``valanis_update`` from the coefficients a, b of ``valanis_coefficients``."""
     if du == 0.0:
         return fv
     direction = 1.0 if du > 0.0 else -1.0
     h = du
-    k1 = valanis_slope(E0, Et, sigma0, kappa, u, fv, direction)
-    k2 = valanis_slope(E0, Et, sigma0, kappa, u + 0.5 * h, fv + 0.5 * h * k1, direction)
-    k3 = valanis_slope(E0, Et, sigma0, kappa, u + 0.5 * h, fv + 0.5 * h * k2, direction)
-    k4 = valanis_slope(E0, Et, sigma0, kappa, u + h, fv + h * k3, direction)
+    k1 = valanis_slope_ab(E0, Et, a, b, u, fv, direction)
+    k2 = valanis_slope_ab(E0, Et, a, b, u + 0.5 * h, fv + 0.5 * h * k1, direction)
+    k3 = valanis_slope_ab(E0, Et, a, b, u + 0.5 * h, fv + 0.5 * h * k2, direction)
+    k4 = valanis_slope_ab(E0, Et, a, b, u + h, fv + h * k3, direction)
     return fv + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
 
 
 @njit(cache=True)
-def valanis_map_terms(E0, Et, sigma0, kappa, u, fv, du):
-    """The terms of ``valanis_map`` for an increment du != 0 [m] from (u, F_V):
-    (s, Q [1/m], B [1/m], w0 [N], v0 [N/m], c = C v0 [1/m], g = Q^2 |du| [1/m])."""
+def valanis_map_terms(E0, Et, b, Q, u, fv, du):
+    """The terms of the exact map for an increment du != 0 [m] from (u, F_V),
+    with b, Q of ``valanis_coefficients``: (s, w0 [N], v0 [N/m], c = C v0 [1/m],
+    g = Q^2 |du| [1/m])."""
     s = 1.0 if du > 0.0 else -1.0
-    lam = valanis_lambda(E0, Et, sigma0, kappa)
-    P = E0 - Et
-    Q = lam * (E0 - kappa * Et) / E0
-    B = lam * (1.0 - kappa)
-    C = kappa * lam / E0
     w0 = s * (Et * u - fv)
-    v0 = P + Q * w0
-    return s, Q, B, w0, v0, C * v0, Q * Q * abs(du)
+    v0 = E0 - Et + Q * w0
+    return s, w0, v0, b * v0, Q * Q * abs(du)
 
 
 @njit(cache=True)
@@ -248,13 +269,20 @@ def valanis_map(E0, Et, sigma0, kappa, u, fv, du, rk4_max=0.0):
     engine's ``valanis_step``), where RK4 is accurate and needs no
     transcendental calls.
     """
+    a, b, Q, B = valanis_coefficients(E0, Et, sigma0, kappa)
+    return valanis_map_ab(E0, Et, a, b, Q, B, u, fv, du, rk4_max)
+
+
+@njit(cache=True)
+def valanis_map_ab(E0, Et, a, b, Q, B, u, fv, du, rk4_max):
+    """``valanis_map`` from the coefficients of ``valanis_coefficients``."""
     if du == 0.0:
         return fv
-    s, Q, B, w0, v0, c, g = valanis_map_terms(E0, Et, sigma0, kappa, u, fv, du)
+    s, w0, v0, c, g = valanis_map_terms(E0, Et, b, Q, u, fv, du)
     if v0 == 0.0:
         return Et * (u + du) - s * w0
     if B + c <= 0.0 or g <= rk4_max * (B + c):
-        return valanis_update(E0, Et, sigma0, kappa, u, fv, du)
+        return valanis_update_ab(E0, Et, a, b, u, fv, du)
     if c == 0.0:
         t = -g / B
     else:
@@ -307,14 +335,21 @@ def valanis_step(E0, Et, sigma0, kappa, u, fv, du):
 
 
 @njit(cache=True)
-def valanis_step_exact(E0, Et, sigma0, kappa, u, fv, du):
+def valanis_step_ab(E0, Et, a, b, Q, B, u, fv, du):
+    """``valanis_step`` from the coefficients of ``valanis_coefficients``."""
+    return valanis_map_ab(E0, Et, a, b, Q, B, u, fv, du, VALANIS_RK4_MAX)
+
+
+@njit(cache=True)
+def valanis_step_exact(E0, Et, b, Q, B, u, fv, du):
     """True where ``valanis_step`` takes the exact map (or its closed form on
     the slip line) for the increment du [m] from (u, F_V), False where it takes
-    one RK4 step (``valanis_update``) or returns F_V (du = 0). Lets a batch
-    take the RK4 step in every system at once and redo only these."""
+    one RK4 step (``valanis_update``) or returns F_V (du = 0); b, Q, B of
+    ``valanis_coefficients``. Lets a batch take the RK4 step in every system
+    at once and redo only these."""
     if du == 0.0:
         return False
-    _, _, B, _, v0, c, g = valanis_map_terms(E0, Et, sigma0, kappa, u, fv, du)
+    _, _, v0, c, g = valanis_map_terms(E0, Et, b, Q, u, fv, du)
     return v0 == 0.0 or not (B + c <= 0.0 or g <= VALANIS_RK4_MAX * (B + c))
 
 

@@ -37,7 +37,11 @@ Integration
   this makes the Jenkins results ~10x more accurate at 40 steps per period
   (the return map is exact only for a monotone increment). The Valanis update
   returns z unchanged for du = 0, so the direction of motion is never taken
-  from sgn(0): the element keeps its last direction.
+  from sgn(0): the element keeps its last direction. The lane kernel holds the
+  element's coefficients (``elements.valanis_coefficients``, once per system),
+  takes the RK4 step in every lane (a loop that vectorises) and redoes the
+  lanes whose increment ``elements.valanis_step_exact`` names: per lane the
+  numbers of ``valanis_step``, bit for bit.
 * Coulomb friction (at most one COULOMB element, force Fc sgn(u'),
   set-valued at u' = 0) is handled explicitly, as a stick/slip automaton:
 
@@ -249,17 +253,22 @@ jenkins_update = _inlined(el.jenkins_update, _jenkins_smooth_slope=_inlined(el._
 # the engine's Valanis increment: one RK4 step in u for small relaxations,
 # the exact map where a time step moves u by a relaxation length or more
 # (large amplitudes), where one RK4 step is inaccurate or unstable
-_valanis_lambda = _inlined(el.valanis_lambda)
-_valanis_rk4 = _inlined(
-    el.valanis_update, valanis_slope=_inlined(el.valanis_slope, valanis_lambda=_valanis_lambda)
+_valanis_coefficients = _inlined(el.valanis_coefficients, valanis_lambda=_inlined(el.valanis_lambda))
+_valanis_terms = _inlined(el.valanis_map_terms)
+_valanis_rk4_ab = _inlined(el.valanis_update_ab, valanis_slope_ab=_inlined(el.valanis_slope_ab))
+_valanis_map_ab = _inlined(
+    el.valanis_map_ab, valanis_map_terms=_valanis_terms, valanis_update_ab=_valanis_rk4_ab
 )
-_valanis_terms = _inlined(el.valanis_map_terms, valanis_lambda=_valanis_lambda)
 valanis_update = _inlined(
     el.valanis_step,
-    valanis_map=_inlined(el.valanis_map, valanis_map_terms=_valanis_terms, valanis_update=_valanis_rk4),
+    valanis_map=_inlined(
+        el.valanis_map, valanis_coefficients=_valanis_coefficients, valanis_map_ab=_valanis_map_ab
+    ),
 )
-# the lanes take the RK4 step everywhere (branch-free: it vectorises) and redo the
-# lanes where the step takes the exact map
+# the lanes hold the element's coefficients (rows _VA.._VBB), take the RK4 step in
+# every lane (branch-free: it vectorises) and redo the lanes where the step takes
+# the exact map
+_valanis_step_ab = _inlined(el.valanis_step_ab, valanis_map_ab=_valanis_map_ab)
 _valanis_exact = _inlined(el.valanis_step_exact, valanis_map_terms=_valanis_terms)
 
 __all__ = [
@@ -1316,8 +1325,12 @@ def _ring_length(idx, f_start, f_end, h):
     _CN,
     _CYC,
     _VX,
+    _VA,
+    _VB,
+    _VQ,
+    _VBB,
     _NW,
-) = range(48)
+) = range(52)
 
 
 # state-element modes of the lane kernel (constants inside the lane loops)
@@ -1336,8 +1349,8 @@ def _lane_zforce(zmode, q0, q1, q2, q3, z, u, du):
         return jenkins_update(q0, q1, 0.0, z, du, 0.0)
     if zmode == _ZM_JENKINS:
         return jenkins_update(q0, q1, q2, z, du, 0.0)
-    if zmode == _ZM_VALANIS_RK4:
-        return _valanis_rk4(q0, q1, q2, q3, u, z, du)
+    if zmode == _ZM_VALANIS_RK4:  # q0..q3: E0, Et and the coefficients a, b
+        return _valanis_rk4_ab(q0, q1, q2, q3, u, z, du)
     return valanis_update(q0, q1, q2, q3, u, z, du)
 
 
@@ -1504,12 +1517,27 @@ def _lanes_valanis_exact(W, Q, jz, ru, rz, rs, rp, rd, nl):
     W[rd] = z). The flags go through row _VX, so that the first loop vectorises."""
     for l in range(nl):
         W[_VX, l] = _valanis_exact(
-            Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[ru, l], W[rz, l], W[rs, l] - W[ru, l]
+            Q[jz, 0, l],
+            Q[jz, 1, l],
+            W[_VB, l],
+            W[_VQ, l],
+            W[_VBB, l],
+            W[ru, l],
+            W[rz, l],
+            W[rs, l] - W[ru, l],
         )
     for l in range(nl):
         if W[_VX, l] != 0.0:
-            z = valanis_update(
-                Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l], W[ru, l], W[rz, l], W[rs, l] - W[ru, l]
+            z = _valanis_step_ab(
+                Q[jz, 0, l],
+                Q[jz, 1, l],
+                W[_VA, l],
+                W[_VB, l],
+                W[_VQ, l],
+                W[_VBB, l],
+                W[ru, l],
+                W[rz, l],
+                W[rs, l] - W[ru, l],
             )
             W[rd, l] = W[rp, l] - z if rp >= 0 else z
 
@@ -1750,20 +1778,31 @@ def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, kinky, nl):
     so that each part is monotone, as the return map and the Valanis update
     require; lanes redone by the kink step (kinky models) take its force.
     Call it with zmode a constant."""
-    zfirst = _ZM_VALANIS_RK4 if zmode == _ZM_VALANIS else zmode
-    for l in range(nl):
-        W[nz, l] = _lane_zforce(
-            zfirst,
-            Q[jz, 0, l],
-            Q[jz, 1, l],
-            Q[jz, 2, l],
-            Q[jz, 3, l],
-            W[cz, l],
-            W[ou, l],
-            W[cu, l] - W[ou, l],
-        )
     if zmode == _ZM_VALANIS:
+        for l in range(nl):
+            W[nz, l] = _lane_zforce(
+                _ZM_VALANIS_RK4,
+                Q[jz, 0, l],
+                Q[jz, 1, l],
+                W[_VA, l],
+                W[_VB, l],
+                W[cz, l],
+                W[ou, l],
+                W[cu, l] - W[ou, l],
+            )
         _lanes_valanis_exact(W, Q, jz, ou, cz, cu, -1, nz, nl)
+    else:
+        for l in range(nl):
+            W[nz, l] = _lane_zforce(
+                zmode,
+                Q[jz, 0, l],
+                Q[jz, 1, l],
+                Q[jz, 2, l],
+                Q[jz, 3, l],
+                W[cz, l],
+                W[ou, l],
+                W[cu, l] - W[ou, l],
+            )
     zgen = _ZM_VALANIS if zmode == _ZM_VALANIS else _ZM_JENKINS
     for l in range(nl):
         if W[ov, l] * W[cv, l] < 0.0:
@@ -1983,6 +2022,10 @@ def _run_lanes(
     zmode = _ZM_NONE
     if zk == _VALANIS:
         zmode = _ZM_VALANIS
+        for l in range(nl):
+            W[_VA, l], W[_VB, l], W[_VQ, l], W[_VBB, l] = _valanis_coefficients(
+                Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l]
+            )
     elif zk == _JENKINS:
         zmode = _ZM_JENKINS_EXACT
         for l in range(nl):
@@ -2129,8 +2172,8 @@ def _run_lanes(
                         _ZM_VALANIS_RK4,
                         Q[jz, 0, l],
                         Q[jz, 1, l],
-                        Q[jz, 2, l],
-                        Q[jz, 3, l],
+                        W[_VA, l],
+                        W[_VB, l],
                         frac * W[_H, l],
                         W[cu, l],
                         W[cv, l],
