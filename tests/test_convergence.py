@@ -338,6 +338,28 @@ def test_small_case_against_independent_rerun(small_gate):
     assert step["du"].abs().max() > 1e-4
 
 
+def test_rerun_batches_the_points_and_matches_one_batch_per_point():
+    """The gate reruns its sampled points in one batch (they share the engine's lane
+    groups); a point with fewer levels repeats its last force and drops those rows.
+    Every row equals the rerun of its point alone, bit for bit, under the study's keys."""
+    pts = grid.grid_points(STUDY, "cubic_hardening")
+    params = {1: pts[1].params, 2: pts[2].params}
+    s0 = sweep.SweepSettings(**STUDY["sweep"])
+    forces = {1: np.array([0.3, 0.45, 0.6]), 2: np.array([0.2, 0.5])}
+    points = [(gp, [(pts[gp].param_id, "low", 7 + j) for j in range(len(f))], f) for gp, f in forces.items()]
+    out = convergence._rerun("cubic_hardening", points, params, s0, None)
+    assert len(out) == 2 * (3 + 2)
+    for gp, keys, f in points:
+        alone = simulate_batch("cubic_hardening", [params[gp]], f, "time", settings=s0)
+        got = out[out["param_id"] == keys[0][0]]
+        assert sorted(got["level"]) == sorted(2 * [7 + j for j in range(len(f))])
+        for j in range(len(f)):
+            for sw in ("up", "down"):
+                a = alone[(alone["level"] == j) & (alone["sweep"] == sw)].iloc[0]
+                g = got[(got["level"] == 7 + j) & (got["sweep"] == sw)].iloc[0]
+                assert (g["u_amp"], g["f_res"], g["design"]) == (a["u_amp"], a["f_res"], "low")
+
+
 def test_small_case_phase_scan_only_where_a_step_row_failed(small_gate):
     """The phase scan runs on exactly the failed step rows and judges them on its means; on
     a smooth model at 12 steps per cycle the step error survives the averaging."""

@@ -29,7 +29,7 @@ Parquet (so the base is what the study actually used):
   and ``max_cycles`` x 3 (the duration cap), an explicit ``duration`` x 3:
   the duration of every level is exactly 3x (``duration_ratio``).
 
-Each sampled point and refinement is one ``simulate_batch`` call.
+Each refinement is one ``simulate_batch`` call for all sampled points (they share lane groups).
 
 Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
 included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from folds. A fold level is
@@ -499,6 +499,35 @@ def join(table: pd.DataFrame, summ: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------
 
 
+def _rerun(model_id: str, points: list, params: Mapping, settings: SweepSettings, scaling) -> pd.DataFrame:
+    """The sampled sweeps of every point, rerun with ``settings`` in one batch.
+
+    points: (grid point, keys, p_amp) per point, keys[j] = (param_id, design,
+    level) of its level j (ascending p_amp [N]); params: grid point -> its
+    parameters. One batch, so that the points share the engine's lane groups
+    (one group of 32 systems each would be mostly padding); a point with fewer
+    levels than another repeats its last force, and those rows are dropped.
+    Returns the rows with the study's (design, level).
+    """
+    from ..physics.simulate import simulate_batch
+
+    n = max(len(p) for _, _, p in points)
+    forces = np.array([np.pad(p, (0, n - len(p)), mode="edge") for _, _, p in points])
+    df = simulate_batch(
+        model_id, [params[gp] for gp, _, _ in points], forces, "time", settings=settings, scaling=scaling
+    )
+    parts = []
+    for _, keys, p in points:
+        d = df[(df["param_id"] == keys[0][0]) & (df["level"] < len(p))].copy()
+        if len(d) != 2 * len(p):
+            raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
+        # rerun level j (ascending force) -> the study's (design, level)
+        d["design"] = [keys[int(j)][1] for j in d["level"]]
+        d["level"] = [int(keys[int(j)][2]) for j in d["level"]]
+        parts.append(d)
+    return pd.concat(parts, ignore_index=True)
+
+
 def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int | None = None) -> pd.DataFrame:
     """Convergence rows of one model.
 
@@ -508,7 +537,6 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
     rate_factor, tol_step, tol_rate).
     """
     from ..physics.models import get_model
-    from ..physics.simulate import simulate_batch
     from ..physics.sweep import design, multi_valued
     from . import grid
 
@@ -542,17 +570,9 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
     for ref in REFINEMENTS:
         s = refined_settings(base_settings, ref, cfg)
         t0 = time.perf_counter()
-        parts = []
-        for gp, q in base.groupby("grid_point", sort=True):
-            keys, p = forces_of(q)
-            df = simulate_batch(model_id, [params[gp]], p[None, :], "time", settings=s, scaling=sc)
-            if (df["param_id"] != keys[0][0]).any():
-                raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
-            # rerun level j (ascending force) -> the study's (design, level)
-            df["design"] = [keys[int(j)][1] for j in df["level"]]
-            df["level"] = [int(keys[int(j)][2]) for j in df["level"]]
-            parts.append(df)
-        df = pd.concat(parts, ignore_index=True)
+        df = _rerun(
+            model_id, [(gp, *forces_of(q)) for gp, q in base.groupby("grid_point", sort=True)], params, s, sc
+        )
         log.info("%s convergence %s: %d sweeps in %.1f s", model_id, ref, len(df), time.perf_counter() - t0)
         tol = cfg["tol_step"] if ref == "step" else cfg["tol_rate"]
         rows_ref = compare(base, df, ref, tol)
