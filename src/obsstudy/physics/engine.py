@@ -1516,29 +1516,12 @@ def _lanes_valanis_exact(W, Q, jz, ru, rz, rs, rp, rd, nl):
     from (W[ru], W[rz]) takes the exact map, W[rd] = W[rp] - z (rp < 0:
     W[rd] = z). The flags go through row _VX, so that the first loop vectorises."""
     for l in range(nl):
-        W[_VX, l] = _valanis_exact(
-            Q[jz, 0, l],
-            Q[jz, 1, l],
-            W[_VB, l],
-            W[_VQ, l],
-            W[_VBB, l],
-            W[ru, l],
-            W[rz, l],
-            W[rs, l] - W[ru, l],
-        )
+        e0, et, b, q, bb = Q[jz, 0, l], Q[jz, 1, l], W[_VB, l], W[_VQ, l], W[_VBB, l]
+        W[_VX, l] = _valanis_exact(e0, et, b, q, bb, W[ru, l], W[rz, l], W[rs, l] - W[ru, l])
     for l in range(nl):
         if W[_VX, l] != 0.0:
-            z = _valanis_step_ab(
-                Q[jz, 0, l],
-                Q[jz, 1, l],
-                W[_VA, l],
-                W[_VB, l],
-                W[_VQ, l],
-                W[_VBB, l],
-                W[ru, l],
-                W[rz, l],
-                W[rs, l] - W[ru, l],
-            )
+            e0, et, a, b, q, bb = Q[jz, 0, l], Q[jz, 1, l], W[_VA, l], W[_VB, l], W[_VQ, l], W[_VBB, l]
+            z = _valanis_step_ab(e0, et, a, b, q, bb, W[ru, l], W[rz, l], W[rs, l] - W[ru, l])
             W[rd, l] = W[rp, l] - z if rp >= 0 else z
 
 
@@ -1780,29 +1763,13 @@ def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, kinky, nl):
     Call it with zmode a constant."""
     if zmode == _ZM_VALANIS:
         for l in range(nl):
-            W[nz, l] = _lane_zforce(
-                _ZM_VALANIS_RK4,
-                Q[jz, 0, l],
-                Q[jz, 1, l],
-                W[_VA, l],
-                W[_VB, l],
-                W[cz, l],
-                W[ou, l],
-                W[cu, l] - W[ou, l],
-            )
+            va, vb, du = W[_VA, l], W[_VB, l], W[cu, l] - W[ou, l]
+            W[nz, l] = _lane_zforce(_ZM_VALANIS_RK4, Q[jz, 0, l], Q[jz, 1, l], va, vb, W[cz, l], W[ou, l], du)
         _lanes_valanis_exact(W, Q, jz, ou, cz, cu, -1, nz, nl)
     else:
         for l in range(nl):
-            W[nz, l] = _lane_zforce(
-                zmode,
-                Q[jz, 0, l],
-                Q[jz, 1, l],
-                Q[jz, 2, l],
-                Q[jz, 3, l],
-                W[cz, l],
-                W[ou, l],
-                W[cu, l] - W[ou, l],
-            )
+            q0, q1, q2, q3 = Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l]
+            W[nz, l] = _lane_zforce(zmode, q0, q1, q2, q3, W[cz, l], W[ou, l], W[cu, l] - W[ou, l])
     zgen = _ZM_VALANIS if zmode == _ZM_VALANIS else _ZM_JENKINS
     for l in range(nl):
         if W[ov, l] * W[cv, l] < 0.0:
