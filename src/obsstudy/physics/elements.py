@@ -247,6 +247,14 @@ def valanis_map_terms(E0, Et, b, Q, u, fv, du):
 
 
 @njit(cache=True)
+def valanis_takes_rk4(B, c, g, rk4_max):
+    """The exact map's switch (``valanis_map``, terms of ``valanis_map_terms``):
+    one RK4 step instead where the state lies outside the law's domain
+    (B + c <= 0) or the increment relaxes ln v by at most ``rk4_max``."""
+    return B + c <= 0.0 or g <= rk4_max * (B + c)
+
+
+@njit(cache=True)
 def valanis_map(E0, Et, sigma0, kappa, u, fv, du, rk4_max=0.0):
     """F_V [N] after an increment du [m] from (u, F_V): exact solution of eq. 30.
 
@@ -281,7 +289,7 @@ def valanis_map_ab(E0, Et, a, b, Q, B, u, fv, du, rk4_max):
     s, w0, v0, c, g = valanis_map_terms(E0, Et, b, Q, u, fv, du)
     if v0 == 0.0:
         return Et * (u + du) - s * w0
-    if B + c <= 0.0 or g <= rk4_max * (B + c):
+    if valanis_takes_rk4(B, c, g, rk4_max):
         return valanis_update_ab(E0, Et, a, b, u, fv, du)
     if c == 0.0:
         t = -g / B
@@ -350,7 +358,7 @@ def valanis_step_exact(E0, Et, b, Q, B, u, fv, du):
     if du == 0.0:
         return False
     _, _, v0, c, g = valanis_map_terms(E0, Et, b, Q, u, fv, du)
-    return v0 == 0.0 or not (B + c <= 0.0 or g <= VALANIS_RK4_MAX * (B + c))
+    return v0 == 0.0 or not valanis_takes_rk4(B, c, g, VALANIS_RK4_MAX)
 
 
 @njit(cache=True)

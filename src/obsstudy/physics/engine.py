@@ -255,9 +255,13 @@ jenkins_update = _inlined(el.jenkins_update, _jenkins_smooth_slope=_inlined(el._
 # (large amplitudes), where one RK4 step is inaccurate or unstable
 _valanis_coefficients = _inlined(el.valanis_coefficients, valanis_lambda=_inlined(el.valanis_lambda))
 _valanis_terms = _inlined(el.valanis_map_terms)
+_valanis_takes_rk4 = _inlined(el.valanis_takes_rk4)
 _valanis_rk4_ab = _inlined(el.valanis_update_ab, valanis_slope_ab=_inlined(el.valanis_slope_ab))
 _valanis_map_ab = _inlined(
-    el.valanis_map_ab, valanis_map_terms=_valanis_terms, valanis_update_ab=_valanis_rk4_ab
+    el.valanis_map_ab,
+    valanis_map_terms=_valanis_terms,
+    valanis_takes_rk4=_valanis_takes_rk4,
+    valanis_update_ab=_valanis_rk4_ab,
 )
 valanis_update = _inlined(
     el.valanis_step,
@@ -269,7 +273,9 @@ valanis_update = _inlined(
 # every lane (branch-free: it vectorises) and redo the lanes where the step takes
 # the exact map
 _valanis_step_ab = _inlined(el.valanis_step_ab, valanis_map_ab=_valanis_map_ab)
-_valanis_exact = _inlined(el.valanis_step_exact, valanis_map_terms=_valanis_terms)
+_valanis_exact = _inlined(
+    el.valanis_step_exact, valanis_map_terms=_valanis_terms, valanis_takes_rk4=_valanis_takes_rk4
+)
 
 __all__ = [
     "SweepResult",
@@ -1512,7 +1518,7 @@ def _stage_accel(k1, q0, q1, ks, cv, cq, minv, f, u, v):
 @njit(inline="always", error_model="numpy")
 def _lanes_valanis_exact(W, Q, jz, ru, rz, rs, rp, rd, nl):
     """After the Valanis element's RK4 step in every lane: redo with the
-    engine's update (``valanis_update``) the lanes whose increment W[rs] - W[ru]
+    engine's update (``valanis_step_ab``) the lanes whose increment W[rs] - W[ru]
     from (W[ru], W[rz]) takes the exact map, W[rd] = W[rp] - z (rp < 0:
     W[rd] = z). The flags go through row _VX, so that the first loop vectorises."""
     for l in range(nl):
