@@ -715,33 +715,46 @@ def _state_update(zk, z0, z1, z2, z3, z, u, du):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _static_elements(kinds, P, sidx):
-    """The static elements sidx (at most ``_NS_MAX``, ``_structure``) of a
-    system as one float64 tuple of 3 _NS_MAX entries: (kind, P[e, 0], P[e, 1])
-    per element in sidx order, zeros after. The scalar sub-step paths read the
-    stops and the fused law from it: a call that passes an array costs its
-    reference counts (a fifth of the saturation benchmark's time, with the
-    arrays)."""
+def _static_elements(kinds, Q, sidx, l):
+    """The static elements sidx (at most ``_NS_MAX``, ``_structure``) of lane l
+    of the lane parameters Q[n_el, 4, nl] (a single system: P.reshape((n_el,
+    4, 1)), l = 0) as one float64 tuple of 3 _NS_MAX entries: (kind, Q[e, 0,
+    l], Q[e, 1, l]) per element in sidx order, zeros after. The scalar
+    sub-step paths read the stops, the fused law and the stick test's force
+    from it: a call that passes an array costs its reference counts (a fifth
+    of the saturation benchmark's time, with the arrays)."""
     T = _STATIC_ZERO
     for j in range(sidx.shape[0]):
         e = sidx[j]
         T = tuple_setitem(T, 3 * j, float(kinds[e]))
-        T = tuple_setitem(T, 3 * j + 1, P[e, 0])
-        T = tuple_setitem(T, 3 * j + 2, P[e, 1])
+        T = tuple_setitem(T, 3 * j + 1, Q[e, 0, l])
+        T = tuple_setitem(T, 3 * j + 2, Q[e, 1, l])
     return T
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _rate_law(kinds, P, ridx):
-    """Viscous and quadratic damping parameters summed: (cv [N s/m], cq [N s^2/m^2])."""
+def _static_sum(T, ns, u):
+    """Sum of the static element forces [N] at u [m] of the tuple T of
+    ``_static_elements`` (ns elements), in its order (the stick test's
+    elastic force: the rate forces vanish at v = 0)."""
+    f = 0.0
+    for j in range(ns):
+        f += static_force(int(T[3 * j]), T[3 * j + 1], T[3 * j + 2], u)
+    return f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rate_law(kinds, Q, ridx, l):
+    """Viscous and quadratic damping parameters of lane l of Q[n_el, 4, nl]
+    summed: (cv [N s/m], cq [N s^2/m^2])."""
     cv = 0.0
     cq = 0.0
     for j in range(ridx.shape[0]):
         e = ridx[j]
         if kinds[e] == _VISCOUS:
-            cv += P[e, 0]
+            cv += Q[e, 0, l]
         elif kinds[e] == _QUADRATIC:
-            cq += P[e, 0]
+            cq += Q[e, 0, l]
     return cv, cq
 
 
@@ -1419,13 +1432,13 @@ def _lanes_setup(
         W[_TMIN, l] = tr[l, 23]
         W[_PA, l] = W[_AMP, l] * sin2pi(0.0)
         if ic >= 0 and i >= 0:
-            stk, cs = _coulomb_start(
-                kinds, pars[i], sidx, ridx, Q[ic, 0, l], W[_PA, l], W[_U, l], W[_V, l], 0.0
-            )
+            T = _static_elements(kinds, Q, sidx, l)
+            ns = sidx.shape[0]
+            stk, cs = _coulomb_start(T, ns, Q[ic, 0, l], W[_PA, l], W[_U, l], W[_V, l], 0.0)
             W[_STK, l] = 1.0 if stk else 0.0
             W[_CS, l] = cs
             W[_FF, l] = cs * Q[ic, 0, l]
-            W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, W[_U, l], 0.0) + 0.0
+            W[_CST, l] = _static_sum(T, ns, W[_U, l]) + 0.0
 
 
 @njit(inline="always", error_model="numpy")
@@ -1555,7 +1568,7 @@ def _lanes_combine(W, cu, cv, ou, ov, nl):
 
 
 @njit(inline="always", error_model="numpy")
-def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl):
+def _lanes_coulomb(W, Q, tr, kinds, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl):
     """Coulomb lanes: the vectorised step froze the friction at s Fc. Lanes
     that are stuck or whose velocity reached zero redo the step from its
     start (ou, ov) with the scalar automaton (crossing, stick test,
@@ -1566,7 +1579,6 @@ def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov
         W[_FX, l] = 1.0 if fix else 0.0
         if not fix:
             continue
-        i = idx[l]
         fc = Q[ic, 0, l]
         if W[_STK, l] != 0.0 and abs(W[cpa, l] - W[_CST, l]) <= fc:
             # stays stuck through the step: the automaton's own test with
@@ -1575,11 +1587,14 @@ def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov
             W[cv, l] = 0.0
             continue
         _lane_to_tracker(W, tr, l)
+        T = _static_elements(kinds, Q, sidx, l)
+        ns = sidx.shape[0]
+        cvl, cql = _rate_law(kinds, Q, ridx, l)
         un, vn, _, stk, cs, st = _coulomb_step(
-            kinds,
-            pars[i],
-            sidx,
-            ridx,
+            T,
+            ns,
+            cvl,
+            cql,
             -1,
             0.0,
             0.0,
@@ -1609,7 +1624,7 @@ def _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov
         W[_CS, l] = cs
         W[_FF, l] = 0.0 if stk else cs * fc
         if stk:
-            W[_CST, l] = _elastic_rate(kinds, pars[i], sidx, ridx, un, 0.0) + 0.0
+            W[_CST, l] = _static_sum(T, ns, un) + 0.0
         # st != 0: the state (beyond u_limit or non-finite) is flagged by the checks
 
 
@@ -1682,7 +1697,7 @@ def _lanes_kinks(W, Q, kinds, sidx, ou, ov, cz, jz, jenkins, nl):
 
 
 @njit(inline="always", error_model="numpy")
-def _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl):
+def _lanes_kink_fix(W, Q, tr, kinds, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl):
     """Lanes flagged in W[_KX] (no Coulomb element) redo the step from its
     start with ``_kink_step`` (sub-steps ended at each kink crossing), which
     registers their samples and peaks (W[_FX] = 1) and leaves the committed
@@ -1693,10 +1708,9 @@ def _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, o
         if not fix:
             continue
         _lane_to_tracker(W, tr, l)
-        P = pars[idx[l]]
-        cvl, cql = _rate_law(kinds, P, ridx)
+        cvl, cql = _rate_law(kinds, Q, ridx, l)
         un, vn, zn = _kink_step(
-            _static_elements(kinds, P, sidx),
+            _static_elements(kinds, Q, sidx, l),
             sidx.shape[0],
             cvl,
             cql,
@@ -2185,9 +2199,9 @@ def _run_lanes(
         cpa, cpc = cpc, cpa
         nk = _lanes_kinks(W, Q, kinds, sidx, ou, ov, cz, jz, zmode == _ZM_JENKINS_EXACT, nl) if kinky else 0
         if ic >= 0:
-            _lanes_coulomb(W, Q, tr, idx, kinds, pars, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl)
+            _lanes_coulomb(W, Q, tr, kinds, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl)
         elif nk > 0 or nfix > 0:
-            _lanes_kink_fix(W, Q, tr, idx, kinds, pars, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl)
+            _lanes_kink_fix(W, Q, tr, kinds, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl)
             nfix = nk
         nbad, nev = _lanes_check(W, k, cu, cv, ov, nl)
         if zmode != _ZM_NONE:
@@ -2312,14 +2326,14 @@ def _breakaway(p_amp, f0, half_beta, level, sgn, ta, tc):
 
 
 @njit(cache=True, error_model="numpy")
-def _coulomb_start(kinds, P, sidx, ridx, fc, p0, u, v, z):
+def _coulomb_start(T, ns, fc, p0, u, v, z):
     """Initial automaton state (stuck, s): the direction of v, or the stick test
-    |p(0) - f_static(u) - f_rate(0) - z| <= Fc when v = 0."""
+    |p(0) - f_static(u) - z| <= Fc when v = 0 (T, ns: ``_static_elements``)."""
     if v > 0.0:
         return False, 1.0
     if v < 0.0:
         return False, -1.0
-    force = p0 - _elastic_rate(kinds, P, sidx, ridx, u, 0.0) - z
+    force = p0 - _static_sum(T, ns, u) - z
     if abs(force) <= fc:
         return True, 0.0
     return False, (1.0 if force > 0.0 else -1.0)
@@ -2327,10 +2341,10 @@ def _coulomb_start(kinds, P, sidx, ridx, fc, p0, u, v, z):
 
 @njit(cache=True, error_model="numpy")
 def _coulomb_step(
-    kinds,
-    P,
-    sidx,
-    ridx,
+    T,
+    ns,
+    cvs,
+    cqs,
     zk,
     z0,
     z1,
@@ -2355,19 +2369,17 @@ def _coulomb_step(
 ):
     """Step n (from t = n h to (n+1) h) of the stick/slip automaton (module
     docstring) from (u, v, z, stuck, s); slip sub-steps run on frozen stop
-    branches and end at kink crossings too. Registers every sub-step in
-    tracker row j. Returns (u, v, z, stuck, s, status)."""
+    branches and end at kink crossings too. T, ns: the static elements
+    (``_static_elements``); cvs, cqs: ``_rate_law``. Registers every sub-step
+    in tracker row j. Returns (u, v, z, stuck, s, status)."""
     ta = n * h
     tc = (n + 1.0) * h
     p_ta = _excite(p_amp, f0, half_beta, ta)
     pc = _excite(p_amp, f0, half_beta, tc)
-    T = _static_elements(kinds, P, sidx)
-    ns = sidx.shape[0]
-    cvs, cqs = _rate_law(kinds, P, ridx)
     nsub = 0
     while True:
         if stuck:
-            rest = _elastic_rate(kinds, P, sidx, ridx, u, 0.0) + z
+            rest = _static_sum(T, ns, u) + z
             force = pc - rest
             if abs(force) <= fc or nsub >= _MAX_SUB:
                 _tracker_step_inline(tr, j, t_settle, ta, u, 0.0, tc, u, 0.0)
@@ -2473,7 +2485,7 @@ def _coulomb_step(
         v = 0.0
         ta = tx
         p_ta = _excite(p_amp, f0, half_beta, ta)
-        force = p_ta - _elastic_rate(kinds, P, sidx, ridx, u, 0.0) - z
+        force = p_ta - _static_sum(T, ns, u) - z
         if abs(force) <= fc:
             stuck = True
         else:
@@ -2503,7 +2515,11 @@ def _run_coulomb(
     minv = 1.0 / m
     half_beta = 0.5 * (f1 - f0) / dur
     tracker_sample(tr, 0, t_settle, 0.0, u)
-    stuck, cs = _coulomb_start(kinds, P, sidx, ridx, fc, _excite(p_amp, f0, half_beta, 0.0), u, v, z)
+    Q = P.reshape((P.shape[0], 4, 1))
+    T = _static_elements(kinds, Q, sidx, 0)
+    ns = sidx.shape[0]
+    cvs, cqs = _rate_law(kinds, Q, ridx, 0)
+    stuck, cs = _coulomb_start(T, ns, fc, _excite(p_amp, f0, half_beta, 0.0), u, v, z)
     one = np.array([0], dtype=np.int64)
     hh = np.array([h])
     nb = _ring_length(one, np.array([f0]), np.array([f1]), hh)
@@ -2519,10 +2535,10 @@ def _run_coulomb(
     cyc = 0
     for n in range(n_steps):
         u, v, z, stuck, cs, st = _coulomb_step(
-            kinds,
-            P,
-            sidx,
-            ridx,
+            T,
+            ns,
+            cvs,
+            cqs,
             zk,
             z0,
             z1,
