@@ -41,7 +41,9 @@ Integration
   element's coefficients (``elements.valanis_coefficients``, once per system),
   takes the RK4 step in every lane (a loop that vectorises) and redoes the
   lanes whose increment ``elements.valanis_step_exact`` names: per lane the
-  numbers of ``valanis_step``, bit for bit.
+  numbers of ``valanis_step``, bit for bit. The scalar sub-step paths (kink
+  step, Coulomb automaton) take the coefficients once per call
+  (``_state_params``), not per update.
 * Coulomb friction (at most one COULOMB element, force Fc sgn(u'),
   set-valued at u' = 0) is handled explicitly, as a stick/slip automaton:
 
@@ -309,6 +311,7 @@ _L = 32  # lanes: systems integrated in lock step (SIMD over systems)
 # them as one tuple of floats (``_static_elements``), so that their calls pass no array
 _NS_MAX = 8
 _STATIC_ZERO = (0.0,) * (3 * _NS_MAX)
+_ZP_NONE = (0.0,) * 6  # no state element (``_state_params``)
 _SPRING = el.SPRING
 _STOP_UP = el.STOP_UP
 _STOP_DOWN = el.STOP_DOWN
@@ -702,16 +705,30 @@ def _branch_exit(kd, a, on, h, u0, v0, u1, v1, s_max):
 
 
 @njit(cache=True, error_model="numpy")
-def _state_update(zk, z0, z1, z2, z3, z, u, du):
+def _state_update(zk, zp, z, u, du):
     """Force of the state element after an increment du from (u, z); 0 without one
-    (zk = _ZK_STUCK: the stuck Jenkins branch z + k1 du, k1 = z0)."""
+    (zp: its parameters as ``_state_params`` holds them; zk = _ZK_STUCK: the
+    stuck Jenkins branch z + k1 du, k1 = zp[0])."""
     if zk == _ZK_STUCK:
-        return z + z0 * du
+        return z + zp[0] * du
     if zk == _JENKINS:
-        return jenkins_update(z0, z1, z2, z, du, 0.0)
+        return jenkins_update(zp[0], zp[1], zp[2], z, du, 0.0)
     if zk == _VALANIS:
-        return valanis_update(z0, z1, z2, z3, u, z, du)
+        return _valanis_step_ab(zp[0], zp[1], zp[2], zp[3], zp[4], zp[5], u, z, du)
     return 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _state_params(zk, p0, p1, p2, p3):
+    """The state element's parameters p0..p3 (kind zk) as the scalar sub-step
+    paths pass them to ``_state_update``: one tuple of six floats, for Valanis
+    (E0, Et, a, b, Q, B) with the coefficients of
+    ``elements.valanis_coefficients`` computed here once, not per update;
+    else (p0, p1, p2, p3, 0, 0)."""
+    if zk == _VALANIS:
+        a, b, q, bb = _valanis_coefficients(p0, p1, p2, p3)
+        return (p0, p1, a, b, q, bb)
+    return (p0, p1, p2, p3, 0.0, 0.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -801,10 +818,10 @@ def _frozen_accel(law, minv, p, u, v, zs, ffric):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
+def _rk4(law, zk, zp, minv, ffric, u, v, z, h, pa, pb, pc):
     """One classical RK4 step of length h under the fused law ``law`` of
     ``_frozen_law`` (the stops frozen on their branches); pa, pb, pc = p(t),
-    p(t+h/2), p(t+h); ffric = frozen Coulomb force; zk, z0..z3: the state
+    p(t+h/2), p(t+h); ffric = frozen Coulomb force; zk, zp: the state
     element (``_state_update``). Returns (u, v, z) at t+h and the range
     (umin, umax) of u over the stage points after the first and the end.
     Scalars only: a scalar call that passes arrays costs more than the step
@@ -813,20 +830,20 @@ def _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
     a1 = _frozen_accel(law, minv, pa, u, v, z, ffric)
     u2 = u + hh * v
     v2 = v + hh * a1
-    zs = _state_update(zk, z0, z1, z2, z3, z, u, u2 - u)
+    zs = _state_update(zk, zp, z, u, u2 - u)
     a2 = _frozen_accel(law, minv, pb, u2, v2, zs, ffric)
     u3 = u + hh * v2
     v3 = v + hh * a2
-    zs = _state_update(zk, z0, z1, z2, z3, z, u, u3 - u)
+    zs = _state_update(zk, zp, z, u, u3 - u)
     a3 = _frozen_accel(law, minv, pb, u3, v3, zs, ffric)
     u4 = u + h * v3
     v4 = v + h * a3
-    zs = _state_update(zk, z0, z1, z2, z3, z, u, u4 - u)
+    zs = _state_update(zk, zp, z, u, u4 - u)
     a4 = _frozen_accel(law, minv, pc, u4, v4, zs, ffric)
     h6 = h / 6.0
     un = u + h6 * (v + 2.0 * (v2 + v3) + v4)
     vn = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-    zn = _state_update(zk, z0, z1, z2, z3, z, u, un - u)
+    zn = _state_update(zk, zp, z, u, un - u)
     umin = min(min(u2, u3), min(u4, un))
     umax = max(max(u2, u3), max(u4, un))
     return un, vn, zn, umin, umax
@@ -836,10 +853,7 @@ def _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, h, pa, pb, pc):
 def _kink_locate(
     law,
     zk,
-    z0,
-    z1,
-    z2,
-    z3,
+    zp,
     minv,
     ffric,
     u,
@@ -870,7 +884,7 @@ def _kink_locate(
     for _ in range(8):
         pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
         pcx = _excite(p_amp, f0, half_beta, ta + hx)
-        ux, vx, zx, _, _ = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, pa, pbx, pcx)
+        ux, vx, zx, _, _ = _rk4(law, zk, zp, minv, ffric, u, v, z, hx, pa, pbx, pcx)
         g = ux - a
         slope = (g - gp) / (hx - hp) if hp >= 0.0 and hx != hp else vx
         if slope == 0.0:
@@ -889,7 +903,7 @@ def _kink_locate(
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
+def _z_commit(zk, zp, z, h, u0, v0, u1, v1):
     """State element force after a (sub-)step of length h from (u0, v0, z) to
     (u1, v1): the increment u1 - u0, split at the turning point (Hermite
     extremum) if v changes sign, so that each part is monotone."""
@@ -897,9 +911,9 @@ def _z_commit(zk, z0, z1, z2, z3, z, h, u0, v0, u1, v1):
         return 0.0
     if v0 * v1 < 0.0:
         _, um = hermite_extremum(h, u0, v0, u1, v1)
-        zm = _state_update(zk, z0, z1, z2, z3, z, u0, um - u0)
-        return _state_update(zk, z0, z1, z2, z3, zm, um, u1 - um)
-    return _state_update(zk, z0, z1, z2, z3, z, u0, u1 - u0)
+        zm = _state_update(zk, zp, z, u0, um - u0)
+        return _state_update(zk, zp, zm, um, u1 - um)
+    return _state_update(zk, zp, z, u0, u1 - u0)
 
 
 @njit(inline="always", error_model="numpy")
@@ -938,7 +952,7 @@ _tracker_step_inline = _inlined(
 
 
 @njit(cache=True, error_model="numpy")
-def _kink_step(T, ns, cv, cq, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j):
+def _kink_step(T, ns, cv, cq, zk, zp, minv, p_amp, f0, half_beta, n, h, t_settle, u, v, z, tr, j):
     """Step n (t = n h to (n+1) h) without crossing a kink: sub-steps on
     frozen stop branches (and a stuck exact Jenkins element on its stuck
     branch), each ended at the first kink crossing or slip onset and
@@ -963,23 +977,23 @@ def _kink_step(T, ns, cv, cq, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n,
     law = _frozen_law(T, ns, cv, cq, rm)
     for nsub in range(_MAX_SUB + 1):
         hs = tc - ta
-        zks = _jenkins_branch(zk, z0, z1, z2, z, v)
-        un, vn, zn, umin, umax = _rk4(law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hs, pa, pb, pc)
+        zks = _jenkins_branch(zk, zp[0], zp[1], zp[2], z, v)
+        un, vn, zn, umin, umax = _rk4(law, zks, zp, minv, 0.0, u, v, z, hs, pa, pb, pc)
         sx, jx = _kink_cross(T, ns, rm, hs, u, v, un, vn, umin, umax)
         onset = False
         z_on = 0.0
         if zks == _ZK_STUCK:  # the slip onsets u = u_n + (+-Fs - z_n) / k1, as kinks
-            a_lo, a_hi = _slip_onsets(z0, z1, z, u)
+            a_lo, a_hi = _slip_onsets(zp[0], zp[1], z, u)
             if umax > a_hi:
                 sj = _branch_exit(_STOP_UP, a_hi, False, hs, u, v, un, vn, sx)
                 if sj < sx:
-                    sx, onset, z_on = sj, True, z1
+                    sx, onset, z_on = sj, True, zp[1]
             if umin < a_lo:
                 sj = _branch_exit(_STOP_DOWN, a_lo, False, hs, u, v, un, vn, sx)
                 if sj < sx:
-                    sx, onset, z_on = sj, True, -z1
+                    sx, onset, z_on = sj, True, -zp[1]
         if sx > 1.0 or nsub == _MAX_SUB:
-            zn = _z_commit(zk, z0, z1, z2, z3, z, hs, u, v, un, vn)
+            zn = _z_commit(zk, zp, z, hs, u, v, un, vn)
             _tracker_step_inline(tr, j, t_settle, ta, u, v, tc, un, vn)
             return un, vn, zn
         if sx == 0.0:  # the branch is left at the start: switch it, no sub-step
@@ -993,11 +1007,11 @@ def _kink_step(T, ns, cv, cq, zk, z0, z1, z2, z3, minv, p_amp, f0, half_beta, n,
         tx = ta + hx
         px = _excite(p_amp, f0, half_beta, tx)
         pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
-        ux, vx, _, _, _ = _rk4(law, zks, z0, z1, z2, z3, minv, 0.0, u, v, z, hx, pa, pbx, px)
+        ux, vx, _, _, _ = _rk4(law, zks, zp, minv, 0.0, u, v, z, hx, pa, pbx, px)
         # at a slip onset the element force is the slip force exactly (the next
         # sub-step starts slipping); at a stop's kink the stuck branch has not
         # reached it (the onset would have come first): the return map's force
-        zx = z_on if onset else _z_commit(zk, z0, z1, z2, z3, z, hx, u, v, ux, vx)
+        zx = z_on if onset else _z_commit(zk, zp, z, hx, u, v, ux, vx)
         if not onset:
             rm ^= 1 << jx
             law = _frozen_law(T, ns, cv, cq, rm)
@@ -1184,6 +1198,7 @@ def _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx,
         row[c] = 2.0 * x
     zk = kinds[iz] if iz >= 0 else -1
     ze = iz if iz >= 0 else 0
+    zp = _state_params(zk, P[ze, 0], P[ze, 1], P[ze, 2], P[ze, 3])
     fc = P[ic, 0] if ic >= 0 else 0.0
     for s in range(_NSNAP):
         ts = _time_at(b + s / _NSNAP, f0, hb)
@@ -1193,10 +1208,7 @@ def _cycle_record(RB, mask, knode, l, b, h, f0, hb, p_amp, kinds, P, sidx, ridx,
             a = j & mask
             zs = _z_commit(
                 zk,
-                P[ze, 0],
-                P[ze, 1],
-                P[ze, 2],
-                P[ze, 3],
+                zp,
                 RB[a, 2, l],
                 ts - j * h,
                 RB[a, 0, l],
@@ -1596,10 +1608,7 @@ def _lanes_coulomb(W, Q, tr, kinds, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl):
             cvl,
             cql,
             -1,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
+            _ZP_NONE,
             fc,
             W[_MINV, l],
             W[_AMP, l],
@@ -1715,10 +1724,7 @@ def _lanes_kink_fix(W, Q, tr, kinds, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, 
             cvl,
             cql,
             zk,
-            Q[jz, 0, l],
-            Q[jz, 1, l],
-            Q[jz, 2, l],
-            Q[jz, 3, l],
+            _state_params(zk, Q[jz, 0, l], Q[jz, 1, l], Q[jz, 2, l], Q[jz, 3, l]),
             W[_MINV, l],
             W[_AMP, l],
             W[_F0, l],
@@ -2346,10 +2352,7 @@ def _coulomb_step(
     cvs,
     cqs,
     zk,
-    z0,
-    z1,
-    z2,
-    z3,
+    zp,
     fc,
     minv,
     p_amp,
@@ -2404,7 +2407,7 @@ def _coulomb_step(
         ffric = cs * fc
         rm = _branches(T, ns, u, v if v != 0.0 else cs)
         law = _frozen_law(T, ns, cvs, cqs, rm)
-        un, vn, zn, umin, umax = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hs, p_ta, pb, pc)
+        un, vn, zn, umin, umax = _rk4(law, zk, zp, minv, ffric, u, v, z, hs, p_ta, pb, pc)
         st = _bad(un, vn, ulim)
         if st != 0:
             return un, vn, zn, stuck, cs, st
@@ -2416,10 +2419,7 @@ def _coulomb_step(
                 hk, uk, vk, zq = _kink_locate(
                     law,
                     zk,
-                    z0,
-                    z1,
-                    z2,
-                    z3,
+                    zp,
                     minv,
                     ffric,
                     u,
@@ -2463,7 +2463,7 @@ def _coulomb_step(
             for _ in range(8):
                 pbx = _excite(p_amp, f0, half_beta, ta + 0.5 * hx)
                 pcx = _excite(p_amp, f0, half_beta, ta + hx)
-                ux, vx, zx, _, _ = _rk4(law, zk, z0, z1, z2, z3, minv, ffric, u, v, z, hx, p_ta, pbx, pcx)
+                ux, vx, zx, _, _ = _rk4(law, zk, zp, minv, ffric, u, v, z, hx, p_ta, pbx, pcx)
                 ax = _frozen_accel(law, minv, pcx, ux, vx, zx, ffric)
                 if vx == 0.0 or ax == 0.0:
                     break
@@ -2502,13 +2502,10 @@ def _run_coulomb(
     step by step, scalar; the resonant cycle's record into rec[_NREC] (on
     success). Returns (status, steps done)."""
     zk = -1
-    z0 = z1 = z2 = z3 = 0.0
+    zp = _ZP_NONE
     if iz >= 0:
         zk = kinds[iz]
-        z0 = P[iz, 0]
-        z1 = P[iz, 1]
-        z2 = P[iz, 2]
-        z3 = P[iz, 3]
+        zp = _state_params(zk, P[iz, 0], P[iz, 1], P[iz, 2], P[iz, 3])
     else:
         z = 0.0
     fc = P[ic, 0]
@@ -2540,10 +2537,7 @@ def _run_coulomb(
             cvs,
             cqs,
             zk,
-            z0,
-            z1,
-            z2,
-            z3,
+            zp,
             fc,
             minv,
             p_amp,
