@@ -449,11 +449,16 @@ def test_coulomb_free_decay_ends_stuck():
     assert np.isnan(late.f_res[0])
 
 
-def test_coulomb_with_state_element_scalar_path():
+@pytest.mark.parametrize(
+    "state,row",
+    [(el.JENKINS, [3e3, 2.0, 0, 0]), (el.VALANIS, [3e3, 300.0, 2.0, 0.7])],
+    ids=["jenkins", "valanis"],
+)
+def test_coulomb_with_state_element_scalar_path(state, row):
     """COULOMB together with a state element (not in the catalogue) runs the
     scalar automaton; it converges with the step and is batch invariant."""
-    kinds = np.array([el.SPRING, el.JENKINS, el.COULOMB, el.VISCOUS])
-    pars = np.array([[6e3, 0, 0, 0], [3e3, 2.0, 0, 0], [0.5, 0, 0, 0], [0.8, 0, 0, 0]], float)
+    kinds = np.array([el.SPRING, state, el.COULOMB, el.VISCOUS])
+    pars = np.array([[6e3, 0, 0, 0], row, [0.5, 0, 0, 0], [0.8, 0, 0, 0]], float)
     P = np.repeat(pars[None], 3, 0)
     kw = dict(kinds=kinds, m=1.5, f_start=9.0, f_end=14.0, duration=20.0, t_settle=2.0)
     a = E.run_sweeps(pars=P, p_amp=[0.3, 3.0, 8.0], dt=1 / 560, **kw)
@@ -462,6 +467,29 @@ def test_coulomb_with_state_element_scalar_path():
     assert np.all(np.abs(a.u_amp - b.u_amp) <= 2e-3 * b.u_amp)
     one = E.run_sweeps(pars=P[1:2], p_amp=[3.0], dt=1 / 560, **kw)
     assert one.u_amp[0] == a.u_amp[1] and one.f_res[0] == a.f_res[1]
+
+
+@pytest.mark.parametrize("p_amp,f0,f1,T", [(1.2, 8.0, 9.0, 10.0), (5.0, 9.6, 10.6, 40.0)])
+def test_coulomb_scalar_path_vs_event_reference(p_amp, f0, f1, T):
+    """The scalar automaton (COULOMB with a state element) against the exact
+    stick/slip reference: a Jenkins element whose slider never slips (Fs far
+    above any force) is a spring k1 in parallel, so k0 + k1 is the Coulomb
+    oscillator of COULOMB. Same tolerances as the lane path's reference test."""
+    P = COULOMB.params
+    k1 = P["k"] / 3.0
+    kinds = np.array([el.SPRING, el.JENKINS, el.COULOMB, el.VISCOUS])
+    pars = np.array([[P["k"] - k1, 0, 0, 0], [k1, 1e9, 0, 0], [P["Fc"], 0, 0, 0], [P["c"], 0, 0, 0]])
+    t, u, v = coulomb_reference(COULOMB.m, P["c"], P["k"], P["Fc"], p_amp, f0, f1, T)
+    ref = E.extract_series(t, u, v, sweep_f(f0, f1, T), 1.0)
+    dt = 1.0 / (40.0 * max(f0, f1))
+    res = E.run_sweeps(kinds, pars[None], COULOMB.m, p_amp, f0, f1, T, dt, 1.0)
+    assert res.status[0] == 0
+    # observed at 40 steps per period: u_amp 2e-6 and 7e-5, f_res 6e-9 and 4e-6
+    assert rel(res.u_amp[0], ref["u_amp"]) < 2e-4
+    assert rel(res.f_res[0], ref["f_res"]) < 2e-5
+    assert abs(res.u_mean[0] - ref["u_mean"]) < 2e-5 * ref["u_amp"]
+    fine = E.run_sweeps(kinds, pars[None], COULOMB.m, p_amp, f0, f1, T, dt / 4, 1.0)
+    assert rel(fine.u_amp[0], ref["u_amp"]) < 1e-6  # observed 5.5e-8
 
 
 # --------------------------------------------------------------------------
