@@ -41,22 +41,22 @@ from obsstudy.physics.models import get_model
 
 
 @njit(error_model="numpy")
-def _law(kinds, P, sidx, ridx, rm):
+def _law(kinds, Q, sidx, ridx, rm):
     """The fused law of the stop branches rm, as the engine's scalar paths build it."""
-    cv, cq = E._rate_law(kinds, P, ridx)
-    return E._frozen_law(E._static_elements(kinds, P, sidx), sidx.shape[0], cv, cq, rm)
+    cv, cq = E._rate_law(kinds, Q, ridx, 0)
+    return E._frozen_law(E._static_elements(kinds, Q, sidx, 0), sidx.shape[0], cv, cq, rm)
 
 
 @njit(error_model="numpy")
-def _loop_kink_step(kinds, P, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
+def _loop_kink_step(kinds, Q, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
     tr = np.empty((1, E._NT))
     E.tracker_init(tr, 0)
-    T = E._static_elements(kinds, P, sidx)
-    cv, cq = E._rate_law(kinds, P, ridx)
+    T = E._static_elements(kinds, Q, sidx, 0)
+    cv, cq = E._rate_law(kinds, Q, ridx, 0)
     s = 0.0
     for i in range(n):
         un, _, _ = E._kink_step(
-            T, sidx.shape[0], cv, cq, -1, 0.0, 0.0, 0.0, 0.0, minv, p_amp, f0, hb, 1000, h, 0.0,
+            T, sidx.shape[0], cv, cq, -1, E._ZP_NONE, minv, p_amp, f0, hb, 1000, h, 0.0,
             u + i * 1e-16, v, 0.0, tr, 0
         )  # fmt: skip
         s += un
@@ -64,8 +64,8 @@ def _loop_kink_step(kinds, P, sidx, ridx, minv, p_amp, f0, hb, h, u, v, n):
 
 
 @njit(error_model="numpy")
-def _loop_kink_cross(kinds, P, sidx, rm, h, u, v, un, vn, umin, umax, n):
-    T = E._static_elements(kinds, P, sidx)
+def _loop_kink_cross(kinds, Q, sidx, rm, h, u, v, un, vn, umin, umax, n):
+    T = E._static_elements(kinds, Q, sidx, 0)
     s = 0.0
     for i in range(n):
         sx, _ = E._kink_cross(T, sidx.shape[0], rm, h, u + i * 1e-16, v, un, vn, umin, umax)
@@ -74,12 +74,12 @@ def _loop_kink_cross(kinds, P, sidx, rm, h, u, v, un, vn, umin, umax, n):
 
 
 @njit(error_model="numpy")
-def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb, ta, pa, rm, n):
-    law = _law(kinds, P, sidx, ridx, rm)
+def _loop_kink_locate(kinds, Q, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb, ta, pa, rm, n):
+    law = _law(kinds, Q, sidx, ridx, rm)
     s = 0.0
     for i in range(n):
         r = E._kink_locate(
-            law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-16, v, 0.0, h, hx, a, p_amp, f0, hb,
+            law, -1, E._ZP_NONE, minv, 0.0, u + i * 1e-16, v, 0.0, h, hx, a, p_amp, f0, hb,
             ta, pa
         )  # fmt: skip
         s += r[0]
@@ -87,12 +87,12 @@ def _loop_kink_locate(kinds, P, sidx, ridx, minv, u, v, h, hx, a, p_amp, f0, hb,
 
 
 @njit(error_model="numpy")
-def _loop_rk4(kinds, P, sidx, ridx, minv, h, u, v, rm, n):
-    law = _law(kinds, P, sidx, ridx, rm)
+def _loop_rk4(kinds, Q, sidx, ridx, minv, h, u, v, rm, n):
+    law = _law(kinds, Q, sidx, ridx, rm)
     s = 0.0
     for i in range(n):
         un, _, _, _, _ = E._rk4(
-            law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0, 2.0, 3.0
+            law, -1, E._ZP_NONE, minv, 0.0, u + i * 1e-12, v, 0.0, h, 1.0, 2.0, 3.0
         )  # fmt: skip
         s += un
     return s
@@ -169,26 +169,27 @@ def main(argv=None) -> list[tuple[str, float]]:
     u_cross, u_near = b - 0.5 * h * v, b - 3.0 * h * v
     ta = 1000 * h
     pa, pb, pc = (E._excite(p_amp, f0, hb, t) for t in (ta, ta + 0.5 * h, ta + h))
-    T = E._static_elements(kinds, P, sidx)
+    Q = P.reshape((P.shape[0], 4, 1))  # the lane rows of one system, as the scalar paths read them
+    T = E._static_elements(kinds, Q, sidx, 0)
     rm = E._branches(T, sidx.shape[0], u_cross, v)
-    law = _law(kinds, P, sidx, ridx, rm)
-    un, vn, _, umin, umax = E._rk4(law, -1, 0.0, 0.0, 0.0, 0.0, minv, 0.0, u_cross, v, 0.0, h, pa, pb, pc)
+    law = _law(kinds, Q, sidx, ridx, rm)
+    un, vn, _, umin, umax = E._rk4(law, -1, E._ZP_NONE, minv, 0.0, u_cross, v, 0.0, h, pa, pb, pc)
     sx, _ = E._kink_cross(T, sidx.shape[0], rm, h, u_cross, v, un, vn, umin, umax)
     k1 = float(P[0, 0])
-    step = (kinds, P, sidx, ridx, minv, p_amp, f0, hb, h)
+    step = (kinds, Q, sidx, ridx, minv, p_amp, f0, hb, h)
     rows = [
         ("_kink_step, crossing the kink", _loop_kink_step, (*step, u_cross, v)),
         ("_kink_step, not crossing", _loop_kink_step, (*step, u_near, v)),
         (
             "  _kink_cross (root of the Hermite cubic)",
             _loop_kink_cross,
-            (kinds, P, sidx, rm, h, u_cross, v, un, vn, umin, umax),
+            (kinds, Q, sidx, rm, h, u_cross, v, un, vn, umin, umax),
         ),
-        ("  _rk4 (fused frozen-branch law)", _loop_rk4, (kinds, P, sidx, ridx, minv, h, 0.02, v, 0)),
+        ("  _rk4 (fused frozen-branch law)", _loop_rk4, (kinds, Q, sidx, ridx, minv, h, 0.02, v, 0)),
         (
             "_kink_locate (Coulomb path; RK4 sub-steps)",
             _loop_kink_locate,
-            (kinds, P, sidx, ridx, minv, u_cross, v, h, sx * h, b, p_amp, f0, hb, ta, pa, rm),
+            (kinds, Q, sidx, ridx, minv, u_cross, v, h, sx * h, b, p_amp, f0, hb, ta, pa, rm),
         ),
         (
             "_elastic_rate (generic element loop, one force)",
