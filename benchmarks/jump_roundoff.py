@@ -12,8 +12,8 @@ where a spread exceeds the convergence gate's step tolerance
 (``convergence.tol_step`` of the configuration, default config.yaml: the
 numerical error a converged row may have). One rule for every model.
 
-Before the perturbed runs, the rerun at e = 0 of each model's first design
-and sweep must give the study's rows bit for bit (else the rerun is not the study's
+Before the perturbed runs, the rerun at e = 0 of each model's first grid
+point must give the study's rows bit for bit (else the rerun is not the study's
 sweep and the script stops).
 
 Run from the project root after ``make study``:
@@ -34,9 +34,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from obsstudy.physics.simulate import simulate_batch
 from obsstudy.study import grid
 from obsstudy.study.config import setting
+from obsstudy.study.convergence import _rerun
 from obsstudy.study.jobs import read_grid
 
 #: the columns written per study row (spreads are max / min - 1 over the study's value and the reruns)
@@ -75,33 +75,28 @@ def jump_rows(results: Path, models: list[str] | None, sweeps: tuple[str, ...]) 
     return d.sort_values(["model", "param_id", "design", "sweep", "level"]).reset_index(drop=True)
 
 
-def rerun(model_id: str, rows: pd.DataFrame, settings, scaling, eps: float) -> pd.DataFrame:
-    """u_amp [m], f_res [Hz] of rows of one design and sweep (several parameter sets) with
-    the forces scaled by 1 + eps, indexed like ``rows``: one ``simulate_batch`` call, so that
-    the sets share the engine's lane groups (a set with fewer rows repeats its last force,
-    and those rows are dropped)."""
-    sweep = rows["sweep"].iloc[0]
-    sets = list(rows.groupby("param_id", sort=True))
-    n = max(len(g) for _, g in sets)
-    forces = np.array([np.pad(g["p_amp"].to_numpy(), (0, n - len(g)), mode="edge") for _, g in sets])
-    df = simulate_batch(
-        model_id,
-        [json.loads(g["params"].iloc[0]) for _, g in sets],
-        forces * (1.0 + eps),
-        "time",
-        sweeps=(sweep,),
-        settings=settings,
-        scaling=scaling,
-    )
-    parts = []
-    for pid, g in sets:
-        d = df[(df["param_id"] == pid) & (df["level"] < len(g))].sort_values("level", kind="stable")
-        if len(d) != len(g):
-            raise RuntimeError(f"{model_id}: rerun gave {len(d)} rows of {pid} for {len(g)}")
-        parts.append(
-            pd.DataFrame({"u_amp": d["u_amp"].to_numpy(), "f_res": d["f_res"].to_numpy()}, index=g.index)
+def rerun(model_id: str, rows: pd.DataFrame, settings, scaling, eps: float, sweeps) -> pd.DataFrame:
+    """u_amp [m], f_res [Hz] of the model's rows with the forces scaled by 1 + eps,
+    indexed like ``rows``: the convergence gate's rerun (``convergence._rerun``, one
+    ``simulate_batch`` call for all grid points, their levels by ascending force)."""
+    points, params = [], {}
+    levels = rows.drop_duplicates(["param_id", "design", "level"])  # a level of either sweep
+    for gp, g in levels.groupby("grid_point", sort=True):
+        g = g.sort_values("p_amp", kind="stable")
+        points.append(
+            (gp, g[["param_id", "design", "level"]].to_numpy(), g["p_amp"].to_numpy() * (1.0 + eps))
         )
-    return pd.concat(parts)
+        params[gp] = json.loads(g["params"].iloc[0])
+    df = _rerun(model_id, points, params, settings, scaling, sweeps)
+    keys = ["param_id", "design", "level", "sweep"]
+    m = rows[keys].merge(
+        df[keys + ["u_amp", "f_res"]], on=keys, how="left", validate="one_to_one", indicator=True
+    )
+    if (m["_merge"] != "both").any():
+        raise RuntimeError(
+            f"{model_id}: the rerun rows do not match the study's (param_id, design, level, sweep)"
+        )
+    return m.set_axis(rows.index)[["u_amp", "f_res"]]
 
 
 def _spread(x: np.ndarray) -> np.ndarray:
@@ -118,15 +113,16 @@ def measure(results: Path, config: dict, models, sweeps, eps: list[float], threa
         table = read_grid(results / "grid" / f"{model_id}.json")
         settings = grid.sweep_settings(table["config"], threads)
         scaling = grid.scaling(table["config"])
-        groups = [g for _, g in m.groupby(["design", "sweep"], sort=True)]
         t0 = time.perf_counter()
-        same = rerun(model_id, groups[0], settings, scaling, 0.0)
-        g0 = groups[0]
-        if not (np.array_equal(same["u_amp"], g0["u_amp"]) and np.array_equal(same["f_res"], g0["f_res"])):
+        first = m[m["grid_point"] == m["grid_point"].min()]
+        same = rerun(model_id, first, settings, scaling, 0.0, sweeps)
+        if not (
+            np.array_equal(same["u_amp"], first["u_amp"]) and np.array_equal(same["f_res"], first["f_res"])
+        ):
             raise RuntimeError(f"{model_id}: the rerun at e = 0 does not reproduce the study's rows")
         us, fs = [m["u_amp"].to_numpy()], [m["f_res"].to_numpy()]
         for e in eps:
-            r = pd.concat([rerun(model_id, g, settings, scaling, e) for g in groups]).reindex(m.index)
+            r = rerun(model_id, m, settings, scaling, e, sweeps)
             us.append(r["u_amp"].to_numpy())
             fs.append(r["f_res"].to_numpy())
         U, F = np.stack(us, axis=1), np.stack(fs, axis=1)

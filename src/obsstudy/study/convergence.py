@@ -134,6 +134,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+from ..io import SWEEPS
 from ..physics.sweep import SweepSettings
 
 log = logging.getLogger("obsstudy.study")
@@ -499,8 +500,10 @@ def join(table: pd.DataFrame, summ: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------
 
 
-def _rerun(model_id: str, points: list, params: Mapping, settings: SweepSettings, scaling) -> pd.DataFrame:
-    """The sampled sweeps of every point, rerun with ``settings`` in one batch.
+def _rerun(
+    model_id: str, points: list, params: Mapping, settings: SweepSettings, scaling, sweeps=SWEEPS
+) -> pd.DataFrame:
+    """The sampled sweeps (``sweeps``) of every point, rerun with ``settings`` in one batch.
 
     points: (grid point, keys, p_amp) per point, keys[j] = (param_id, design,
     level) of its level j (ascending p_amp [N]); params: grid point -> its
@@ -514,12 +517,18 @@ def _rerun(model_id: str, points: list, params: Mapping, settings: SweepSettings
     n = max(len(p) for _, _, p in points)
     forces = np.array([np.pad(p, (0, n - len(p)), mode="edge") for _, _, p in points])
     df = simulate_batch(
-        model_id, [params[gp] for gp, _, _ in points], forces, "time", settings=settings, scaling=scaling
+        model_id,
+        [params[gp] for gp, _, _ in points],
+        forces,
+        "time",
+        sweeps=sweeps,
+        settings=settings,
+        scaling=scaling,
     )
     parts = []
     for _, keys, p in points:
         d = df[(df["param_id"] == keys[0][0]) & (df["level"] < len(p))].copy()
-        if len(d) != 2 * len(p):
+        if len(d) != len(sweeps) * len(p):
             raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
         # rerun level j (ascending force) -> the study's (design, level)
         d["design"] = [keys[int(j)][1] for j in d["level"]]
