@@ -1372,7 +1372,7 @@ _ZM_VALANIS = 3
 _ZM_VALANIS_RK4 = 4  # the Valanis element's RK4 step only (lanes redo those that need the map)
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lane_zforce(zmode, q0, q1, q2, q3, z, u, du):
     """Force of a lane's state element (parameters q0..q3) after an increment
     du from (u, z); zmode a constant (not _ZM_NONE)."""
@@ -1385,7 +1385,7 @@ def _lane_zforce(zmode, q0, q1, q2, q3, z, u, du):
     return valanis_update(q0, q1, q2, q3, u, z, du)
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lanes_setup(
     idx,
     kinds,
@@ -1453,7 +1453,7 @@ def _lanes_setup(
             W[_CST, l] = _static_sum(T, ns, W[_U, l]) + 0.0
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lanes_fuse(W, Q, kinds, sidx, ridx, nl):
     """Sum the SPRING, VISCOUS and QUADRATIC parameters into W[_KS], W[_CV],
     W[_CQ] (their laws are linear in the parameter: several elements of a
@@ -1524,7 +1524,7 @@ def _lanes_excite(W, k, cpa, cpc, cz, one_sweep, nl):
         W[_A1, l] = W[cpa, l] - W[cz, l] - W[_FF, l]
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _stage_accel(k1, q0, q1, ks, cv, cq, minv, f, u, v):
     """Acceleration of a stage at (u, v): (f - force of the fused element, kind
     k1 with parameters q0, q1 (k1 = -1: none; its force is then 0.0, and
@@ -1556,7 +1556,7 @@ def _lanes_valanis_exact(W, Q, jz, ru, rz, rs, rp, rd, nl):
             W[rd, l] = W[rp, l] - z if rp >= 0 else z
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _stage_next(zmode, q0, q1, q2, q3, hf, u, v, z, ff, p, vs, acc):
     """Start of the next stage from the step start (u, v, z) along the current
     stage's (vs, acc) over hf = frac h: (u_s, v_s, p - z_stage), z_stage from
@@ -1607,7 +1607,7 @@ def _lanes_coulomb(W, Q, tr, kinds, sidx, ridx, ic, k, cu, cv, ou, ov, cpa, nl):
             ns,
             cvl,
             cql,
-            -1,
+            np.int64(-1),  # no state element; not a literal: one specialisation with _run_coulomb's call
             _ZP_NONE,
             fc,
             W[_MINV, l],
@@ -1705,7 +1705,7 @@ def _lanes_kinks(W, Q, kinds, sidx, ou, ov, cz, jz, jenkins, nl):
     return nk
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lanes_kink_fix(W, Q, tr, kinds, sidx, ridx, zk, jz, k, cu, cv, ou, ov, cz, nl):
     """Lanes flagged in W[_KX] (no Coulomb element) redo the step from its
     start with ``_kink_step`` (sub-steps ended at each kink crossing), which
@@ -1811,7 +1811,7 @@ def _lanes_commit(W, Q, zmode, jz, cu, cv, ou, ov, cz, nz, kinky, nl):
                 W[nz, l] = W[_ZK, l]
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lane_park(W, l, cu, cv, cz, cpa):
     """Take lane l out of the integration: at rest, no force, not alive."""
     W[_ALIVE, l] = 0.0
@@ -1824,7 +1824,7 @@ def _lane_park(W, l, cu, cv, cz, cpa):
     W[cpa, l] = 0.0
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl):
     """Flag and park the alive lanes with a bad state after step k; returns
     the number of lanes still alive."""
@@ -1844,7 +1844,7 @@ def _lanes_stop_bad(W, idx, status, steps, k, cu, cv, cz, cpa, nl):
     return nalive
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _lanes_finalise(
     W,
     tr,
@@ -1952,11 +1952,20 @@ def _run_lanes(
     inlined element law of elements.py) around a lane loop of run-time length
     that LLVM vectorises. Every lane runs the same operations on its own data
     (no cross-lane arithmetic, no FMA contraction), so a system's result does
-    not depend on its lane or on the other lanes. The pieces are
-    ``inline="always"`` helpers (``_lanes_*``), called with the element kind
-    and the state mode as constants: numba inlines them into this one
-    function (no calls, no reference counting in the loops) and the constant
-    arguments fold as in one hand-written function."""
+    not depend on its lane or on the other lanes. The pieces that run every
+    step over the lanes (``_lanes_excite``, ``_lanes_range``,
+    ``_lanes_combine``, ``_lanes_kinks``, ``_lanes_check``, ``_lanes_commit``,
+    ``_lanes_coulomb``, ...) are ``inline="always"`` helpers, called with the
+    element kind and the state mode as constants: numba inlines them into this
+    one function (no calls, no reference counting in the loops) and the
+    constant arguments fold as in one hand-written function. The per-lane
+    stage laws (``_stage_accel``, ``_stage_next``, ``_lane_zforce``: scalars
+    in, scalars out) and the pieces that run once per batch or per flagged
+    lane (``_lanes_setup``, ``_lanes_fuse``, ``_lanes_finalise``,
+    ``_lanes_kink_fix``, ``_lanes_stop_bad``, ``_lane_park``) are separate
+    compiled functions: LLVM inlines the small scalar ones itself, and
+    numba-level inlining of all of them had tripled the cold compile
+    (docs/physics.md, "Where the cold compile goes")."""
     nl = _L  # a compile-time constant: the rows of W are at constant offsets
     # lanes may have different step counts: the group runs to the largest,
     # a lane is finalised and parked at its own end
@@ -2553,7 +2562,7 @@ def _run_coulomb(
             cs,
             ulim,
             tr,
-            0,
+            np.int64(0),  # not a literal 0: one specialisation with the lanes' call (a 40 s compile each)
         )
         if st != 0:
             return st, n + 1
