@@ -93,8 +93,10 @@ sweep:
 
 # convergence gate (results/convergence*.csv; obsstudy.study.convergence): per model the
 # most nonlinear and the median grid point, the top 3 levels of each design, both sweeps,
-# rerun with a 4x finer step and a 3x slower rate; tolerances and sample size (defaults
-# used here): src/obsstudy/study/config.schema.yaml, section convergence
+# rerun with a 4x finer step and a 3x slower rate; and every jump row rerun with its force
+# x (1 +- 1e-12): rows decided by round-off (two coexisting responses) are counted; tolerances,
+# sample size and perturbations (defaults used here): src/obsstudy/study/config.schema.yaml,
+# section convergence
 convergence: {}
 
 # parameter sets per simulation job

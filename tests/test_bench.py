@@ -124,25 +124,3 @@ def test_goals_table_states_the_committed_figures(bench):
         met = {"<=": x <= bound, "<": x < bound, ">=": x >= bound}[op]
         line = f"| {name} | {measure} | {op} {bound:g} | {x:,.2f} | {'yes' if met else '**no**'} |"
         assert line in md
-
-
-def test_jump_roundoff_reproduces_the_study(quick_results, tmp_path, capsys):
-    """benchmarks/jump_roundoff.py on the quick study's clearance: with no change of the
-    force (e = 0) every jump row rerun gives the study's row bit for bit, so no row splits;
-    the CSV holds one row per jump row of the study."""
-    import pandas as pd
-
-    out = tmp_path / "jr.csv"
-    res = _load(ROOT / "benchmarks" / "jump_roundoff.py").main(
-        ["--results", str(quick_results), "--config", str(quick_results.parent / "config.yaml"),
-         "--models", "clearance", "--eps", "0.0", "--threads", "1", "--out", str(out)]
-    )  # fmt: skip
-    rows = pd.read_parquet(
-        quick_results / "linearity" / "model=clearance", filters=[("method", "==", "time")]
-    )
-    n_jump = int((rows["jump"] & (rows["status"] == "ok")).sum())
-    assert n_jump > 0 and len(res) == n_jump
-    assert (res["spread_u"] == 0).all() and (res["spread_f"] == 0).all() and not res["splits"].any()
-    assert (res["u_amp_min"] == res["u_amp"]).all() and (res["f_res_max"] == res["f_res"]).all()
-    assert pd.read_csv(out).shape == res.shape
-    assert f"0 of {n_jump} jump rows split" in capsys.readouterr().out

@@ -23,6 +23,7 @@ CFG = {
     "tol_step": TOL["step"],
     "tol_rate": TOL["rate"],
     "phases": 8,
+    "roundoff": [1e-12, -1e-12],
 }
 
 
@@ -102,6 +103,26 @@ def test_compare_deviations_tolerances_and_verdicts():
     assert list(rate["converged"].iloc[:4]) == [True, True, True, True]
     assert rate["converged"].iloc[4:].isna().all() and rate["tol_u"].iloc[4:].isna().all()
     assert rate["du"].iloc[4] == pytest.approx(0.02)
+
+
+def test_a_row_that_round_off_decides_is_recorded_not_gated():
+    """A sampled row whose study row splits in the round-off check is recorded (``split``
+    True) but not gated in either refinement; a checked row that does not split is gated
+    as before (``split`` False); a row the check does not cover has ``split`` empty."""
+    base = _base(jump_levels=(1, 2))
+    du = [0.0, 0.0, 0.0, 0.0, 0.02, -0.02]  # level 2 off by 2 % (both sweeps)
+    ro = base[base["level"] >= 1][["param_id", "design", "level", "sweep"]].copy()
+    ro = pd.concat([ro.assign(split=ro["level"] == 2), ro.assign(split=False)], ignore_index=True)
+    for ref in ("step", "rate"):
+        tol = TOL[ref]
+        out = convergence.compare(base, _refined(base, du, [0.0] * 6), ref, tol, ro)
+        assert out["split"].isna().tolist() == [True, True, False, False, False, False]
+        assert out["split"].iloc[2:].tolist() == [False, False, True, True]
+        assert out["gated"].tolist() == [True, True, True, True, False, False]
+        assert out["converged"].iloc[:4].all() and out["converged"].iloc[4:].isna().all()
+        assert out["tol_u"].iloc[4:].isna().all() and out["du"].iloc[4] == pytest.approx(0.02)
+        # without the check the same row fails
+        assert not convergence.compare(base, _refined(base, du, [0.0] * 6), ref, tol)["converged"].iloc[4]
 
 
 def test_sweeps_disagreeing_where_hb_is_single_valued_are_gated():
@@ -288,6 +309,7 @@ def small_gate():
 
 def test_small_case_sample(small_gate):
     rows, out = small_gate
+    out = out[out["refinement"] != convergence.ROUNDOFF]  # every jump row: next test
     # knl x 2 is the most nonlinear point; top 3 of 4 levels, 2 sweeps, 2 points, 2 refinements
     assert out.loc[out["sample"] == "extreme", "grid_point"].unique().tolist() == [2]
     assert out.loc[out["sample"] == "median", "grid_point"].unique().tolist() == [1]
@@ -336,6 +358,62 @@ def test_small_case_against_independent_rerun(small_gate):
     # the coarse study (12 steps per cycle, lag 0.5) is measurably off on this smooth model
     step = out[out["refinement"] == "step"]
     assert step["du"].abs().max() > 1e-4
+
+
+def test_small_case_roundoff_rows_are_every_jump_row_once_per_perturbation(small_gate):
+    """The round-off check covers every jump row the plots use (grid and test set), once per
+    e of the configuration, not gated; a smooth model (cubic_hardening) moves at round-off
+    only: no row splits."""
+    rows, out = small_gate
+    r = out[out["refinement"] == convergence.ROUNDOFF]
+    jumps = rows[(rows["status"] == "ok") & rows["jump"]]
+    assert len(jumps) > 0 and len(r) == len(CFG["roundoff"]) * len(jumps)
+    key = ["grid_point", "design", "level", "sweep"]
+    for e in CFG["roundoff"]:
+        got = r[r["force_perturbation"] == e].sort_values(key)
+        want = jumps.sort_values(key)
+        np.testing.assert_array_equal(got[key].to_numpy(), want[key].to_numpy())
+        np.testing.assert_array_equal(got["u_amp"], want["u_amp"])
+    assert not r["gated"].any() and r["converged"].isna().all() and not r["split"].any()
+    assert r["du"].abs().max() < 1e-8 and r["df"].abs().max() < 1e-8
+    summ = convergence.summarize(out).iloc[0]
+    assert (summ["roundoff_n_rows"], summ["roundoff_n_split"]) == (len(jumps), 0)
+    assert summ["roundoff_du"] == r["du"].abs().max()
+
+
+def test_roundoff_check_splits_the_bistable_clearance_down_sweep():
+    """The clearance case of docs/physics.md ("Round-off at the clearance jumps"): its down
+    sweep ends at 2.26 m, and with the force changed in its 12th digit (here one of +-1e-12)
+    at 7.2-7.5 m (another response): that row splits; the up sweep does not. At e = 0 the
+    rerun is the row itself."""
+    s0 = sweep.SweepSettings(lag=0.15, lag_rel=0.001, max_cycles=100000)
+    params = {"b": 0.2, "c": 1.2000000000000002, "k2": 6000.0}
+    rows = simulate_batch("clearance", [params], np.array([877.5667616318336]), "time", settings=s0)
+    rows = rows.assign(model="clearance", grid_point=0, design="strong", force_factor=1.0)
+    assert rows["jump"].all() and (rows["status"] == "ok").all()
+    down = rows[rows["sweep"] == "down"].iloc[0]
+    assert down["u_amp"] == pytest.approx(2.2609, abs=1e-4)
+    cfg = {"roundoff": [1e-12, -1e-12], "tol_step": TOL["step"]}
+    r = convergence.roundoff_check("clearance", rows, {0: params}, s0, None, cfg)
+    assert len(r) == 4
+    dn, up = r[r["sweep"] == "down"], r[r["sweep"] == "up"]
+    assert dn["split"].any() and dn["u_amp_refined"].max() > 7.0  # which e flips it: round-off
+    assert not up["split"].any() and up["du"].abs().max() < 1e-8
+    summ = convergence.summarize(r.assign(model="clearance")).iloc[0]
+    assert (summ["roundoff_n_rows"], summ["roundoff_n_split"]) == (2, 1)
+
+
+def test_roundoff_check_stops_where_the_rerun_is_not_the_studys_sweep():
+    """A row the rerun at e = 0 does not reproduce (here: its u_amp altered in the last digit)
+    is an error, not a split."""
+    s0 = sweep.SweepSettings(lag=0.15, lag_rel=0.001, max_cycles=100000)
+    params = {"b": 0.2, "c": 1.2000000000000002, "k2": 6000.0}
+    rows = simulate_batch("clearance", [params], np.array([877.5667616318336]), "time", settings=s0)
+    rows = rows.assign(model="clearance", grid_point=0, design="strong", force_factor=1.0)
+    rows.loc[0, "u_amp"] = np.nextafter(rows.loc[0, "u_amp"], np.inf)
+    cfg = {"roundoff": [1e-12], "tol_step": TOL["step"]}
+    with pytest.raises(ValueError, match="does not reproduce the study's rows"):
+        convergence.roundoff_check("clearance", rows, {0: params}, s0, None, cfg)
 
 
 def test_rerun_batches_the_points_and_matches_one_batch_per_point():
@@ -444,13 +522,19 @@ def test_markdown_summary_states_each_models_worst_figures():
             "rate_du_jump": [np.nan, 0.02, 0.01],
             "rate_df_jump": [np.nan, 0.05, 0.004],
             "converged": pd.array([True, False, pd.NA], dtype="boolean"),
+            "roundoff_n_rows": [0, 130, 40],
+            "roundoff_n_split": [0, 24, 0],
+            "roundoff_du": [np.nan, 0.0036, 2e-9],
+            "roundoff_df": [np.nan, 0.00088, 1e-10],
         }
     )
     md = convergence.to_markdown(summ, {"u": 0.005, "f": 0.001}, {"u": 0.01, "f": 0.003})
     assert "Converged: 1 of 3 models; not converged: 1; rate not checked" in md
-    assert "| `linear` | 0.1 %, 0.001 % |  | 0.74 %, 0.13 % |  | yes |" in md
-    assert "| `clearance` | 1.2 %, 0.085 % | 1.8 %, 9.6 % |  | 2 %, 5 % | **no** |" in md
-    assert md.rstrip().endswith("| not checked |")
+    assert "| `linear` | 0.1 %, 0.001 % |  | 0.74 %, 0.13 % |  | yes |  |" in md
+    assert "| `clearance` | 1.2 %, 0.085 % | 1.8 %, 9.6 % |  | 2 %, 5 % | **no** | **24 of 130** |" in md
+    assert "| not checked | 0 of 40 |" in md
+    assert "(170 rows) rerun" in md
+    assert "24 rows split (`clearance` 24); the others move by at most 0.36 % in u_amp, 0.088 %" in md
     # a model judged on a phase scan is named with its spread
     summ["step_n_phase"] = [0, 3, 0]
     summ["phase_spread_u"], summ["phase_spread_f"] = [np.nan, 0.015, np.nan], [np.nan, 8e-7, np.nan]
@@ -495,3 +579,41 @@ def test_single_valued_responses_are_not_multi_valued(model_id, p):
     d = sweep.design(m, np.array([p]), s)
     assert not d.fold[0]
     assert not sweep.multi_valued(m, p, float(d.A_top[0]), (float(d.f_lo[0]), float(d.f_hi[0])), s.hb_bias)
+
+
+def test_the_quick_study_checks_every_jump_row_at_round_off(quick_results):
+    """results/convergence.csv of the quick study: one round-off row per jump row the plots
+    use (grid and test set, every model) and perturbation; the gate's reruns at e = 0 gave
+    the study's rows bit for bit (else its job fails); the summary counts the rows and splits."""
+    lin = pd.read_parquet(
+        quick_results / "linearity",
+        filters=[("method", "==", "time"), ("status", "==", "ok"), ("jump", "==", True)],
+        columns=["model", "grid_point", "design", "level", "sweep", "u_amp"],
+    )
+    lin["model"] = lin["model"].astype(str)
+    rows = pd.read_csv(quick_results / "convergence.csv")
+    r = rows[rows["refinement"] == convergence.ROUNDOFF]
+    assert len(lin) > 0 and len(r) == len(CFG["roundoff"]) * len(lin)
+    key = ["model", "grid_point", "design", "level", "sweep"]
+    m = r.merge(lin, on=key, suffixes=("", "_lin"), validate="many_to_one")
+    assert len(m) == len(r) and (m["u_amp"] == m["u_amp_lin"]).all()
+    assert sorted(r["force_perturbation"].unique()) == sorted(CFG["roundoff"])
+    assert r["split"].notna().all()
+    # a sampled row carries its study row's split (empty where no jump row), and is gated iff
+    # it does not split (rate: and is no fold)
+    two = r.assign(split=r["split"].astype(bool)).groupby(key)["split"].any()
+    g = rows[rows["refinement"] != convergence.ROUNDOFF]
+    k = pd.MultiIndex.from_frame(g[key])
+    jump = (g["jump"].astype(bool) & (g["status"] == "ok")).to_numpy()
+    assert (k.isin(two.index) == jump).all() and g.loc[~jump, "split"].isna().all()
+    sp = g.loc[jump, "split"].astype(bool).to_numpy()
+    np.testing.assert_array_equal(sp, two.reindex(k[jump]).to_numpy())
+    assert not g.loc[jump, "gated"].to_numpy()[sp].any()
+    assert sp.any()  # the quick study's clearance has such rows in its sample
+    summ = convergence.summary(quick_results / "convergence_summary.csv").set_index("model")
+    per = lin.groupby("model").size()
+    for mid, n in per.items():
+        assert summ.loc[mid, "roundoff_n_rows"] == n
+        split = r[(r["model"] == mid) & r["split"].astype(bool)]
+        assert summ.loc[mid, "roundoff_n_split"] == split.drop_duplicates(key).shape[0]
+    assert (summ.drop(index=per.index)["roundoff_n_rows"] == 0).all()

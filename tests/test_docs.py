@@ -19,6 +19,7 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -307,3 +308,28 @@ def test_technique_blocks_render_the_snapshot_of_a_study():
         row = next(r for r in sec.splitlines() if r.startswith(f"| `{model}` |"))
         for t in re.findall(r"(\w+): [0-9]+ %", by):
             assert "**possible**" in row.split(" | ")[1 + TECHNIQUES.index(t)]
+
+
+def test_observability_markdown_states_the_gate_and_the_two_valued_jump_rows():
+    """The swept-sine section says how many models the convergence gate passed, names those it
+    did not, and the models with jump rows that round-off decides (``convergence.join``'s
+    columns); HB sections and a table without the gate say nothing of it."""
+    from obsstudy.learn.report_md import to_markdown
+
+    df = _obs_df()
+    assert "Convergence gate" not in to_markdown(df)
+    t = df["method"] == "time"
+    df["converged"] = pd.array([pd.NA] * len(df), dtype="boolean")
+    df.loc[t, "converged"] = [True] * (int(t.sum()) - 1) + [False]
+    df["conv_roundoff_n_rows"] = np.where(t, 130.0, np.nan)
+    df["conv_roundoff_n_split"] = np.where(t & (df["model"] == "clearance"), 24.0, np.where(t, 0.0, np.nan))
+    md = to_markdown(df)
+    hb, time = md.split("## method: time")
+    assert "Convergence gate" not in hb
+    last = df.loc[t, "model"].iloc[-1]
+    n = int(t.sum())
+    gate = f"Convergence gate (results/convergence.md): {n - 1} of {n} models converged; **not converged**"
+    assert gate in time
+    assert f"`{last}`." in time.split("\n\n")[2]
+    assert "round-off picks which; the plots hold the one reached): `clearance` 24 of 130." in time
+    assert RT.render_observability(md) == RT.render_observability(to_markdown(_obs_df()))

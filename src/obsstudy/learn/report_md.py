@@ -343,6 +343,37 @@ def _validation_section(validation) -> list[str]:
     return lines
 
 
+def _gate_lines(d: pd.DataFrame) -> list[str]:
+    """The convergence gate's verdicts on one method's rows (``converged`` and the round-off
+    counts of ``study.convergence.join``): a paragraph, empty where the gate did not run."""
+    if "converged" not in d or not d["converged"].notna().any():
+        return []
+    g = d.drop_duplicates("model")
+    bad = g.loc[g["converged"] == False, "model"].tolist()  # noqa: E712 (nullable)
+    n_ok = int((g["converged"] == True).sum())  # noqa: E712 (nullable)
+    text = (
+        f"Convergence gate (results/convergence.md): {n_ok} of {len(g)} models converged"
+        + (f"; **not converged** (their verdicts are not measurements): {_names(bad)}" if bad else "")
+        + "."
+    )
+    if "conv_roundoff_n_split" in g:
+        split = g[g["conv_roundoff_n_split"].fillna(0) > 0]
+        counts = ", ".join(
+            f"`{r.model}` {int(r.conv_roundoff_n_split)} of {int(r.conv_roundoff_n_rows)}"
+            for r in split.itertuples(index=False)
+        )
+        if counts:
+            text += (
+                " Jump rows two-valued at round-off (the sweep ends on one of coexisting responses, "
+                f"round-off picks which; the plots hold the one reached): {counts}."
+            )
+    return [text, ""]
+
+
+def _names(models) -> str:
+    return ", ".join(f"`{m}`" for m in models)
+
+
 def to_markdown(
     df: pd.DataFrame,
     trends: Mapping[str, pd.DataFrame] | None = None,
@@ -381,6 +412,7 @@ def to_markdown(
             "",
             f"Agreement with the paper: {int(agree.sum())} of {len(agree)} rows that Table 2 covers.",
             "",
+            *_gate_lines(d),
         ]
         header = [
             "model",

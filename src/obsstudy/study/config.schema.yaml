@@ -275,6 +275,15 @@ properties:
         type: integer
         minimum: 0
         default: 8
+      roundoff:
+        description: >
+          relative force changes e of the round-off check: every swept-sine row with a
+          jump (status ok) rerun with its force x (1 + e); a row splits where that moves
+          it by more than tol_step (two coexisting responses, round-off picks which);
+          []: off
+        type: array
+        items: {type: number, exclusiveMinimum: -1.0e-6, exclusiveMaximum: 1.0e-6, not: {const: 0}}
+        default: [1.0e-12, -1.0e-12]
       tol_step:
         description: step refinement, at every level (jumps included)
         type: object

@@ -31,6 +31,24 @@ Parquet (so the base is what the study actually used):
 
 Each refinement is one ``simulate_batch`` call for all sampled points (they share lane groups).
 
+Round-off check (``roundoff``, default e = +-1e-12; []: off). Every time row
+with a jump that a plot uses (``jump``, status ``ok``; every grid point and
+the test set, not the sample) is rerun with the study's settings and its
+force times 1 + e, for each e; first the model's first grid point with such
+rows is rerun at e = 0 and must give the study's rows bit for bit (else the
+reruns are not the study's sweeps: the job fails). A row *splits* where a
+rerun moves u_amp or f_res by more than ``tol_step`` (the numerical error a
+converged row may have) or changes its status: the sweep ends on one of two
+coexisting responses and round-off picks which (measured: the down sweeps of
+the clearance laws without stiffness inside the gap, docs/physics.md). Not
+gated: it is the system's, not the integration's; the row stays in the plots
+as reached, and the split rows are counted per model and reported. A row of
+the sample that splits is recorded but not gated in either refinement
+either (``split`` True, ``gated`` False): where a force change of 1e-12
+picks the response, a refined step or rate (far larger changes) compares
+two draws of it, not two approximations of one sweep (measured: the quick
+study's ``clearance``, a down sweep at 41 or 13 m by its phase).
+
 Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
 included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from folds. A fold level is
 one where the HB response at that force is multi-valued anywhere in the
@@ -74,32 +92,40 @@ model                    model id
 method                   ``time`` (the swept sines; HB is not refined)
 grid_point               index of the parameter set in the model's grid
 param_id                 parameter-set hash (``models.param_id``)
-sample                   ``extreme`` (most nonlinear grid point) or ``median``
+sample                   ``extreme`` (most nonlinear grid point), ``median``, or ``jump``
+                         (the round-off check: every jump row)
 nl_index           -     nonlinearity index of the grid point (see above)
 design                   force design name
 level                    force level index within the design (0 = smallest)
 force_factor       -     p_amp / p_ref
 p_amp              N     force amplitude
 sweep                    ``up`` or ``down``
-refinement               ``step`` or ``rate``
+refinement               ``step``, ``rate`` or ``roundoff``
 u_amp              m     study's amplitude (base)
 f_res              Hz    study's resonance frequency (base)
 u_amp_refined      m     amplitude of the refined sweep
 f_res_refined      Hz    resonance frequency of the refined sweep
 status                   study's row status
 status_refined           status of the refined row
-dt_ratio           -     refined / base time step (step: 1/4, rate: 1)
-duration_ratio     -     refined / base sweep duration (step: 1, rate: 3)
+dt_ratio           -     refined / base time step (step: 1/4, rate and roundoff: 1)
+duration_ratio     -     refined / base sweep duration (step and roundoff: 1, rate: 3)
 du                 -     u_amp_refined / u_amp - 1
 df                 -     f_res_refined / f_res - 1
 jump                     the study's jump flag of this point and level (up and down disagree)
 fold                     the HB response at this force is multi-valued in the band (``sweep.multi_valued``)
-gated                    the row counts for ``converged`` (False: rate at a fold)
-tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated)
+gated                    the row counts for ``converged`` (False: rate at a fold, roundoff,
+                         a row that splits at round-off)
+tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated; roundoff:
+                         the threshold of a split, ``tol_step``)
 phases                   sweeps of the phase scan at each of the two settings (0: none, see below)
 du_phase, df_phase -     phase-averaged deviations (mean over the scan, refined / base - 1)
 spread_u, spread_f -     the base sweeps' spread over the scan (max / min - 1): how much
                          the study's value depends on the excitation phase at the jump
+force_perturbation -     roundoff: e, the rerun's force is p_amp x (1 + e); else 0
+split                    roundoff: the rerun moved the row beyond tol_u or tol_f or changed
+                         its status (two coexisting responses); step and rate rows: the
+                         study's row splits under some e (then not gated); empty where
+                         the round-off check did not check the row (no jump, not ok)
 converged                gated row within tolerance and with the study's status
                          (phase-scanned rows: du_phase, df_phase within it); empty
                          where not gated; both rows ``no_motion`` or both
@@ -117,7 +143,10 @@ from folds, over the rows a plot uses: base or rerun ``ok``), ``step_du_jump``,
 are the delayed-jump dependence, not gated);
 ``step_n_phase``, ``phase_spread_u``, ``phase_spread_f`` (step rows judged
 on a phase scan, and the largest spread of the study's value over it; NaN:
-none); ``converged_step``, ``converged_rate`` (empty: no gated row) and
+none); ``roundoff_n_rows``, ``roundoff_n_split`` (jump rows checked, and those
+that split under some e), ``roundoff_du``, ``roundoff_df`` (the largest
+abs(du), abs(df) of the others: their reproducibility; NaN: none);
+``converged_step``, ``converged_rate`` (empty: no gated row) and
 ``converged`` (False if a refinement failed, empty if one was not checked,
 else True).
 ``observability.csv`` gets these per-model figures (prefix ``conv_``) and
@@ -140,6 +169,9 @@ from ..physics.sweep import SweepSettings
 log = logging.getLogger("obsstudy.study")
 
 REFINEMENTS = ("step", "rate")
+
+#: the refinement label of the round-off check (rows of every jump, not gated: module doc)
+ROUNDOFF = "roundoff"
 
 #: columns of results/convergence.csv, in order
 ROW_COLUMNS = (
@@ -175,6 +207,8 @@ ROW_COLUMNS = (
     "df_phase",
     "spread_u",
     "spread_f",
+    "force_perturbation",
+    "split",
     "converged",
 )
 
@@ -186,7 +220,10 @@ DROPPED_STATUSES = ("no_motion", "band_edge")
 VERDICTS = ("converged_step", "converged_rate", "converged")
 
 #: per-model figures of the summary joined into observability.csv (with prefix ``conv_``)
-FIGURES = tuple(f"{r}_{q}{j}" for r in REFINEMENTS for j in ("", "_jump") for q in ("du", "df"))
+FIGURES = (
+    *(f"{r}_{q}{j}" for r in REFINEMENTS for j in ("", "_jump") for q in ("du", "df")),
+    *(f"{ROUNDOFF}_{q}" for q in ("n_rows", "n_split", "du", "df")),
+)
 
 
 # --------------------------------------------------------------------------
@@ -284,12 +321,20 @@ def sample_rows(rows: pd.DataFrame, cfg: Mapping, fold: Mapping | None = None) -
 # --------------------------------------------------------------------------
 
 
-def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Mapping) -> pd.DataFrame:
+def compare(
+    base: pd.DataFrame,
+    refined: pd.DataFrame,
+    refinement: str,
+    tol: Mapping,
+    roundoff: pd.DataFrame | None = None,
+) -> pd.DataFrame:
     """Rows of results/convergence.csv for one refinement.
 
     base: the study's rows (``sample_rows``); refined: the rerun rows with
     columns param_id, design, level (the study's), sweep, u_amp, f_res,
     status, dt, duration. tol: {'u': ..., 'f': ...} relative tolerances.
+    roundoff: the model's round-off rows (:func:`roundoff_check`): a row they
+    check gets ``split`` (two-valued at round-off), and is not gated where True.
     """
     keys = ["param_id", "design", "level", "sweep"]
     r = refined[keys + ["u_amp", "f_res", "status", "dt", "duration"]]
@@ -308,7 +353,7 @@ def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Map
         m["df"] = m["f_res_refined"] / m["f_res"] - 1.0
     m["jump"] = m["jump"].astype(bool)
     m["fold"] = m["fold"].astype(bool) if "fold" in m else False  # sample_rows sets it
-    m["gated"] = ~m["fold"] if refinement == "rate" else True
+    m["gated"] = ~m["fold"] if refinement == "rate" else refinement != ROUNDOFF
     m["tol_u"] = np.where(m["gated"], float(tol["u"]), np.nan)
     m["tol_f"] = np.where(m["gated"], float(tol["f"]), np.nan)
     within = (m["du"].abs() <= m["tol_u"]) & (m["df"].abs() <= m["tol_f"])  # NaN -> False
@@ -320,6 +365,17 @@ def compare(base: pd.DataFrame, refined: pd.DataFrame, refinement: str, tol: Map
     m["phases"] = 0
     for c in ("du_phase", "df_phase", "spread_u", "spread_f"):
         m[c] = np.nan
+    m["force_perturbation"] = 0.0
+    m["split"] = pd.array([pd.NA] * len(m), dtype="boolean")
+    if roundoff is not None and len(roundoff):
+        two = roundoff.assign(split=roundoff["split"].astype(bool)).groupby(keys)["split"].any()
+        k = pd.MultiIndex.from_frame(m[keys])
+        checked = k.isin(two.index)
+        m.loc[checked, "split"] = two.reindex(k[checked]).to_numpy()
+        off = m["split"].fillna(False).to_numpy(dtype=bool)
+        m.loc[off, "gated"] = False
+        m.loc[off, ["tol_u", "tol_f"]] = np.nan
+        m.loc[off, "converged"] = pd.NA
     return m[list(ROW_COLUMNS)]
 
 
@@ -410,6 +466,7 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
         rec["step_n_phase"] = len(scanned)
         for q in ("u", "f"):
             rec[f"phase_spread_{q}"] = float(scanned[f"spread_{q}"].max()) if len(scanned) else np.nan
+        rec.update(_roundoff_figures(g[g["refinement"] == ROUNDOFF]))
         verdicts = [rec[f"converged_{ref}"] for ref in REFINEMENTS]
         if any(v is False for v in verdicts):
             rec["converged"] = False
@@ -420,6 +477,22 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
     for c in VERDICTS:
         df[c] = df[c].astype("boolean")
     return df
+
+
+def _roundoff_figures(r: pd.DataFrame) -> dict:
+    """Round-off figures of one model's roundoff rows: study rows checked, those that split
+    (under any perturbation), and the largest abs(du), abs(df) of the others (NaN: none)."""
+    keys = ["param_id", "design", "level", "sweep"]
+    if r.empty:
+        none = (("n_rows", 0), ("n_split", 0), ("du", np.nan), ("df", np.nan))
+        return {f"{ROUNDOFF}_{k}": v for k, v in none}
+    split = r.assign(split=r["split"].astype("boolean").fillna(False)).groupby(keys)["split"].any()
+    others = r[~r.set_index(keys).index.isin(split[split].index)]
+    rec = {f"{ROUNDOFF}_n_rows": len(split), f"{ROUNDOFF}_n_split": int(split.sum())}
+    for q in ("du", "df"):
+        v = others[q].abs()
+        rec[f"{ROUNDOFF}_{q}"] = float(v.max()) if v.notna().any() else np.nan
+    return rec
 
 
 def _pct(x) -> str:
@@ -445,8 +518,9 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
         f"Converged: {n_ok} of {n} models; not converged: {n_bad}; rate not checked (every sampled "
         f"level a fold): {n - n_ok - n_bad}.",
         "",
-        "| model | step: du, df | step at jumps: du, df | rate: du, df | rate at jumps: du, df | converged |",
-        "|---|---|---|---|---|---|",
+        "| model | step: du, df | step at jumps: du, df | rate: du, df | rate at jumps: du, df | converged "
+        "| jump rows split by round-off |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in summ.itertuples(index=False):
         cells = [
@@ -455,7 +529,9 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
             for tag in ("", "_jump")
         ]
         v = "not checked" if pd.isna(r.converged) else ("yes" if r.converged else "**no**")
-        lines.append(f"| `{r.model}` | " + " | ".join(cells) + f" | {v} |")
+        n, k = int(r.roundoff_n_rows), int(r.roundoff_n_split)
+        ro = "" if n == 0 else (f"**{k} of {n}**" if k else f"0 of {n}")
+        lines.append(f"| `{r.model}` | " + " | ".join(cells) + f" | {v} | {ro} |")
     scanned = summ[summ["step_n_phase"] > 0] if "step_n_phase" in summ else summ.iloc[:0]
     if len(scanned):
         lines += [
@@ -469,6 +545,25 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
                 for r in scanned.itertuples(index=False)
             )
             + ".",
+        ]
+    n_rows, n_split = int(summ["roundoff_n_rows"].sum()), int(summ["roundoff_n_split"].sum())
+    if n_rows:
+        split = summ[summ["roundoff_n_split"] > 0]
+        lines += [
+            "",
+            f"Round-off check: every swept-sine row with a jump that a plot uses ({n_rows} rows) rerun "
+            "with its force changed in the 12th digit; a row splits where that moves it by more than "
+            "the step tolerance: the sweep ends on one of coexisting responses and round-off picks "
+            f"which (docs/physics.md). {n_split} rows split"
+            + (
+                " ("
+                + ", ".join(f"`{r.model}` {r.roundoff_n_split}" for r in split.itertuples(index=False))
+                + "); the others move by at most "
+                + f"{_pct(summ['roundoff_du'].max())} in u_amp, {_pct(summ['roundoff_df'].max())} in f_res."
+                if n_split
+                else f"; they move by at most {_pct(summ['roundoff_du'].max())} in u_amp, "
+                f"{_pct(summ['roundoff_df'].max())} in f_res."
+            ),
         ]
     return "\n".join(lines) + "\n"
 
@@ -537,6 +632,70 @@ def _rerun(
     return pd.concat(parts, ignore_index=True)
 
 
+def jump_rows(rows: pd.DataFrame) -> pd.DataFrame:
+    """The study's time rows with a jump (``jump``, status ``ok``: the rows the plots use),
+    grid and test set alike, in the layout of :func:`sample_rows` (``sample`` ``jump``)."""
+    t = rows[(rows["method"] == "time") & (rows["status"] == "ok") & rows["jump"].astype(bool)].copy()
+    t["fold"] = False
+    t["sample"] = "jump"
+    t["nl_index"] = np.nan
+    return t.sort_values(["grid_point", "design", "level", "sweep"]).reset_index(drop=True)
+
+
+def _points(base: pd.DataFrame, scale: float = 1.0) -> list:
+    """``_rerun``'s points of ``base``: per grid point its levels (either sweep) by
+    ascending force, the forces [N] times ``scale``."""
+    out = []
+    for gp, q in base.groupby("grid_point", sort=True):
+        q = q.drop_duplicates(["param_id", "design", "level"]).sort_values("p_amp", kind="stable")
+        out.append((gp, q[["param_id", "design", "level"]].to_numpy(), q["p_amp"].to_numpy() * scale))
+    return out
+
+
+def roundoff_check(
+    model_id: str, rows: pd.DataFrame, params: Mapping, settings: SweepSettings, scaling, cfg: Mapping
+) -> pd.DataFrame:
+    """Rows of results/convergence.csv of the round-off check (module doc): every jump row
+    (:func:`jump_rows`) rerun with its force times 1 + e for each e of ``cfg['roundoff']``.
+
+    First the model's first grid point with jump rows is rerun at e = 0, which must give
+    the study's rows bit for bit (else the reruns are not the study's sweeps: ValueError).
+    A row *splits* where the rerun moves u_amp or f_res by more than ``cfg['tol_step']``
+    (the numerical error a converged row may have) or changes its status.
+    params: grid point -> parameters; settings, scaling: the study's.
+    """
+    eps = [float(e) for e in cfg.get("roundoff") or ()]
+    base = jump_rows(rows)
+    if not eps or base.empty:
+        return pd.DataFrame(columns=list(ROW_COLUMNS))
+    tol = cfg["tol_step"]
+    first = base[base["grid_point"] == base["grid_point"].min()]
+    same = compare(first, _rerun(model_id, _points(first), params, settings, scaling), ROUNDOFF, tol)
+    if not all((same[f"{q}_refined"] == same[q]).all() for q in ("u_amp", "f_res")):
+        raise ValueError(
+            f"model {model_id}: the round-off check's rerun at e = 0 does not reproduce the study's rows"
+        )
+    frames = []
+    for e in eps:
+        t0 = time.perf_counter()
+        df = _rerun(model_id, _points(base, 1.0 + e), params, settings, scaling)
+        m = compare(base, df, ROUNDOFF, tol)
+        m["force_perturbation"] = e
+        m["tol_u"], m["tol_f"] = float(tol["u"]), float(tol["f"])
+        moved = (m["du"].abs() > m["tol_u"]) | (m["df"].abs() > m["tol_f"])
+        m["split"] = pd.array(moved | (m["status"] != m["status_refined"]), dtype="boolean")
+        log.info(
+            "%s round-off e = %g: %d of %d jump rows split in %.1f s",
+            model_id,
+            e,
+            int(m["split"].sum()),
+            len(m),
+            time.perf_counter() - t0,
+        )
+        frames.append(m)
+    return pd.concat(frames, ignore_index=True)
+
+
 def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int | None = None) -> pd.DataFrame:
     """Convergence rows of one model.
 
@@ -575,16 +734,16 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
             )
             fold[(k[0], k[1], int(k[2]))] = mv
     base = sample_rows(rows, cfg, fold)
-    frames = []
+    # the round-off check first: a sampled row that round-off decides is recorded, not gated
+    roundoff = roundoff_check(model_id, rows, params, base_settings, sc, cfg)
+    frames = [roundoff]
     for ref in REFINEMENTS:
         s = refined_settings(base_settings, ref, cfg)
         t0 = time.perf_counter()
-        df = _rerun(
-            model_id, [(gp, *forces_of(q)) for gp, q in base.groupby("grid_point", sort=True)], params, s, sc
-        )
+        df = _rerun(model_id, _points(base), params, s, sc)
         log.info("%s convergence %s: %d sweeps in %.1f s", model_id, ref, len(df), time.perf_counter() - t0)
         tol = cfg["tol_step"] if ref == "step" else cfg["tol_rate"]
-        rows_ref = compare(base, df, ref, tol)
+        rows_ref = compare(base, df, ref, tol, roundoff)
         if ref == "step":
             t0 = time.perf_counter()
             rows_ref = phase_scan(
@@ -600,6 +759,6 @@ def check_model(table: Mapping, rows: pd.DataFrame, cfg: Mapping, threads: int |
                     time.perf_counter() - t0,
                 )
         frames.append(rows_ref)
-    out = pd.concat(frames, ignore_index=True)
+    out = pd.concat([f for f in frames[1:] + frames[:1] if len(f)], ignore_index=True)
     out["model"] = model_id
     return out

@@ -356,7 +356,8 @@ def run_convergence(
     cfg_convergence: Mapping, grid_path, linearity_paths: Sequence, out_csv, *, log_path=None, threads=None
 ) -> None:
     """``results/convergence/ID.csv``: the model's sample rerun with a finer step and a slower
-    rate, compared with its study rows (``obsstudy.study.convergence``)."""
+    rate, and its jump rows with round-off changes of the force, compared with its study rows
+    (``obsstudy.study.convergence``)."""
     from . import convergence
 
     with job_log(log_path):
@@ -367,7 +368,8 @@ def run_convergence(
         out = convergence.check_model(table, rows, dict(cfg_convergence), threads)
         s = convergence.summarize(out).iloc[0]
         log.info(
-            "%s: %d rows; step: %d of %d gated rows failed; rate: %d of %d; converged %s; in %.1f s",
+            "%s: %d rows; step: %d of %d gated rows failed; rate: %d of %d; converged %s; "
+            "round-off: %d of %d jump rows split; in %.1f s",
             table["model"],
             s["n_rows"],
             s["step_n_failed"],
@@ -375,6 +377,8 @@ def run_convergence(
             s["rate_n_failed"],
             s["rate_n_gated"],
             s["converged"],
+            s["roundoff_n_split"],
+            s["roundoff_n_rows"],
             time.perf_counter() - t0,
         )
         write_text(out_csv, out.to_csv(index=False))
