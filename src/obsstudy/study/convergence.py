@@ -46,8 +46,9 @@ as reached, and the split rows are counted per model and reported. A row of
 the sample that splits is recorded but not gated in either refinement
 either (``split`` True, ``gated`` False): where a force change of 1e-12
 picks the response, a refined step or rate (far larger changes) compares
-two draws of it, not two approximations of one sweep (measured: the quick
-study's ``clearance``, a down sweep at 41 or 13 m by its phase).
+two draws of it, not two approximations of one sweep (measured: a down
+sweep of the quick study's ``clearance`` ends at 41 m, or at under a third
+of that, by the excitation phase at its jump).
 
 Tolerances: ``tol_step`` (u: 0.5 %, f: 0.1 %) at every level, jumps
 included; ``tol_rate`` (u: 1 %, f: 0.3 %) away from folds. A fold level is
@@ -172,6 +173,9 @@ REFINEMENTS = ("step", "rate")
 
 #: the refinement label of the round-off check (rows of every jump, not gated: module doc)
 ROUNDOFF = "roundoff"
+
+#: the columns that identify a study row of a model (and its reruns)
+ROW_KEYS = ["param_id", "design", "level", "sweep"]
 
 #: columns of results/convergence.csv, in order
 ROW_COLUMNS = (
@@ -336,7 +340,7 @@ def compare(
     roundoff: the model's round-off rows (:func:`roundoff_check`): a row they
     check gets ``split`` (two-valued at round-off), and is not gated where True.
     """
-    keys = ["param_id", "design", "level", "sweep"]
+    keys = ROW_KEYS
     r = refined[keys + ["u_amp", "f_res", "status", "dt", "duration"]]
     m = base.merge(
         r, on=keys, how="left", suffixes=("", "_refined"), validate="one_to_one", indicator="_match"
@@ -368,7 +372,7 @@ def compare(
     m["force_perturbation"] = 0.0
     m["split"] = pd.array([pd.NA] * len(m), dtype="boolean")
     if roundoff is not None and len(roundoff):
-        two = roundoff.assign(split=roundoff["split"].astype(bool)).groupby(keys)["split"].any()
+        two = two_valued(roundoff)
         k = pd.MultiIndex.from_frame(m[keys])
         checked = k.isin(two.index)
         m.loc[checked, "split"] = two.reindex(k[checked]).to_numpy()
@@ -409,7 +413,7 @@ def phase_scan(
     """
     from ..physics.simulate import time_rows
 
-    keys = ["param_id", "design", "level", "sweep"]
+    keys = ROW_KEYS
     failed = rows["gated"] & (rows["converged"] == False)  # noqa: E712 (nullable)
     cand = failed & (rows["status"] == "ok") & (rows["status_refined"] == "ok")
     if phases < 1 or not cand.any():
@@ -479,15 +483,21 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def two_valued(roundoff: pd.DataFrame) -> pd.Series:
+    """Per study row checked by the round-off rows of one model (index :data:`ROW_KEYS`):
+    True where it splits under some perturbation."""
+    split = roundoff["split"].astype("boolean").fillna(False).astype(bool)
+    return roundoff.assign(split=split).groupby(ROW_KEYS)["split"].any()
+
+
 def _roundoff_figures(r: pd.DataFrame) -> dict:
     """Round-off figures of one model's roundoff rows: study rows checked, those that split
     (under any perturbation), and the largest abs(du), abs(df) of the others (NaN: none)."""
-    keys = ["param_id", "design", "level", "sweep"]
     if r.empty:
         none = (("n_rows", 0), ("n_split", 0), ("du", np.nan), ("df", np.nan))
         return {f"{ROUNDOFF}_{k}": v for k, v in none}
-    split = r.assign(split=r["split"].astype("boolean").fillna(False)).groupby(keys)["split"].any()
-    others = r[~r.set_index(keys).index.isin(split[split].index)]
+    split = two_valued(r)
+    others = r[~r.set_index(ROW_KEYS).index.isin(split[split].index)]
     rec = {f"{ROUNDOFF}_n_rows": len(split), f"{ROUNDOFF}_n_split": int(split.sum())}
     for q in ("du", "df"):
         v = others[q].abs()
@@ -549,21 +559,16 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
     n_rows, n_split = int(summ["roundoff_n_rows"].sum()), int(summ["roundoff_n_split"].sum())
     if n_rows:
         split = summ[summ["roundoff_n_split"] > 0]
+        names = ", ".join(f"`{r.model}` {r.roundoff_n_split}" for r in split.itertuples(index=False))
         lines += [
             "",
             f"Round-off check: every swept-sine row with a jump that a plot uses ({n_rows} rows) rerun "
             "with its force changed in the 12th digit; a row splits where that moves it by more than "
             "the step tolerance: the sweep ends on one of coexisting responses and round-off picks "
             f"which (docs/physics.md). {n_split} rows split"
-            + (
-                " ("
-                + ", ".join(f"`{r.model}` {r.roundoff_n_split}" for r in split.itertuples(index=False))
-                + "); the others move by at most "
-                + f"{_pct(summ['roundoff_du'].max())} in u_amp, {_pct(summ['roundoff_df'].max())} in f_res."
-                if n_split
-                else f"; they move by at most {_pct(summ['roundoff_du'].max())} in u_amp, "
-                f"{_pct(summ['roundoff_df'].max())} in f_res."
-            ),
+            + (f" ({names}); the others" if n_split else "; they")
+            + f" move by at most {_pct(summ['roundoff_du'].max())} in u_amp, "
+            f"{_pct(summ['roundoff_df'].max())} in f_res.",
         ]
     return "\n".join(lines) + "\n"
 
