@@ -106,18 +106,18 @@ def test_compare_deviations_tolerances_and_verdicts():
 
 
 def test_a_row_that_round_off_decides_is_recorded_not_gated():
-    """A sampled row whose study row splits in the round-off check is recorded (``split``
-    True) but not gated in either refinement; a checked row that does not split is gated
-    as before (``split`` False); a row the check does not cover has ``split`` empty."""
+    """A sampled row whose study row is two-valued in the round-off check is recorded
+    (``two_valued`` True) but not gated in either refinement; a checked row that is not is
+    gated as before (False); a row the check does not cover has ``two_valued`` empty."""
     base = _base(jump_levels=(1, 2))
     du = [0.0, 0.0, 0.0, 0.0, 0.02, -0.02]  # level 2 off by 2 % (both sweeps)
     ro = base[base["level"] >= 1][["param_id", "design", "level", "sweep"]].copy()
-    ro = pd.concat([ro.assign(split=ro["level"] == 2), ro.assign(split=False)], ignore_index=True)
+    ro = pd.concat([ro.assign(two_valued=ro["level"] == 2), ro.assign(two_valued=False)], ignore_index=True)
     for ref in ("step", "rate"):
         tol = TOL[ref]
         out = convergence.compare(base, _refined(base, du, [0.0] * 6), ref, tol, ro)
-        assert out["split"].isna().tolist() == [True, True, False, False, False, False]
-        assert out["split"].iloc[2:].tolist() == [False, False, True, True]
+        assert out["two_valued"].isna().tolist() == [True, True, False, False, False, False]
+        assert out["two_valued"].iloc[2:].tolist() == [False, False, True, True]
         assert out["gated"].tolist() == [True, True, True, True, False, False]
         assert out["converged"].iloc[:4].all() and out["converged"].iloc[4:].isna().all()
         assert out["tol_u"].iloc[4:].isna().all() and out["du"].iloc[4] == pytest.approx(0.02)
@@ -374,10 +374,10 @@ def test_small_case_roundoff_rows_are_every_jump_row_once_per_perturbation(small
         want = jumps.sort_values(key)
         np.testing.assert_array_equal(got[key].to_numpy(), want[key].to_numpy())
         np.testing.assert_array_equal(got["u_amp"], want["u_amp"])
-    assert not r["gated"].any() and r["converged"].isna().all() and not r["split"].any()
+    assert not r["gated"].any() and r["converged"].isna().all() and not r["two_valued"].any()
     assert r["du"].abs().max() < 1e-8 and r["df"].abs().max() < 1e-8
     summ = convergence.summarize(out).iloc[0]
-    assert (summ["roundoff_n_rows"], summ["roundoff_n_split"]) == (len(jumps), 0)
+    assert (summ["roundoff_n_rows"], summ["roundoff_n_two_valued"]) == (len(jumps), 0)
     assert summ["roundoff_du"] == r["du"].abs().max()
 
 
@@ -397,15 +397,15 @@ def test_roundoff_check_splits_the_bistable_clearance_down_sweep():
     r = convergence.roundoff_check("clearance", rows, {0: params}, s0, None, cfg)
     assert len(r) == 4
     dn, up = r[r["sweep"] == "down"], r[r["sweep"] == "up"]
-    assert dn["split"].any() and dn["u_amp_refined"].max() > 7.0  # which e flips it: round-off
-    assert not up["split"].any() and up["du"].abs().max() < 1e-8
+    assert dn["two_valued"].any() and dn["u_amp_refined"].max() > 7.0  # which e flips it: round-off
+    assert not up["two_valued"].any() and up["du"].abs().max() < 1e-8
     summ = convergence.summarize(r.assign(model="clearance")).iloc[0]
-    assert (summ["roundoff_n_rows"], summ["roundoff_n_split"]) == (2, 1)
+    assert (summ["roundoff_n_rows"], summ["roundoff_n_two_valued"]) == (2, 1)
 
 
 def test_roundoff_check_stops_where_the_rerun_is_not_the_studys_sweep():
     """A row the rerun at e = 0 does not reproduce (here: its u_amp altered in the last digit)
-    is an error, not a split."""
+    is an error, not a two-valued row."""
     s0 = sweep.SweepSettings(lag=0.15, lag_rel=0.001, max_cycles=100000)
     params = {"b": 0.2, "c": 1.2000000000000002, "k2": 6000.0}
     rows = simulate_batch("clearance", [params], np.array([877.5667616318336]), "time", settings=s0)
@@ -523,7 +523,7 @@ def test_markdown_summary_states_each_models_worst_figures():
             "rate_df_jump": [np.nan, 0.05, 0.004],
             "converged": pd.array([True, False, pd.NA], dtype="boolean"),
             "roundoff_n_rows": [0, 130, 40],
-            "roundoff_n_split": [0, 24, 0],
+            "roundoff_n_two_valued": [0, 24, 0],
             "roundoff_du": [np.nan, 0.0036, 2e-9],
             "roundoff_df": [np.nan, 0.00088, 1e-10],
         }
@@ -534,7 +534,7 @@ def test_markdown_summary_states_each_models_worst_figures():
     assert "| `clearance` | 1.2 %, 0.085 % | 1.8 %, 9.6 % |  | 2 %, 5 % | **no** | **24 of 130** |" in md
     assert "| not checked | 0 of 40 |" in md
     assert "(170 rows) rerun" in md
-    assert "24 rows split (`clearance` 24); the others move by at most 0.36 % in u_amp, 0.088 %" in md
+    assert "24 rows are two-valued (`clearance` 24); the others move by at most 0.36 % in u_amp" in md
     # a model judged on a phase scan is named with its spread
     summ["step_n_phase"] = [0, 3, 0]
     summ["phase_spread_u"], summ["phase_spread_f"] = [np.nan, 0.015, np.nan], [np.nan, 8e-7, np.nan]
@@ -598,15 +598,15 @@ def test_the_quick_study_checks_every_jump_row_at_round_off(quick_results):
     m = r.merge(lin, on=key, suffixes=("", "_lin"), validate="many_to_one")
     assert len(m) == len(r) and (m["u_amp"] == m["u_amp_lin"]).all()
     assert sorted(r["force_perturbation"].unique()) == sorted(CFG["roundoff"])
-    assert r["split"].notna().all()
-    # a sampled row carries its study row's split (empty where no jump row), and is gated iff
-    # it does not split (rate: and is no fold)
-    two = r.assign(split=r["split"].astype(bool)).groupby(key)["split"].any()
+    assert r["two_valued"].notna().all()
+    # a sampled row carries its study row's two_valued (empty where no jump row), and is
+    # gated only if False
+    two = r.assign(two_valued=r["two_valued"].astype(bool)).groupby(key)["two_valued"].any()
     g = rows[rows["refinement"] != convergence.ROUNDOFF]
     k = pd.MultiIndex.from_frame(g[key])
     jump = (g["jump"].astype(bool) & (g["status"] == "ok")).to_numpy()
-    assert (k.isin(two.index) == jump).all() and g.loc[~jump, "split"].isna().all()
-    sp = g.loc[jump, "split"].astype(bool).to_numpy()
+    assert (k.isin(two.index) == jump).all() and g.loc[~jump, "two_valued"].isna().all()
+    sp = g.loc[jump, "two_valued"].astype(bool).to_numpy()
     np.testing.assert_array_equal(sp, two.reindex(k[jump]).to_numpy())
     assert not g.loc[jump, "gated"].to_numpy()[sp].any()
     assert sp.any()  # the quick study's clearance has such rows in its sample
@@ -614,6 +614,6 @@ def test_the_quick_study_checks_every_jump_row_at_round_off(quick_results):
     per = lin.groupby("model").size()
     for mid, n in per.items():
         assert summ.loc[mid, "roundoff_n_rows"] == n
-        split = r[(r["model"] == mid) & r["split"].astype(bool)]
-        assert summ.loc[mid, "roundoff_n_split"] == split.drop_duplicates(key).shape[0]
+        split = r[(r["model"] == mid) & r["two_valued"].astype(bool)]
+        assert summ.loc[mid, "roundoff_n_two_valued"] == split.drop_duplicates(key).shape[0]
     assert (summ.drop(index=per.index)["roundoff_n_rows"] == 0).all()

@@ -322,7 +322,8 @@ def test_observability_markdown_states_the_gate_and_the_two_valued_jump_rows():
     df["converged"] = pd.array([pd.NA] * len(df), dtype="boolean")
     df.loc[t, "converged"] = [True] * (int(t.sum()) - 1) + [False]
     df["conv_roundoff_n_rows"] = np.where(t, 130.0, np.nan)
-    df["conv_roundoff_n_split"] = np.where(t & (df["model"] == "clearance"), 24.0, np.where(t, 0.0, np.nan))
+    two = np.where(t & (df["model"] == "clearance"), 24.0, 0.0)
+    df["conv_roundoff_n_two_valued"] = np.where(t, two, np.nan)
     md = to_markdown(df)
     hb, time = md.split("## method: time")
     assert "Convergence gate" not in hb

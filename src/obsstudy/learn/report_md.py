@@ -356,10 +356,10 @@ def _gate_lines(d: pd.DataFrame) -> list[str]:
         + (f"; **not converged** (their verdicts are not measurements): {_names(bad)}" if bad else "")
         + "."
     )
-    if "conv_roundoff_n_split" in g:
-        split = g[g["conv_roundoff_n_split"].fillna(0) > 0]
+    if "conv_roundoff_n_two_valued" in g:
+        split = g[g["conv_roundoff_n_two_valued"].fillna(0) > 0]
         counts = ", ".join(
-            f"`{r.model}` {int(r.conv_roundoff_n_split)} of {int(r.conv_roundoff_n_rows)}"
+            f"`{r.model}` {int(r.conv_roundoff_n_two_valued)} of {int(r.conv_roundoff_n_rows)}"
             for r in split.itertuples(index=False)
         )
         if counts:

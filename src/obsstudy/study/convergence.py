@@ -36,15 +36,15 @@ with a jump that a plot uses (``jump``, status ``ok``; every grid point and
 the test set, not the sample) is rerun with the study's settings and its
 force times 1 + e, for each e; first the model's first grid point with such
 rows is rerun at e = 0 and must give the study's rows bit for bit (else the
-reruns are not the study's sweeps: the job fails). A row *splits* where a
+reruns are not the study's sweeps: the job fails). A row is *two-valued* where a
 rerun moves u_amp or f_res by more than ``tol_step`` (the numerical error a
 converged row may have) or changes its status: the sweep ends on one of two
 coexisting responses and round-off picks which (measured: the down sweeps of
 the clearance laws without stiffness inside the gap, docs/physics.md). Not
 gated: it is the system's, not the integration's; the row stays in the plots
-as reached, and the split rows are counted per model and reported. A row of
-the sample that splits is recorded but not gated in either refinement
-either (``split`` True, ``gated`` False): where a force change of 1e-12
+as reached, and the two-valued rows are counted per model and reported. A row
+of the sample that is two-valued is recorded but not gated in either refinement
+either (``two_valued`` True, ``gated`` False): where a force change of 1e-12
 picks the response, a refined step or rate (far larger changes) compares
 two draws of it, not two approximations of one sweep (measured: a down
 sweep of the quick study's ``clearance`` ends at 41 m, or at under a third
@@ -115,17 +115,17 @@ df                 -     f_res_refined / f_res - 1
 jump                     the study's jump flag of this point and level (up and down disagree)
 fold                     the HB response at this force is multi-valued in the band (``sweep.multi_valued``)
 gated                    the row counts for ``converged`` (False: rate at a fold, roundoff,
-                         a row that splits at round-off)
+                         a row two-valued at round-off)
 tol_u, tol_f       -     tolerances on abs(du), abs(df) (empty where not gated; roundoff:
-                         the threshold of a split, ``tol_step``)
+                         the threshold of ``two_valued``, ``tol_step``)
 phases                   sweeps of the phase scan at each of the two settings (0: none, see below)
 du_phase, df_phase -     phase-averaged deviations (mean over the scan, refined / base - 1)
 spread_u, spread_f -     the base sweeps' spread over the scan (max / min - 1): how much
                          the study's value depends on the excitation phase at the jump
 force_perturbation -     roundoff: e, the rerun's force is p_amp x (1 + e); else 0
-split                    roundoff: the rerun moved the row beyond tol_u or tol_f or changed
+two_valued               roundoff: the rerun moved the row beyond tol_u or tol_f or changed
                          its status (two coexisting responses); step and rate rows: the
-                         study's row splits under some e (then not gated); empty where
+                         study's row is two-valued (then not gated); empty where
                          the round-off check did not check the row (no jump, not ok)
 converged                gated row within tolerance and with the study's status
                          (phase-scanned rows: du_phase, df_phase within it); empty
@@ -144,8 +144,8 @@ from folds, over the rows a plot uses: base or rerun ``ok``), ``step_du_jump``,
 are the delayed-jump dependence, not gated);
 ``step_n_phase``, ``phase_spread_u``, ``phase_spread_f`` (step rows judged
 on a phase scan, and the largest spread of the study's value over it; NaN:
-none); ``roundoff_n_rows``, ``roundoff_n_split`` (jump rows checked, and those
-that split under some e), ``roundoff_du``, ``roundoff_df`` (the largest
+none); ``roundoff_n_rows``, ``roundoff_n_two_valued`` (jump rows checked, and those
+that are two-valued under some e), ``roundoff_du``, ``roundoff_df`` (the largest
 abs(du), abs(df) of the others: their reproducibility; NaN: none);
 ``converged_step``, ``converged_rate`` (empty: no gated row) and
 ``converged`` (False if a refinement failed, empty if one was not checked,
@@ -212,7 +212,7 @@ ROW_COLUMNS = (
     "spread_u",
     "spread_f",
     "force_perturbation",
-    "split",
+    "two_valued",
     "converged",
 )
 
@@ -226,7 +226,7 @@ VERDICTS = ("converged_step", "converged_rate", "converged")
 #: per-model figures of the summary joined into observability.csv (with prefix ``conv_``)
 FIGURES = (
     *(f"{r}_{q}{j}" for r in REFINEMENTS for j in ("", "_jump") for q in ("du", "df")),
-    *(f"{ROUNDOFF}_{q}" for q in ("n_rows", "n_split", "du", "df")),
+    *(f"{ROUNDOFF}_{q}" for q in ("n_rows", "n_two_valued", "du", "df")),
 )
 
 
@@ -338,7 +338,7 @@ def compare(
     columns param_id, design, level (the study's), sweep, u_amp, f_res,
     status, dt, duration. tol: {'u': ..., 'f': ...} relative tolerances.
     roundoff: the model's round-off rows (:func:`roundoff_check`): a row they
-    check gets ``split`` (two-valued at round-off), and is not gated where True.
+    check gets ``two_valued``, and is not gated where True.
     """
     keys = ROW_KEYS
     r = refined[keys + ["u_amp", "f_res", "status", "dt", "duration"]]
@@ -370,13 +370,13 @@ def compare(
     for c in ("du_phase", "df_phase", "spread_u", "spread_f"):
         m[c] = np.nan
     m["force_perturbation"] = 0.0
-    m["split"] = pd.array([pd.NA] * len(m), dtype="boolean")
+    m["two_valued"] = pd.array([pd.NA] * len(m), dtype="boolean")
     if roundoff is not None and len(roundoff):
         two = two_valued(roundoff)
         k = pd.MultiIndex.from_frame(m[keys])
         checked = k.isin(two.index)
-        m.loc[checked, "split"] = two.reindex(k[checked]).to_numpy()
-        off = m["split"].fillna(False).to_numpy(dtype=bool)
+        m.loc[checked, "two_valued"] = two.reindex(k[checked]).to_numpy()
+        off = m["two_valued"].fillna(False).to_numpy(dtype=bool)
         m.loc[off, "gated"] = False
         m.loc[off, ["tol_u", "tol_f"]] = np.nan
         m.loc[off, "converged"] = pd.NA
@@ -485,20 +485,20 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
 
 def two_valued(roundoff: pd.DataFrame) -> pd.Series:
     """Per study row checked by the round-off rows of one model (index :data:`ROW_KEYS`):
-    True where it splits under some perturbation."""
-    split = roundoff["split"].astype("boolean").fillna(False).astype(bool)
-    return roundoff.assign(split=split).groupby(ROW_KEYS)["split"].any()
+    True where it is two-valued (moved to another response by some perturbation)."""
+    two = roundoff["two_valued"].astype("boolean").fillna(False).astype(bool)
+    return roundoff.assign(two_valued=two).groupby(ROW_KEYS)["two_valued"].any()
 
 
 def _roundoff_figures(r: pd.DataFrame) -> dict:
-    """Round-off figures of one model's roundoff rows: study rows checked, those that split
+    """Round-off figures of one model's roundoff rows: study rows checked, those two-valued
     (under any perturbation), and the largest abs(du), abs(df) of the others (NaN: none)."""
     if r.empty:
-        none = (("n_rows", 0), ("n_split", 0), ("du", np.nan), ("df", np.nan))
+        none = (("n_rows", 0), ("n_two_valued", 0), ("du", np.nan), ("df", np.nan))
         return {f"{ROUNDOFF}_{k}": v for k, v in none}
-    split = two_valued(r)
-    others = r[~r.set_index(ROW_KEYS).index.isin(split[split].index)]
-    rec = {f"{ROUNDOFF}_n_rows": len(split), f"{ROUNDOFF}_n_split": int(split.sum())}
+    two = two_valued(r)
+    others = r[~r.set_index(ROW_KEYS).index.isin(two[two].index)]
+    rec = {f"{ROUNDOFF}_n_rows": len(two), f"{ROUNDOFF}_n_two_valued": int(two.sum())}
     for q in ("du", "df"):
         v = others[q].abs()
         rec[f"{ROUNDOFF}_{q}"] = float(v.max()) if v.notna().any() else np.nan
@@ -529,7 +529,7 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
         f"level a fold): {n - n_ok - n_bad}.",
         "",
         "| model | step: du, df | step at jumps: du, df | rate: du, df | rate at jumps: du, df | converged "
-        "| jump rows split by round-off |",
+        "| jump rows two-valued at round-off |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in summ.itertuples(index=False):
@@ -539,7 +539,7 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
             for tag in ("", "_jump")
         ]
         v = "not checked" if pd.isna(r.converged) else ("yes" if r.converged else "**no**")
-        n, k = int(r.roundoff_n_rows), int(r.roundoff_n_split)
+        n, k = int(r.roundoff_n_rows), int(r.roundoff_n_two_valued)
         ro = "" if n == 0 else (f"**{k} of {n}**" if k else f"0 of {n}")
         lines.append(f"| `{r.model}` | " + " | ".join(cells) + f" | {v} | {ro} |")
     scanned = summ[summ["step_n_phase"] > 0] if "step_n_phase" in summ else summ.iloc[:0]
@@ -556,17 +556,17 @@ def to_markdown(summ: pd.DataFrame, tol_step: Mapping, tol_rate: Mapping) -> str
             )
             + ".",
         ]
-    n_rows, n_split = int(summ["roundoff_n_rows"].sum()), int(summ["roundoff_n_split"].sum())
+    n_rows, n_two = int(summ["roundoff_n_rows"].sum()), int(summ["roundoff_n_two_valued"].sum())
     if n_rows:
-        split = summ[summ["roundoff_n_split"] > 0]
-        names = ", ".join(f"`{r.model}` {r.roundoff_n_split}" for r in split.itertuples(index=False))
+        two = summ[summ["roundoff_n_two_valued"] > 0]
+        names = ", ".join(f"`{r.model}` {r.roundoff_n_two_valued}" for r in two.itertuples(index=False))
         lines += [
             "",
             f"Round-off check: every swept-sine row with a jump that a plot uses ({n_rows} rows) rerun "
-            "with its force changed in the 12th digit; a row splits where that moves it by more than "
+            "with its force changed in the 12th digit; a row is two-valued where that moves it by more than "
             "the step tolerance: the sweep ends on one of coexisting responses and round-off picks "
-            f"which (docs/physics.md). {n_split} rows split"
-            + (f" ({names}); the others" if n_split else "; they")
+            f"which (docs/physics.md). {n_two} rows are two-valued"
+            + (f" ({names}); the others" if n_two else "; they")
             + f" move by at most {_pct(summ['roundoff_du'].max())} in u_amp, "
             f"{_pct(summ['roundoff_df'].max())} in f_res.",
         ]
@@ -665,7 +665,7 @@ def roundoff_check(
 
     First the model's first grid point with jump rows is rerun at e = 0, which must give
     the study's rows bit for bit (else the reruns are not the study's sweeps: ValueError).
-    A row *splits* where the rerun moves u_amp or f_res by more than ``cfg['tol_step']``
+    A row is *two-valued* where the rerun moves u_amp or f_res by more than ``cfg['tol_step']``
     (the numerical error a converged row may have) or changes its status.
     params: grid point -> parameters; settings, scaling: the study's.
     """
@@ -688,12 +688,12 @@ def roundoff_check(
         m["force_perturbation"] = e
         m["tol_u"], m["tol_f"] = float(tol["u"]), float(tol["f"])
         moved = (m["du"].abs() > m["tol_u"]) | (m["df"].abs() > m["tol_f"])
-        m["split"] = pd.array(moved | (m["status"] != m["status_refined"]), dtype="boolean")
+        m["two_valued"] = pd.array(moved | (m["status"] != m["status_refined"]), dtype="boolean")
         log.info(
-            "%s round-off e = %g: %d of %d jump rows split in %.1f s",
+            "%s round-off e = %g: %d of %d jump rows moved to another response in %.1f s",
             model_id,
             e,
-            int(m["split"].sum()),
+            int(m["two_valued"].sum()),
             len(m),
             time.perf_counter() - t0,
         )

@@ -369,7 +369,7 @@ def run_convergence(
         s = convergence.summarize(out).iloc[0]
         log.info(
             "%s: %d rows; step: %d of %d gated rows failed; rate: %d of %d; converged %s; "
-            "round-off: %d of %d jump rows split; in %.1f s",
+            "round-off: %d of %d jump rows two-valued; in %.1f s",
             table["model"],
             s["n_rows"],
             s["step_n_failed"],
@@ -377,7 +377,7 @@ def run_convergence(
             s["rate_n_failed"],
             s["rate_n_gated"],
             s["converged"],
-            s["roundoff_n_split"],
+            s["roundoff_n_two_valued"],
             s["roundoff_n_rows"],
             time.perf_counter() - t0,
         )
