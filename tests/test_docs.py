@@ -333,4 +333,8 @@ def test_observability_markdown_states_the_gate_and_the_two_valued_jump_rows():
     assert gate in time
     assert f"`{last}`." in time.split("\n\n")[2]
     assert "round-off picks which; the plots hold the one reached): `clearance` 24 of 130." in time
+    assert "not checked" not in time
+    df.loc[t & (df["model"] == "linear"), "converged"] = pd.NA
+    assert f"{n - 2} of {n} models converged" in to_markdown(df)
+    assert "; not checked: `linear`." in to_markdown(df).split("## method: time")[1].split("\n\n")[2]
     assert RT.render_observability(md) == RT.render_observability(to_markdown(_obs_df()))

@@ -350,10 +350,12 @@ def _gate_lines(d: pd.DataFrame) -> list[str]:
         return []
     g = d.drop_duplicates("model")
     bad = g.loc[g["converged"] == False, "model"].tolist()  # noqa: E712 (nullable)
+    unchecked = g.loc[g["converged"].isna(), "model"].tolist()
     n_ok = int((g["converged"] == True).sum())  # noqa: E712 (nullable)
     text = (
         f"Convergence gate (results/convergence.md): {n_ok} of {len(g)} models converged"
         + (f"; **not converged** (their verdicts are not measurements): {_names(bad)}" if bad else "")
+        + (f"; not checked: {_names(unchecked)}" if unchecked else "")
         + "."
     )
     if "conv_roundoff_n_two_valued" in g:
