@@ -77,6 +77,7 @@ def _refined(base, du, df, status="ok", dt=1e-3, duration=100.0):
     r["u_amp"] = base["u_amp"] * (1 + np.asarray(du, dtype=float))
     r["f_res"] = base["f_res"] * (1 + np.asarray(df, dtype=float))
     r["status"] = status
+    r["jump"] = base["jump"]
     r["dt"], r["duration"] = dt, duration
     return r
 

@@ -9,8 +9,10 @@ rule observability:
         features="results/features.parquet",
         linearity=linearity_files(),
         paper=config["paper_table"],
-        # per-model convergence figures and `converged` (empty list: gate disabled)
-        convergence=convergence_outputs()[1:],
+        # the gate's rows (the round-off flip check, learn.roundoff) and per-model figures
+        # with `converged` (empty lists: gate disabled)
+        convergence_rows=convergence_outputs()[:1],
+        convergence_summary=convergence_outputs()[1:2],
         # the trained classifiers, for the missing-level check (learn.leakage)
         model="results/model",
     output:

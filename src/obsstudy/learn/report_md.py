@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+import numpy as np
 import pandas as pd
 
 from ..io import write_text
@@ -359,10 +360,10 @@ def _gate_lines(d: pd.DataFrame) -> list[str]:
         + "."
     )
     if "conv_roundoff_n_two_valued" in g:
-        split = g[g["conv_roundoff_n_two_valued"].fillna(0) > 0]
-        counts = ", ".join(
-            f"`{r.model}` {int(r.conv_roundoff_n_two_valued)} of {int(r.conv_roundoff_n_rows)}"
-            for r in split.itertuples(index=False)
+        two = g[g["conv_roundoff_n_two_valued"].fillna(0) > 0]
+        counts = "; ".join(
+            f"`{r.model}` {int(r.conv_roundoff_n_two_valued)} of {int(r.conv_roundoff_n_rows)}" + _flips(r)
+            for r in two.itertuples(index=False)
         )
         if counts:
             text += (
@@ -370,6 +371,19 @@ def _gate_lines(d: pd.DataFrame) -> list[str]:
                 f"round-off picks which; the plots hold the one reached): {counts}."
             )
     return [text, ""]
+
+
+def _flips(r) -> str:
+    """The round-off flip check of one model's row (``learn.roundoff``), or nothing."""
+    n = getattr(r, "roundoff_n_experiments", np.nan)
+    if pd.isna(n):
+        return ""
+    lo, hi = int(r.roundoff_n_correct_min), int(r.roundoff_n_correct_max)
+    return (
+        f" (in {int(n)} test experiments; with the other response the noise-free label changes "
+        f"in {int(r.roundoff_n_changed)}, correct {int(r.roundoff_n_correct_before)} as simulated, "
+        f"{lo if lo == hi else f'{lo}-{hi}'} otherwise)"
+    )
 
 
 def _names(models) -> str:

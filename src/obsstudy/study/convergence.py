@@ -113,6 +113,7 @@ duration_ratio     -     refined / base sweep duration (step and roundoff: 1, ra
 du                 -     u_amp_refined / u_amp - 1
 df                 -     f_res_refined / f_res - 1
 jump                     the study's jump flag of this point and level (up and down disagree)
+jump_refined             the refined run's jump flag (its up and down sweeps)
 fold                     the HB response at this force is multi-valued in the band (``sweep.multi_valued``)
 gated                    the row counts for ``converged`` (False: rate at a fold, roundoff,
                          a row two-valued at round-off)
@@ -202,6 +203,7 @@ ROW_COLUMNS = (
     "du",
     "df",
     "jump",
+    "jump_refined",
     "fold",
     "gated",
     "tol_u",
@@ -341,7 +343,7 @@ def compare(
     check gets ``two_valued``, and is not gated where True.
     """
     keys = ROW_KEYS
-    r = refined[keys + ["u_amp", "f_res", "status", "dt", "duration"]]
+    r = refined[keys + ["u_amp", "f_res", "status", "jump", "dt", "duration"]]
     m = base.merge(
         r, on=keys, how="left", suffixes=("", "_refined"), validate="one_to_one", indicator="_match"
     )
@@ -356,6 +358,7 @@ def compare(
         m["du"] = m["u_amp_refined"] / m["u_amp"] - 1.0
         m["df"] = m["f_res_refined"] / m["f_res"] - 1.0
     m["jump"] = m["jump"].astype(bool)
+    m["jump_refined"] = m["jump_refined"].astype("boolean")  # empty: no refined row
     m["fold"] = m["fold"].astype(bool) if "fold" in m else False  # sample_rows sets it
     m["gated"] = ~m["fold"] if refinement == "rate" else refinement != ROUNDOFF
     m["tol_u"] = np.where(m["gated"], float(tol["u"]), np.nan)

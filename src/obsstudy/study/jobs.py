@@ -506,6 +506,7 @@ def run_observability(
     features_path=None,
     linearity_paths: Sequence | None = None,
     convergence_path=None,
+    convergence_rows_path=None,
     duplicates_csv=None,
     equivalence_csv=None,
     leakage_csv=None,
@@ -550,7 +551,10 @@ def run_observability(
     classification and the simulation flags behind them
     (``observability.exclusion_table``). ``convergence_path``
     (``results/convergence_summary.csv``) adds the convergence gate's
-    per-model figures and ``converged`` (``convergence.join``)."""
+    per-model figures and ``converged`` (``convergence.join``); with
+    ``convergence_rows_path`` (``results/convergence.csv``), ``linearity_paths``,
+    ``model_dir`` and ``features_path`` also the round-off flip check of the
+    classifiers (``learn.roundoff``: columns ``roundoff_*`` on the time rows)."""
     from ..io import atomic_path
     from ..learn import observability
 
@@ -653,6 +657,29 @@ def run_observability(
             from . import convergence
 
             table = convergence.join(table, convergence.summary(convergence_path))
+            inputs = (convergence_rows_path, model_dir, features_path)
+            if lin is not None and all(x is not None for x in inputs):
+                from ..io import read_metadata
+                from ..learn import roundoff
+                from ..learn.classify import load_model
+
+                rows = pd.read_csv(convergence_rows_path)
+                fcfg = json.loads(read_metadata(features_path)["features_config"])
+                flips = roundoff.flips_table(
+                    lin, rows[rows["refinement"] == convergence.ROUNDOFF], load_model(model_dir), fcfg
+                )
+                for r in flips.itertuples(index=False):
+                    log.info(
+                        "round-off flip check %s: %d of %d test experiments with a two-valued row "
+                        "change their predicted label; correct %d as simulated, %d-%d otherwise",
+                        r.model,
+                        r.n_changed,
+                        r.n_experiments,
+                        r.n_correct_before,
+                        r.n_correct_min,
+                        r.n_correct_max,
+                    )
+                table = roundoff.join(table, flips)
         if feats is not None:
             for r in table[table["n_excluded_all"] > 0].itertuples(index=False):
                 log.info(
