@@ -22,7 +22,8 @@ column              meaning
 model               model id
 n_experiments       test experiments with a two-valued row
 n_changed           those with a curve (sweep) whose predicted label differs
-                    from the study's version's under some e
+                    from the study's version's under some e (a curve the
+                    rebuilt version cannot classify, too few levels: changed)
 n_correct_before    experiments all of whose curves the classifier labels
                     correctly, as simulated
 n_correct_min,      the same over the rebuilt versions: the fewest and the
@@ -47,7 +48,6 @@ COLUMNS = ("model", "n_experiments", "n_changed", "n_correct_before", "n_correct
 
 #: the linearity columns a rerun replaces, from the convergence rows' ``*_refined``
 REPLACED = ("u_amp", "f_res", "status", "jump")
-
 
 #: a study row: an experiment's level and sweep
 ROW = [*EXPERIMENT, "level", "sweep"]
