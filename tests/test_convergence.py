@@ -417,17 +417,28 @@ def test_roundoff_check_stops_where_the_rerun_is_not_the_studys_sweep():
         convergence.roundoff_check("clearance", rows, {0: params}, s0, None, cfg)
 
 
-def test_rerun_batches_the_points_and_matches_one_batch_per_point():
+def test_rerun_batches_the_points_and_matches_one_batch_per_point(monkeypatch):
     """The gate reruns its sampled points in one batch (they share the engine's lane
-    groups); a point with fewer levels repeats its last force and drops those rows.
-    Every row equals the rerun of its point alone, bit for bit, under the study's keys."""
+    groups); a point with fewer levels repeats its last force in the force matrix, and
+    that padding is not simulated. Every row equals the rerun of its point alone, bit
+    for bit, under the study's keys."""
+    from obsstudy.physics import engine
+
     pts = grid.grid_points(STUDY, "cubic_hardening")
     params = {1: pts[1].params, 2: pts[2].params}
     s0 = sweep.SweepSettings(**STUDY["sweep"])
     forces = {1: np.array([0.3, 0.45, 0.6]), 2: np.array([0.2, 0.5])}
     points = [(gp, [(pts[gp].param_id, "low", 7 + j) for j in range(len(f))], f) for gp, f in forces.items()]
+    run_sweeps, systems = engine.run_sweeps, []
+
+    def counted(kinds, pars, *args, **kw):
+        systems.append(len(pars))
+        return run_sweeps(kinds, pars, *args, **kw)
+
+    monkeypatch.setattr(engine, "run_sweeps", counted)
     out = convergence._rerun("cubic_hardening", points, params, s0, None)
-    assert len(out) == 2 * (3 + 2)
+    monkeypatch.setattr(engine, "run_sweeps", run_sweeps)
+    assert sum(systems) == len(out) == 2 * (3 + 2)
     for gp, keys, f in points:
         alone = simulate_batch("cubic_hardening", [params[gp]], f, "time", settings=s0)
         got = out[out["param_id"] == keys[0][0]]

@@ -37,6 +37,9 @@ METHODS = ("hb", "hb_paper", "time")
 HB_METHODS = {"hb": True, "hb_paper": False}
 #: sweep directions of the time method (values of column ``sweep``)
 SWEEPS = ("up", "down")
+#: the columns that identify a swept-sine row of the study within one model (parameter
+#: set, force design, level, sweep): the convergence gate's reruns, the round-off flip check
+ROW_KEYS = ["param_id", "design", "level", "sweep"]
 
 #: column -> (arrow type, unit, meaning) of the linearity-plot rows
 COLUMNS: dict[str, tuple[pa.DataType, str, str]] = {

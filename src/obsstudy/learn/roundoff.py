@@ -38,6 +38,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+from ..io import ROW_KEYS
 from . import features as fx
 
 #: an experiment: one parameter set and force design of a model (up and down sweeps)
@@ -49,8 +50,8 @@ COLUMNS = ("model", "n_experiments", "n_changed", "n_correct_before", "n_correct
 #: the linearity columns a rerun replaces, from the convergence rows' ``*_refined``
 REPLACED = ("u_amp", "f_res", "status", "jump")
 
-#: a study row: an experiment's level and sweep
-ROW = [*EXPERIMENT, "level", "sweep"]
+#: a study row of any model: the model and the row's keys within it
+ROW = ["model", *ROW_KEYS]
 
 
 def realisations(roundoff: pd.DataFrame) -> dict[float, pd.DataFrame]:

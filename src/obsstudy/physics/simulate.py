@@ -145,10 +145,13 @@ def time_rows(
     settings: SweepSettings,
     progress: bool = False,
     duration_scale: Sequence[float] | None = None,
+    levels: Sequence[Sequence[int]] | None = None,
 ) -> list[dict]:
     """Swept-sine rows for models sharing one element structure, all in batches.
 
     forces [N]: float64[n_models, n_levels]; sweeps: subset of ('up', 'down').
+    levels: per model, the indices of the levels to simulate (default all): a ragged
+    batch (the convergence gate's reruns) without simulating the padding of ``forces``.
     duration_scale [-]: per model, the designed sweep duration times this (default 1;
     the convergence gate's phase scan: a scale of 1 + O(1e-5) moves the excitation
     phase at a given frequency by a fraction of a cycle, the rate by O(1e-5)).
@@ -160,7 +163,7 @@ def time_rows(
     for mi, model in enumerate(models):
         d = design(model, forces[mi], settings)
         designs.append(d)
-        for level in range(forces.shape[1]):
+        for level in range(forces.shape[1]) if levels is None else levels[mi]:
             for sw in sweeps:
                 f0, f1 = (d.f_lo[level], d.f_hi[level]) if sw == "up" else (d.f_hi[level], d.f_lo[level])
                 u0, v0 = d.init[sw][0][level], d.init[sw][1][level]
@@ -268,6 +271,7 @@ def simulate_batch(
     settings: SweepSettings | None = None,
     scaling: HysteresisScaling = DEFAULT_SCALING,
     progress: bool = False,
+    levels: Sequence[Sequence[int]] | None = None,
 ) -> pd.DataFrame:
     """Linearity-plot rows for ``model_id`` at each parameter set and force level.
 
@@ -275,6 +279,7 @@ def simulate_batch(
     forces [N]: shape (n_levels,) shared, or (n_sets, n_levels) per set.
     method: 'hb' (harmonic balance with the bias term), 'hb_paper' (without: the
     paper's first-order HB about zero) or 'time'; sweeps: subset of ('up', 'down') for time.
+    levels (time only): per set, the indices of the sorted levels to simulate (default all).
     Returns a DataFrame with the columns of :data:`obsstudy.io.COLUMNS`.
     """
     if method not in METHODS:
@@ -292,7 +297,7 @@ def simulate_batch(
         rows = [r for m, f in zip(models, F) for r in hb_rows(m, f, settings, method)]
         df = pd.DataFrame(rows)
     else:
-        df = pd.DataFrame(time_rows(models, F, sweeps, settings, progress))
+        df = pd.DataFrame(time_rows(models, F, sweeps, settings, progress, levels=levels))
         df = flag_jumps(df, settings.jump_u_tol, settings.jump_f_tol).drop(columns="_zeta")
     from ..io import COLUMNS
 

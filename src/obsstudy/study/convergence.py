@@ -165,7 +165,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from ..io import SWEEPS
+from ..io import ROW_KEYS, SWEEPS
 from ..physics.sweep import SweepSettings
 
 log = logging.getLogger("obsstudy.study")
@@ -174,9 +174,6 @@ REFINEMENTS = ("step", "rate")
 
 #: the refinement label of the round-off check (rows of every jump, not gated: module doc)
 ROUNDOFF = "roundoff"
-
-#: the columns that identify a study row of a model (and its reruns)
-ROW_KEYS = ["param_id", "design", "level", "sweep"]
 
 #: columns of results/convergence.csv, in order
 ROW_COLUMNS = (
@@ -612,7 +609,9 @@ def _rerun(
     level) of its level j (ascending p_amp [N]); params: grid point -> its
     parameters. One batch, so that the points share the engine's lane groups
     (one group of 32 systems each would be mostly padding); a point with fewer
-    levels than another repeats its last force, and those rows are dropped.
+    levels than another repeats its last force in the force matrix, and those
+    levels are not simulated (``simulate_batch``'s ``levels``: the jump rows of
+    the round-off check are ragged, the padding had been half of its sweeps).
     Returns the rows with the study's (design, level).
     """
     from ..physics.simulate import simulate_batch
@@ -627,10 +626,11 @@ def _rerun(
         sweeps=sweeps,
         settings=settings,
         scaling=scaling,
+        levels=[range(len(p)) for _, _, p in points],
     )
     parts = []
     for _, keys, p in points:
-        d = df[(df["param_id"] == keys[0][0]) & (df["level"] < len(p))].copy()
+        d = df[df["param_id"] == keys[0][0]].copy()
         if len(d) != len(sweeps) * len(p):
             raise ValueError(f"model {model_id}: rerun parameter sets do not match the study's grid")
         # rerun level j (ascending force) -> the study's (design, level)

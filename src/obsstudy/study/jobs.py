@@ -27,6 +27,7 @@ a temporary file left by a killed job is removed when the job reruns
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import logging
 import os
@@ -586,8 +587,20 @@ def run_observability(
         cond = observability.reference_condition(pred, cfg)
         log.info("reference condition %s", cond)
         equiv = detect = leak = None
-        if lin is not None:
+        # the features' configuration and the trained classifiers: read once for the
+        # missing-level, detection and round-off checks
+        md = fcfg = None
+        if lin is not None and features_path is not None:
             from ..io import read_metadata
+
+            md = read_metadata(features_path)
+            fcfg = json.loads(md["features_config"])
+        classifiers = None
+        if lin is not None and model_dir is not None:
+            from ..learn.classify import load_model
+
+            classifiers = functools.cache(lambda: load_model(model_dir))
+        if lin is not None:
             from ..learn import detection, duplicates, leakage
 
             if leakage_csv is not None:
@@ -595,11 +608,8 @@ def run_observability(
                 with atomic_path(leakage_csv) as tmp:
                     leak.to_csv(tmp, index=False)
                 log.info("leakage check of the force design: passed = %s", leakage.passed(leak))
-            if missing_csv is not None and model_dir is not None and features_path is not None:
-                from ..learn.classify import load_model
-
-                fcfg = json.loads(read_metadata(features_path)["features_config"])
-                miss = leakage.missing_levels_table(lin, load_model(model_dir), fcfg, seed)
+            if missing_csv is not None and classifiers is not None and fcfg is not None:
+                miss = leakage.missing_levels_table(lin, classifiers(), fcfg, seed)
                 with atomic_path(missing_csv) as tmp:
                     miss.to_csv(tmp, index=False)
                 log.info("missing-level check of the classifiers: passed = %s", bool(miss["passed"].all()))
@@ -611,11 +621,8 @@ def run_observability(
                 if path is not None:
                     with atomic_path(path) as tmp:
                         t.to_csv(tmp, index=False)
-            if features_path is not None and cond["n_levels"] != "all":
-                md = read_metadata(features_path)
-                detect = detection.detection_table(
-                    lin, json.loads(md["features_config"]), int(md["seed"]), int(cond["n_levels"]), cfg
-                )
+            if md is not None and cond["n_levels"] != "all":
+                detect = detection.detection_table(lin, fcfg, int(md["seed"]), int(cond["n_levels"]), cfg)
                 nocal = sorted(set(pred["method"].astype(str)) - set(detect[1].get("method", [])))
                 if nocal:
                     log.warning(
@@ -657,16 +664,12 @@ def run_observability(
             from . import convergence
 
             table = convergence.join(table, convergence.summary(convergence_path))
-            inputs = (convergence_rows_path, model_dir, features_path)
-            if lin is not None and all(x is not None for x in inputs):
-                from ..io import read_metadata
+            if convergence_rows_path is not None and classifiers is not None and fcfg is not None:
                 from ..learn import roundoff
-                from ..learn.classify import load_model
 
                 rows = pd.read_csv(convergence_rows_path)
-                fcfg = json.loads(read_metadata(features_path)["features_config"])
                 flips = roundoff.flips_table(
-                    lin, rows[rows["refinement"] == convergence.ROUNDOFF], load_model(model_dir), fcfg
+                    lin, rows[rows["refinement"] == convergence.ROUNDOFF], classifiers(), fcfg
                 )
                 for r in flips.itertuples(index=False):
                     log.info(
