@@ -52,6 +52,8 @@ CONVERGENCE = {
     "coulomb_friction": [2.0, 6.0],
     "elasto_slip": [10.0],
     "piecewise_linear": [3.0],
+    # near critical damping: the step is set by the damping rate at power_velocity
+    "clearance+quadratic_damping": [2000.0],
 }
 
 
@@ -83,6 +85,37 @@ def test_halving_the_time_step_does_not_move_the_answer(mid):
     ch = _changes(mid, CONVERGENCE[mid], points_per_cycle=2 * BASE.points_per_cycle)
     assert ch[:, 0].max() < 2e-3, ch
     assert ch[:, 1].max() < 5e-3, ch
+
+
+@pytest.mark.parametrize(
+    ("mid", "forces"), [("quadratic_damping", [0.5, 3.0]), ("clearance+quadratic_damping", [20.0, 2000.0])]
+)
+def test_the_swept_sine_moves_slower_than_the_power_balance_allows(mid, forces):
+    """power_velocity(p) solves c V + 8 cnl V^2 / (3 pi) = p (closed form), and the
+    velocity amplitude of the response, 2 pi f_res u_amp, does not exceed it: it is V at
+    phase resonance (all the input dissipated: lightly damped, measured 0.999-1.0001 V), below
+    where the stops store energy (measured 0.45-0.69 V): the design may take its damping
+    rate at 1.5 V. At 2000 N the clearance with quadratic damping is near critical
+    damping, where 2 pi f_fast A_top is 2x V."""
+    from obsstudy.physics import elements as el
+    from obsstudy.physics.models import get_model
+    from obsstudy.physics.sweep import _fastest_stiffness, design, power_velocity
+
+    m = get_model(mid, {})
+    coef = {int(k): float(p[0]) for k, p in zip(m.kinds, m.pars)}
+    c, cnl = coef[el.VISCOUS], coef[el.QUADRATIC]
+    tm = simulate_batch(mid, None, np.array(forces), "time", settings=BASE)
+    assert (tm["status"] == "ok").all()
+    for level, p in enumerate(forces):
+        v = power_velocity(m, p)
+        assert c * v + 8 * cnl * v**2 / (3 * np.pi) == pytest.approx(p, rel=1e-12)
+        rows = tm[tm["level"] == level]
+        assert (2 * np.pi * rows["f_res"] * rows["u_amp"] < 1.01 * v).all()
+    d = design(m, np.array([forces[-1]]), BASE)
+    a = max(d.A_top[0], m.u_ref)
+    f_fast = max(d.f_hi[0], np.sqrt(_fastest_stiffness(m, 1.5 * a) / m.m) / (2 * np.pi))
+    if mid != "quadratic_damping":
+        assert 2 * np.pi * f_fast * a > 1.9 * power_velocity(m, forces[-1])
 
 
 def test_up_sweep_of_strong_hardening_climbs_the_upper_branch():

@@ -62,7 +62,11 @@ Time step: ``points_per_cycle`` steps per period of the highest frequency
 of the band or of the stiffest tangent stiffness the motion can reach
 (engaged stops, stuck friction elements), whichever is higher, and at least
 as many per 2 pi / (damping rate) (viscous and quadratic damping's tangent
-per mass at the largest velocity: quadratic damping at large amplitudes).
+per mass at the largest velocity: quadratic damping at large amplitudes). The
+largest velocity is 1.5 x the smaller of 2 pi f_fast A_top and the velocity at
+which the damping would dissipate all the power the force can put in
+(:func:`power_velocity`): near critical damping (the clearance laws with
+quadratic damping at the strong design's forces) the first overstates it ~2x.
 
 Start: the steady state of the equivalent linear system (HB keq, ceq at
 small amplitude) at the start frequency, so that the start-up transient is
@@ -230,20 +234,41 @@ def _fastest_stiffness(model: Model, a_max: float) -> float:
     return float(max(k + k_lin.max(), 0.0))
 
 
+def _damping_coefficients(model: Model) -> tuple[float, float]:
+    """(c [N s/m], cnl [N s^2/m^2]): the model's viscous and quadratic damping coefficients."""
+    c = cnl = 0.0
+    for kind, p in zip(model.kinds, model.pars):
+        kind = int(kind)
+        if kind == el.VISCOUS:
+            c += max(p[0], 0.0)
+        elif kind == el.QUADRATIC:
+            cnl += max(p[0], 0.0)
+    return c, cnl
+
+
 def _damping_rate(model: Model, v_max: float) -> float:
     """Fastest decay rate [1/s] of the damping forces for |v| <= v_max [m/s]:
     (c + 2 cnl v_max) / m, the tangent of viscous and quadratic damping per mass.
 
     An explicit step must resolve it like a frequency (RK4 is unstable for
     rate x dt > 2.8): quadratic damping at large amplitudes is stiff."""
-    rate = 0.0
-    for kind, p in zip(model.kinds, model.pars):
-        kind = int(kind)
-        if kind == el.VISCOUS:
-            rate += max(p[0], 0.0)
-        elif kind == el.QUADRATIC:
-            rate += 2.0 * max(p[0], 0.0) * v_max
-    return rate / model.m
+    c, cnl = _damping_coefficients(model)
+    return (c + 2.0 * cnl * v_max) / model.m
+
+
+def power_velocity(model: Model, p_amp: float) -> float:
+    """Velocity amplitude V [m/s] at which viscous and quadratic damping dissipate all the
+    power a force p_amp [N] can put in: c V + 8 cnl V^2 / (3 pi) = p_amp (the power balance
+    of a periodic motion v = V cos, the input at most p_amp V / 2); inf without them.
+
+    Every other element dissipates or stores, so a steady response moves slower than V,
+    whatever its stiffness: it bounds the damping rate where the amplitude would not
+    (a motion near critical damping)."""
+    c, cnl = _damping_coefficients(model)
+    a = 8.0 * cnl / (3.0 * math.pi)
+    if a > 0.0:
+        return (math.sqrt(c * c + 4.0 * a * p_amp) - c) / (2.0 * a)
+    return p_amp / c if c > 0.0 else math.inf
 
 
 def _steady_state(model: Model, p_amp, f, keq, ceq):
@@ -469,7 +494,8 @@ def design(model: Model, p_amp: np.ndarray, settings: SweepSettings) -> SweepDes
         a_scale = max(out["A_top"][i] if np.isfinite(out["A_top"][i]) else 0.0, model.u_ref)
         kt = _fastest_stiffness(model, 1.5 * a_scale)
         f_fast = max(band_hi, math.sqrt(kt / model.m) / (2 * math.pi))
-        f_fast = max(f_fast, _damping_rate(model, 2 * math.pi * f_fast * 1.5 * a_scale) / (2 * math.pi))
+        v_max = 1.5 * min(2 * math.pi * f_fast * a_scale, power_velocity(model, float(p_amp[i])))
+        f_fast = max(f_fast, _damping_rate(model, v_max) / (2 * math.pi))
         tau = 1.0 / max(sigma_visc, s.zeta_floor * 2 * math.pi * band_lo)
         out["f_lo"][i], out["f_hi"][i], out["sigma"][i] = band_lo, band_hi, sigma
         out["rate"][i] = (band_hi - band_lo) / duration
