@@ -308,6 +308,21 @@ class ClassifierBundle:
         return _concat_predictions(out)
 
 
+def noise_free_predictions(bundle, linearity_df: pd.DataFrame, cfg_features: Mapping | None, n_levels: int):
+    """``bundle.predict`` of every curve of the linearity rows, built noise-free from all
+    n_levels levels (``cfg_features`` otherwise, e.g. the frequency noise ratio, as the
+    study's): a DataFrame ``true``, ``pred`` indexed by ``features.CURVE_KEYS`` (empty if
+    no curve has enough levels). The missing-level and round-off checks compare two
+    versions of the same experiments with it."""
+    cfg = {**dict(cfg_features or {}), "noise": [0.0], "n_levels": [int(n_levels)], "replicates": 1}
+    p = bundle.predict(fx.build_features(linearity_df, cfg))
+    return (
+        p.set_index(list(fx.CURVE_KEYS))[["true", "pred"]]
+        if len(p)
+        else pd.DataFrame(columns=["true", "pred"])
+    )
+
+
 def _versions() -> dict:
     import sklearn
 

@@ -247,6 +247,7 @@ def missing_levels_table(
     from scipy.stats import binomtest
 
     from . import features as fx
+    from .classify import noise_free_predictions
 
     rows = []
     rng = np.random.default_rng(seed)
@@ -284,14 +285,10 @@ def missing_levels_table(
                     status[i] = st
         imposed["status"] = status
         imposed.loc[status != "ok", ["u_amp", "f_res"]] = np.nan
-        cfg = {**dict(cfg_features or {}), "noise": [0.0], "n_levels": [n_lev], "replicates": 1}
-        keys = list(fx.CURVE_KEYS)
-        pred = {}
-        for name, d in (("before", target), ("after", imposed)):
-            p = bundle.predict(fx.build_features(d, cfg))
-            pred[name] = (
-                p.set_index(keys)[["true", "pred"]] if len(p) else pd.DataFrame(columns=["true", "pred"])
-            )
+        pred = {
+            name: noise_free_predictions(bundle, d, cfg_features, n_lev)
+            for name, d in (("before", target), ("after", imposed))
+        }
         both = pred["before"].add_suffix("_before").join(pred["after"].add_suffix("_after"), how="inner")
         src = set(src_models)
         b_in = both["pred_before"].isin(src).to_numpy()

@@ -40,6 +40,7 @@ import pandas as pd
 
 from ..io import ROW_KEYS
 from . import features as fx
+from .classify import noise_free_predictions
 
 #: an experiment: one parameter set and force design of a model (up and down sweeps)
 EXPERIMENT = ["model", "param_id", "design"]
@@ -102,12 +103,9 @@ def flips_table(
         return pd.DataFrame(columns=cols)
     target["status"] = target["status"].astype(str)  # a rerun may bring another status
     n_lev = int(linearity_df.loc[linearity_df["method"].astype(str) == "time", "level"].max()) + 1
-    cfg = {**dict(cfg_features or {}), "noise": [0.0], "n_levels": [n_lev], "replicates": 1}
-    curve = list(fx.CURVE_KEYS)
 
     def predict(d: pd.DataFrame) -> pd.DataFrame:
-        p = bundle.predict(fx.build_features(d, cfg))
-        return p.set_index(curve)[["true", "pred"]] if len(p) else pd.DataFrame(columns=["true", "pred"])
+        return noise_free_predictions(bundle, d, cfg_features, n_lev)
 
     before = predict(target)
     versions = [predict(rebuilt(target, r)) for r in realisations(ro).values()]
