@@ -1,6 +1,6 @@
 """Benchmark of the swept-sine engine: speed at equal accuracy, side by side.
 
-Compares, in one process on one core (numba threads 1):
+Compares, on one core (numba threads 1), in one process and again in fresh ones (below):
 
 * engine: ``obsstudy.physics.engine.run_sweeps`` (public API), the whole
   batch in one call, ``threads=1``;
@@ -52,6 +52,15 @@ Output: a markdown table on stdout, and ``benchmarks/results/bench_engine.json``
 smoke version (shorter sweeps, fewer levels, < 60 s once compiled) that
 writes nothing unless ``--out`` is given. ``--cold-compile``: also measure
 the engine's JIT compile time in a fresh process with an empty cache.
+
+Across processes: one process keeps one speed, and the next process may run
+at another (the lane kernel up to 1.5x on the cubic case; the plain kernel
+much less). The speed is set by where the process's allocations land
+(PYTHONHASHSEED, which changes Python's own allocations before the kernel's,
+reproduces it), so one run cannot place the engine / plain ratio. The chosen
+steps are therefore timed again in ``--processes`` fresh processes, process i
+with PYTHONHASHSEED = i (best of the same interleaved runs in each), and the
+goals are judged on the median of their ratios as well.
 
 Run from the project root: ``python benchmarks/bench_engine.py [--quick]``.
 """
@@ -573,7 +582,78 @@ def equal_error(solver, model, case, ref, target, quick):
     return rows, hit
 
 
-def bench_case(case, target, quick, repeat):
+def best_times(model, case, chosen, repeat):
+    """Best wall and CPU times [s] of interleaved runs at the chosen steps
+    ({solver: points per cycle or None}) and the results of the last runs."""
+    best = {s: math.inf for s in chosen}
+    best_cpu = {s: math.inf for s in chosen}
+    res = {}
+    for _ in range(repeat):
+        for s, ppc in chosen.items():
+            if ppc is None:
+                continue
+            r, w, cpu = timed(lambda: run_solver(s, model, case, case["p_amp"], ppc))
+            res[s] = r
+            best[s] = min(best[s], w)
+            best_cpu[s] = min(best_cpu[s], cpu)
+    return best, best_cpu, res
+
+
+def time_worker(name, quick, ppc_engine, ppc_plain, repeat):
+    """One process of :func:`process_spread`: warm up, then the best interleaved
+    wall times [s] of both solvers at the given steps (a JSON line on stdout)."""
+    case = next(c for c in make_cases(quick) if c["name"] == name)
+    model = get_model(case["model"], case["params"])
+    chosen = {"engine": ppc_engine, "plain": ppc_plain}
+    for s in chosen:
+        run_solver(s, model, {**case, "duration": 0.5, "t_settle": 0.0}, case["p_amp"], 20)
+    best, _, res = best_times(model, case, chosen, repeat)
+    print(
+        json.dumps(
+            {
+                "engine_wall_s": best["engine"],
+                "plain_wall_s": best["plain"],
+                "steps": {s: int(res[s][2]) for s in chosen},
+            }
+        )
+    )
+
+
+def process_spread(case, chosen, quick, repeat, n_proc):
+    """The chosen steps timed in n_proc fresh processes (process i with
+    PYTHONHASHSEED = i, one numba thread): per process the engine's and the
+    plain kernel's best wall time and ns per system-step."""
+    runs = []
+    for seed in range(n_proc):
+        cmd = [
+            sys.executable,
+            str(Path(__file__).resolve()),
+            "--time-worker",
+            case["name"],
+            str(chosen["engine"]),
+            str(chosen["plain"]),
+            "--repeat",
+            str(repeat),
+        ]
+        env = {**os.environ, "PYTHONHASHSEED": str(seed), "NUMBA_NUM_THREADS": "1"}
+        r = subprocess.run(
+            cmd + (["--quick"] if quick else []), env=env, capture_output=True, text=True, check=True
+        )
+        d = json.loads(r.stdout.strip().splitlines()[-1])
+        n_sys = int(case["p_amp"].shape[0])
+        runs.append(
+            {
+                "seed": seed,
+                "engine_wall_s": d["engine_wall_s"],
+                "plain_wall_s": d["plain_wall_s"],
+                "engine_ns_per_system_step": d["engine_wall_s"] / (n_sys * d["steps"]["engine"]) * 1e9,
+                "plain_ns_per_system_step": d["plain_wall_s"] / (n_sys * d["steps"]["plain"]) * 1e9,
+            }
+        )
+    return runs
+
+
+def bench_case(case, target, quick, repeat, n_proc=0):
     model = get_model(case["model"], case["params"])
     p = case["p_amp"]
     n_sys = int(p.shape[0])
@@ -601,17 +681,9 @@ def bench_case(case, target, quick, repeat):
         out["solvers"][s] = {"ladder": rows, "ppc": hit}
         chosen[s] = hit
     # time the chosen steps again, interleaved (same machine state)
-    best = {s: math.inf for s in chosen}
-    best_cpu = {s: math.inf for s in chosen}
-    res = {}
-    for _ in range(repeat):
-        for s, ppc in chosen.items():
-            if ppc is None:
-                continue
-            r, w, cpu = timed(lambda: run_solver(s, model, case, p, ppc))
-            res[s] = r
-            best[s] = min(best[s], w)
-            best_cpu[s] = min(best_cpu[s], cpu)
+    best, best_cpu, res = best_times(model, case, chosen, repeat)
+    if n_proc and None not in chosen.values():
+        out["processes"] = process_spread(case, chosen, quick, repeat, n_proc)
     for s, ppc in chosen.items():
         d = out["solvers"][s]
         if ppc is None:
@@ -705,6 +777,8 @@ def _f(x, fmt):
 GOALS = (
     ("cubic", "engine / plain wall time at equal error", "<=", 1.5),
     ("saturation", "engine / plain wall time at equal error", "<", 1.0),
+    ("cubic", "median over processes of engine / plain", "<=", 1.5),
+    ("saturation", "median over processes of engine / plain", "<", 1.0),
     ("cubic", "solve_ivp RK45 / engine per simulation", ">=", 2000.0),
     ("saturation", "solve_ivp RK45 / engine per simulation", ">=", 2000.0),
 )
@@ -716,6 +790,10 @@ def goal_figures(case: dict) -> dict:
     out = {k: None for _, k, _, _ in GOALS}
     if eng["wall_s"] is not None and plain["wall_s"] is not None:
         out["engine / plain wall time at equal error"] = eng["wall_s"] / plain["wall_s"]
+    if case.get("processes"):
+        out["median over processes of engine / plain"] = float(
+            np.median([r["engine_wall_s"] / r["plain_wall_s"] for r in case["processes"]])
+        )
     if eng["wall_s"] is not None:
         out["solve_ivp RK45 / engine per simulation"] = rk["wall_s_per_sim"] / (eng["wall_s"] / case["n_sys"])
     return out
@@ -737,6 +815,28 @@ def goals_markdown(results: dict) -> list[str]:
         x = goal_figures(cases[name])[measure]
         met = "-" if x is None else ("yes" if test[op](x, bound) else "**no**")
         L.append(f"| {name} | {measure} | {op} {bound:g} | {_f(x, ',.2f')} | {met} |")
+    return L
+
+
+def processes_markdown(results: dict) -> list[str]:
+    """Lines of the across-processes table (none if no case was timed so)."""
+    cases = [c for c in results["cases"] if c.get("processes")]
+    if not cases:
+        return []
+    L = [
+        "",
+        "The same steps in fresh processes (process i with PYTHONHASHSEED = i; best of "
+        f"{results['meta']['repeat']} interleaved runs in each; ns per system-step):",
+        "",
+        "| case | process | engine | plain | engine / plain |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for c in cases:
+        for r in c["processes"]:
+            L.append(
+                f"| {c['name']} | {r['seed']} | {r['engine_ns_per_system_step']:.2f} "
+                f"| {r['plain_ns_per_system_step']:.2f} | {r['engine_wall_s'] / r['plain_wall_s']:.2f} |"
+            )
     return L
 
 
@@ -770,6 +870,7 @@ def render_markdown(results: dict) -> str:
                 f"| {_f(d['cpu_ns_per_system_step'], '.2f')} | {_e(d['err_u_amp'])} | {_e(d['err_f_res'])} "
                 f"| {_f(ratio, '.2f')} |"
             )
+    L += processes_markdown(results)
     L += [
         "",
         "Cases (zero initial conditions, t_settle as given):",
@@ -862,14 +963,28 @@ def main(argv=None):
     ap.add_argument(
         "--cold-compile", action="store_true", help="measure the engine JIT compile time, empty cache"
     )
+    ap.add_argument(
+        "--processes",
+        type=int,
+        default=None,
+        help="fresh processes that time the chosen steps again (default 5, --quick 2; 0: none)",
+    )
+    ap.add_argument("--repeat", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--time-worker", nargs=3, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     numba.set_num_threads(1)
+    # the machine is shared: best of several interleaved runs
+    repeat = args.repeat if args.repeat is not None else (2 if args.quick else 7)
+    if args.time_worker is not None:
+        name, ppc_e, ppc_p = args.time_worker
+        time_worker(name, args.quick, int(ppc_e), int(ppc_p), repeat)
+        return 0
+    n_proc = args.processes if args.processes is not None else (2 if args.quick else 5)
     cases = [c for c in make_cases(args.quick) if args.cases is None or c["name"] in args.cases]
-    repeat = 2 if args.quick else 7  # the machine is shared: best of several interleaved runs
     t0 = time.perf_counter()
     out_cases = []
     for case in cases:
-        out_cases.append(bench_case(case, args.target, args.quick, repeat))
+        out_cases.append(bench_case(case, args.target, args.quick, repeat, n_proc))
         print(f"[{case['name']} done after {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
     results = {
         "meta": {
@@ -878,6 +993,7 @@ def main(argv=None):
             "numba_threads": numba.get_num_threads(),
             "target": args.target,
             "repeat": repeat,
+            "processes": n_proc,
             "load_average": os.getloadavg()[0],
             "cpu_count": os.cpu_count(),
             "python": platform.python_version(),

@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import statistics
 from pathlib import Path
 
 import numpy as np
@@ -102,11 +103,19 @@ def test_committed_markdown_is_rendered_from_committed_json(bench):
 def test_quick_mode_runs_and_writes_consistent_outputs(bench, tmp_path):
     assert bench.main(["--quick", "--out", str(tmp_path)]) == 0
     results = json.loads((tmp_path / bench.JSON_NAME).read_text())
-    assert (tmp_path / bench.MD_NAME).read_text() == bench.render_markdown(results)
+    md = (tmp_path / bench.MD_NAME).read_text()
+    assert md == bench.render_markdown(results)
     assert [c["name"] for c in results["cases"]] == ["cubic", "saturation"]
     for case in results["cases"]:
         for d in case["solvers"].values():
             assert d["ppc"] is not None and max(d["err_u_amp"], d["err_f_res"]) <= results["meta"]["target"]
+        # the chosen steps timed again in two fresh processes, PYTHONHASHSEED 0 and 1
+        assert [r["seed"] for r in case["processes"]] == [0, 1]
+        assert all(
+            r["engine_ns_per_system_step"] > 0 and r["plain_ns_per_system_step"] > 0
+            for r in case["processes"]
+        )
+        assert f"| {case['name']} | 1 | {case['processes'][1]['engine_ns_per_system_step']:.2f} |" in md
 
 
 def test_goals_table_states_the_committed_figures(bench):
@@ -121,6 +130,10 @@ def test_goals_table_states_the_committed_figures(bench):
         eng, plain = c["solvers"]["engine"], c["solvers"]["plain"]
         if measure.startswith("engine / plain"):
             assert x == pytest.approx(eng["wall_s"] / plain["wall_s"], rel=1e-12)
+        if measure.startswith("median over processes"):
+            ratios = [r["engine_wall_s"] / r["plain_wall_s"] for r in c["processes"]]
+            assert len(ratios) == results["meta"]["processes"] >= 3
+            assert x == pytest.approx(statistics.median(ratios), rel=1e-12)
         met = {"<=": x <= bound, "<": x < bound, ">=": x >= bound}[op]
         line = f"| {name} | {measure} | {op} {bound:g} | {x:,.2f} | {'yes' if met else '**no**'} |"
         assert line in md
