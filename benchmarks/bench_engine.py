@@ -54,7 +54,7 @@ writes nothing unless ``--out`` is given. ``--cold-compile``: also measure
 the engine's JIT compile time in a fresh process with an empty cache.
 
 Across processes: one process keeps one speed, and the next process may run
-at another (the lane kernel up to 1.5x on the cubic case; the plain kernel
+at another (the lane kernel up to 2x on the cubic case; the plain kernel
 much less). The speed is set by where the process's allocations land
 (PYTHONHASHSEED, which changes Python's own allocations before the kernel's,
 reproduces it), so one run cannot place the engine / plain ratio. The chosen
