@@ -599,14 +599,19 @@ def best_times(model, case, chosen, repeat):
     return best, best_cpu, res
 
 
+def warm_up(model, case):
+    """Compile or load both solvers' kernels on a 0.5 s sweep of the case (not timed)."""
+    for s in ("engine", "plain"):
+        run_solver(s, model, {**case, "duration": 0.5, "t_settle": 0.0}, case["p_amp"], 20)
+
+
 def time_worker(name, quick, ppc_engine, ppc_plain, repeat):
     """One process of :func:`process_spread`: warm up, then the best interleaved
     wall times [s] of both solvers at the given steps (a JSON line on stdout)."""
     case = next(c for c in make_cases(quick) if c["name"] == name)
     model = get_model(case["model"], case["params"])
     chosen = {"engine": ppc_engine, "plain": ppc_plain}
-    for s in chosen:
-        run_solver(s, model, {**case, "duration": 0.5, "t_settle": 0.0}, case["p_amp"], 20)
+    warm_up(model, case)
     best, _, res = best_times(model, case, chosen, repeat)
     print(
         json.dumps(
@@ -623,6 +628,7 @@ def process_spread(case, chosen, quick, repeat, n_proc):
     """The chosen steps timed in n_proc fresh processes (process i with
     PYTHONHASHSEED = i, one numba thread): per process the engine's and the
     plain kernel's best wall time and ns per system-step."""
+    n_sys = int(case["p_amp"].shape[0])
     runs = []
     for seed in range(n_proc):
         cmd = [
@@ -640,7 +646,6 @@ def process_spread(case, chosen, quick, repeat, n_proc):
             cmd + (["--quick"] if quick else []), env=env, capture_output=True, text=True, check=True
         )
         d = json.loads(r.stdout.strip().splitlines()[-1])
-        n_sys = int(case["p_amp"].shape[0])
         runs.append(
             {
                 "seed": seed,
@@ -657,9 +662,7 @@ def bench_case(case, target, quick, repeat, n_proc=0):
     model = get_model(case["model"], case["params"])
     p = case["p_amp"]
     n_sys = int(p.shape[0])
-    # warm-up: compile or load the kernels (not timed)
-    for s in ("engine", "plain"):
-        run_solver(s, model, {**case, "duration": 0.5, "t_settle": 0.0}, p, 20)
+    warm_up(model, case)
     ref = make_reference(model, case, quick)
     out = {
         "name": case["name"],
